@@ -1,0 +1,53 @@
+"""``jugglerl`` command line: one sub-command per user job.
+
+Each sub-command lives in ``jugglerl/commands/<name>.py`` and exposes ``add_parser(subparsers)``
+and ``run(args) -> int``. Library code raises ``ValueError``/``FileNotFoundError`` with a clear
+message; this module turns them into a one-line error and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS = ("bench", "train", "eval", "play")
+"""Sub-command modules under jugglerl.commands, in --help order."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jugglerl",
+        description="Quadrotor ball juggling with deep RL: simulate, train, evaluate, watch.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"jugglerl.commands.{name}")
+        except ModuleNotFoundError as exc:  # a sub-command not built yet
+            if exc.name == f"jugglerl.commands.{name}":
+                continue
+            raise
+        p = module.add_parser(sub)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+        print(f"jugglerl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"jugglerl {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
