@@ -1,0 +1,62 @@
+"""``jugglerl train``: PPO (rsl_rl) on the juggling task."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from jugglerl.task.config import PRESETS
+from jugglerl.training.config import PROFILES
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("train", help="train a juggling policy with PPO (rsl_rl)",
+                       description="Train a juggling policy with PPO (rsl_rl OnPolicyRunner, asymmetric critic).")
+    p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default: real)")
+    p.add_argument("--profile", default="cpu", choices=sorted(PROFILES),
+                   help="hyper-parameter profile: cpu (64x64, 2-core laptop) or gpu (3x256, reference)")
+    p.add_argument("--envs", type=int, default=None, help="parallel envs (default: profile's, 4096)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--minutes", type=float, default=None, help="wall-clock budget in minutes")
+    g.add_argument("--iterations", type=int, default=None, help="PPO iterations")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default 2)")
+    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<preset>-s<seed>)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from model_latest.pt")
+    p.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from jugglerl.devices import resolve_device
+    from jugglerl.training.config import TrainConfig
+    from jugglerl.training.runner import TrainingDiverged
+    from jugglerl.training.train import train
+
+    device = str(resolve_device(args.device))
+    overrides: dict = {"preset": args.preset, "seed": args.seed}
+    if args.envs is not None:
+        overrides["num_envs"] = args.envs
+    if args.threads is not None:
+        overrides["threads"] = args.threads
+    cfg = TrainConfig.from_profile(args.profile, **overrides)
+    iterations, minutes = args.iterations, args.minutes
+    if iterations is None and minutes is None:
+        minutes = 10.0
+    out = args.out or Path("runs") / f"{args.preset}-s{args.seed}"
+    command = "jugglerl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
+    try:
+        m = train(cfg, out, iterations=iterations, minutes=minutes, device=device, resume=args.resume,
+                  force=args.force, progress=not args.no_progress, command=command)
+    except TrainingDiverged as exc:
+        print(f"jugglerl train: stopped: {exc}; last good checkpoint: {out / 'model_latest.pt'}",
+              file=sys.stderr)
+        return 1
+    print(f"done: {m.get('iteration', 0)} iterations, {m.get('env_steps', 0) / 1e6:.1f} M env-steps, "
+          f"{m.get('wall_s', 0) / 60:.1f} min, successful hits/episode {m.get('smoothed_successful_hits', 0):.1f}"
+          f"\npolicy: {out / 'policy.pt'}")
+    return 0

@@ -1,0 +1,187 @@
+"""Configuration of the juggling task (paper Sec. III-B and IV-C), with named presets.
+
+Every reward weight, window, gate and randomisation range is a field. An empty range ``()`` turns a
+randomisation off (the nominal value is used instead). ``TaskConfig.preset(name)`` builds the
+presets; unknown names raise ``ValueError`` listing the valid ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from jugglerl.params import RacketParams, SimParams
+
+Range = tuple[float, ...]
+"""``(lo, hi)`` sampled uniformly per env at reset, or ``()`` for no randomisation."""
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the seven reward terms of the paper's Eq. 6 (0 disables a term, for ablations)."""
+
+    hit: float = 50.0
+    """r_hit = w * 1[hit]: a counted racket contact inside the contact window."""
+    apex: float = 50.0
+    """r_apex = w * 1[apex in window], paid at the apex that follows a counted hit."""
+    rpos: float = 1.0
+    """r_rpos = w / (1 + max(d_xy, 0.2)): horizontal drone-ball distance d_xy (dense)."""
+    contact: float = 10.0
+    """r_contact = w * exp(-5 d_axis) * 1[hit]: contact distance from the racket centre d_axis."""
+    xy: float = 1.0
+    """r_xy = -w * d_quad: horizontal distance of the drone from the origin (dense)."""
+    smooth: float = 2.0
+    """r_smooth = w * exp(-||a_t - a_{t-1}||) (dense)."""
+    spin: float = 10.0
+    """r_spin = -w * |yaw| (dense)."""
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in REWARD_TERMS}
+
+
+REWARD_TERMS = ("hit", "apex", "rpos", "contact", "xy", "smooth", "spin")
+"""Names of the reward terms, in the paper's order."""
+
+
+@dataclass(frozen=True)
+class DomainRandomization:
+    """Reset distributions (paper Tab. III). Positions in m, world frame."""
+
+    restitution: Range = (0.75, 0.90)
+    """Sweet-spot restitution R_s per env (nominal: RacketParams.e_sweet)."""
+    ball_z: Range = (1.5, 2.0)
+    """Ball release height (nominal: ``release_height``)."""
+    ball_xy: Range = (-0.07, 0.07)
+    """Ball release x and y (nominal 0)."""
+    quad_z: Range = (0.9, 1.1)
+    """Drone start height (nominal 1.0)."""
+    quad_xy: Range = (-0.07, 0.07)
+    """Drone start x and y (nominal 0)."""
+    ball_mass: Range = ()
+    """Ball mass, kg (off by default; nominal BallParams.mass)."""
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The juggling task: timing, action mapping, windows, gates, rewards, termination, DR."""
+
+    name: str = "real"
+    """Preset name this config was derived from."""
+    sim: SimParams = field(default_factory=SimParams)
+    """Physics parameters (50 Hz control, 200 Hz physics by default)."""
+    episode_length: int = 500
+    """Steps per episode before truncation (500 = 10 s at 50 Hz, the paper's training episode)."""
+    thrust_max_acc: float = 15.0
+    """Collective thrust at a = +1, as acceleration (m/s^2): thrust = (a + 1) / 2 * this * mass."""
+    rate_max: float = math.pi
+    """Body rate at |a| = 1, rad/s."""
+    contact_window: tuple[float, float] = (0.8, 1.2)
+    """Contact height window [z_min^hit, z_max^hit] of the ball-racket contact point, m (world z)."""
+    apex_window: tuple[float, float] = (1.6, 1.85)
+    """Apex window [z_min^apex, z_max^apex] of the ball after a hit, m."""
+    release_height: float = 1.75
+    """Nominal ball release height, m (used when ``dr.ball_z`` is empty)."""
+    min_incoming_speed: float | None = None
+    """A contact counts as a hit only if the ball falls at least this fast (m/s, world -v_z).
+    None: 0.8 * the speed of a fall from the bottom of the apex window to the top of the contact
+    window (blocks low 'dribbling' bounces)."""
+    require_apex_between_hits: bool = True
+    """A contact counts as a hit only if the ball passed an apex since the previous contact."""
+    min_steps_between_hits: int = 0
+    """Reference-code gate: minimum steps between counted hits (the reference used 30); 0 = off."""
+    wrong_hit_terminates: bool = True
+    """A second contact before the ball passed an apex ('wrong hit') ends the episode."""
+    quad_z_bounds: tuple[float, float] = (0.3, 3.5)
+    """Drone height outside this range terminates (drone_out), m."""
+    quad_xy_bound: float = 2.0
+    """|x| or |y| of the drone above this terminates (drone_out), m."""
+    ball_z_bounds: tuple[float, float] = (0.2, 4.0)
+    """Ball below the lower bound: ball_dropped; above the upper: ball_out, m."""
+    ball_xy_bound: float = 2.0
+    """|x| or |y| of the ball above this terminates (ball_out), m."""
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+    """Reward term weights."""
+    dr: DomainRandomization = field(default_factory=DomainRandomization)
+    """Domain randomisation at reset."""
+    privileged_physics: bool = False
+    """Add restitution and ball mass to the critic observation."""
+
+    def __post_init__(self) -> None:
+        if self.episode_length < 1:
+            raise ValueError(f"TaskConfig.episode_length must be >= 1 (got {self.episode_length})")
+        for name in ("contact_window", "apex_window", "quad_z_bounds", "ball_z_bounds"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"TaskConfig.{name} must be (lo, hi) with lo < hi (got {(lo, hi)})")
+        if self.apex_window[0] <= self.contact_window[1]:
+            raise ValueError("TaskConfig.apex_window must lie above contact_window")
+        for name in ("thrust_max_acc", "rate_max"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"TaskConfig.{name} must be > 0 (got {getattr(self, name)})")
+        for fname in DomainRandomization.__dataclass_fields__:
+            rng = getattr(self.dr, fname)
+            if len(rng) not in (0, 2) or (len(rng) == 2 and rng[0] > rng[1]):
+                raise ValueError(f"DomainRandomization.{fname} must be () or (lo, hi) with lo <= hi (got {rng})")
+        lo, hi = self.dr.restitution if self.dr.restitution else (0.0, 1.0)
+        if not 0.0 <= lo <= hi <= 1.0:
+            raise ValueError(f"DomainRandomization.restitution must lie in [0, 1] (got {self.dr.restitution})")
+
+    @property
+    def control_dt(self) -> float:
+        return self.sim.control_dt
+
+    @property
+    def incoming_speed_gate(self) -> float:
+        """Resolved ``min_incoming_speed``, m/s."""
+        if self.min_incoming_speed is not None:
+            return self.min_incoming_speed
+        drop = self.apex_window[0] - self.contact_window[1]
+        return 0.8 * math.sqrt(2.0 * self.sim.quad.gravity * drop)
+
+    @property
+    def min_cycle_time(self) -> float:
+        """Shortest legal hit-to-hit time: free flight from the top of the contact window up to the
+        bottom of the apex window and back (drag-free), s."""
+        rise = self.apex_window[0] - self.contact_window[1]
+        return 2.0 * math.sqrt(2.0 * rise / self.sim.quad.gravity)
+
+    def cycle_limited_max_hits(self, seconds: float) -> float:
+        """Upper bound on successful hits in ``seconds`` set by the windows."""
+        return seconds / self.min_cycle_time
+
+    def with_overrides(self, **changes: object) -> TaskConfig:
+        return replace(self, **changes)
+
+    @staticmethod
+    def preset(name: str) -> TaskConfig:
+        """Build a named preset (see PRESETS)."""
+        if name not in PRESETS:
+            raise ValueError(f"unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}")
+        return PRESETS[name]()
+
+
+def _real() -> TaskConfig:
+    """The paper's real-world setting: apex [1.6, 1.85] m, release U[1.5, 2.0] m."""
+    return TaskConfig(name="real")
+
+
+def _paper_sim() -> TaskConfig:
+    """The paper's simulation comparison: apex [2.85, 3.2] m, releases up to 4.5 m."""
+    return TaskConfig(
+        name="paper-sim",
+        apex_window=(2.85, 3.2),
+        release_height=4.0,
+        ball_z_bounds=(0.2, 5.0),
+        dr=DomainRandomization(ball_z=(2.0, 4.5)),
+    )
+
+
+def _twin() -> TaskConfig:
+    """The `real` task on a harsher racket: sweet spot 0.82 inside 5.5 cm, 0.64 out to 10 cm."""
+    base = _real()
+    sim = replace(base.sim, racket=RacketParams(sweet_radius=0.055, outer_radius=0.10))
+    return replace(base, name="twin", sim=sim)
+
+
+PRESETS = {"real": _real, "paper-sim": _paper_sim, "twin": _twin}
+"""Preset name -> factory."""

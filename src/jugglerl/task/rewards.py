@@ -1,0 +1,41 @@
+"""The seven reward terms of the paper's Eq. 6, each a named function of the step.
+
+``reward_terms`` returns a dict name -> (N,) tensor of *weighted* terms; the reward is their sum.
+A weight of 0 removes a term (ablations).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from jugglerl.physics.rotations import yaw_from_quat
+from jugglerl.task.config import RewardWeights
+from jugglerl.task.events import StepEvents
+
+
+def reward_terms(
+    w: RewardWeights,
+    events: StepEvents,
+    quad_pos: torch.Tensor,
+    quat: torch.Tensor,
+    ball_pos: torch.Tensor,
+    action: torch.Tensor,
+    prev_action: torch.Tensor,
+) -> dict[str, torch.Tensor]:
+    """Weighted reward terms.
+
+    quad_pos, ball_pos: (N, 3) world; quat: (N, 4); action, prev_action: (N, 4) in [-1, 1].
+    """
+    hit = events.hit.to(quad_pos.dtype)
+    d_xy = torch.linalg.vector_norm(ball_pos[:, :2] - quad_pos[:, :2], dim=-1)
+    d_quad = torch.linalg.vector_norm(quad_pos[:, :2], dim=-1)
+    eps = torch.linalg.vector_norm(action - prev_action, dim=-1)
+    return {
+        "hit": w.hit * hit,
+        "apex": w.apex * events.success.to(quad_pos.dtype),
+        "rpos": w.rpos / (1.0 + d_xy.clamp_min(0.2)),
+        "contact": w.contact * torch.exp(-5.0 * events.contact_radius) * hit,
+        "xy": -w.xy * d_quad,
+        "smooth": w.smooth * torch.exp(-eps),
+        "spin": -w.spin * yaw_from_quat(quat).abs(),
+    }

@@ -1,0 +1,117 @@
+"""The one policy loader, used by every command (eval, play, baseline comparison, export).
+
+A *policy file* (``policy.pt``) holds the actor's weights with its observation normaliser, the
+architecture needed to rebuild it, and metadata (task preset, the exact train command, seed, wall
+time, machine). ``load_policy("default", preset)`` picks the policy shipped in the package for the
+preset; a path to ``policy.pt`` or to a training checkpoint ``model_*.pt`` inside a run folder works
+too. Failures raise ``FileNotFoundError`` / ``ValueError`` with a one-line reason.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import torch
+from rsl_rl.models import MLPModel
+from tensordict import TensorDict
+
+from jugglerl.task.observations import POLICY_OBS_DIM
+
+FORMAT = "jugglerl-policy-1"
+SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
+"""Preset -> shipped policy file in jugglerl/training/policies/."""
+
+
+class Policy(torch.nn.Module):
+    """Deterministic policy: (N, 24) observations -> (N, 4) actions in [-1, 1]."""
+
+    def __init__(self, hidden_dims: list[int], activation: str, obs_dim: int = POLICY_OBS_DIM,
+                 meta: dict | None = None) -> None:
+        super().__init__()
+        dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
+        self.actor = MLPModel(dummy, {"actor": ["policy"]}, "actor", 4, hidden_dims=hidden_dims,
+                              activation=activation, obs_normalization=True,
+                              distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0})
+        self.obs_dim = obs_dim
+        self.hidden_dims = list(hidden_dims)
+        self.activation = activation
+        self.meta = meta or {}
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        td = TensorDict({"policy": obs}, batch_size=[obs.shape[0]])
+        return self.actor(td).clamp(-1.0, 1.0)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """Controller interface: observation (N, 24) -> action (N, 4)."""
+        return self.forward(obs)
+
+
+def save_policy(path: Path, runner, env, cfg, task, info: dict) -> None:
+    """Write a policy file from a trained runner (see module docstring)."""
+    from jugglerl.params import to_dict
+
+    actor_state = {k: v.detach().cpu() for k, v in runner.alg.get_policy().state_dict().items()}
+    blob = {
+        "format": FORMAT,
+        "actor_state_dict": actor_state,
+        "hidden_dims": list(cfg.hidden_dims),
+        "activation": cfg.activation,
+        "obs_dim": POLICY_OBS_DIM,
+        "preset": task.name,
+        "info": info,
+        "task": to_dict(task),
+    }
+    tmp = Path(str(path) + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(path)
+
+
+def shipped_policy_path(preset: str) -> Path:
+    if preset not in SHIPPED:
+        raise ValueError(f"no shipped policy for preset {preset!r}; valid: {', '.join(sorted(SHIPPED))}")
+    return Path(str(resources.files("jugglerl.training") / "policies" / SHIPPED[preset]))
+
+
+def _from_training_checkpoint(path: Path, blob: dict) -> dict:
+    """A run's model_*.pt -> policy blob, using the run's config.yaml for the architecture."""
+    import yaml
+
+    cfg_file = path.parent / "config.yaml"
+    if not cfg_file.exists():
+        raise ValueError(f"{path} is a training checkpoint but {cfg_file} (its run config) is missing")
+    meta = yaml.safe_load(cfg_file.read_text())
+    state = {k.removeprefix("actor."): v for k, v in blob["actor_state_dict"].items()}
+    return {"format": FORMAT, "actor_state_dict": state, "hidden_dims": meta["train"]["hidden_dims"],
+            "activation": meta["train"]["activation"], "obs_dim": POLICY_OBS_DIM,
+            "preset": meta["task"]["name"], "info": {"command": meta.get("command"), "seed": meta.get("seed")}}
+
+
+def load_policy(spec: str | Path = "default", preset: str = "real", device: str | torch.device = "cpu") -> Policy:
+    """Load a policy: ``"default"`` (shipped for ``preset``), a ``policy.pt`` or a run's ``model_*.pt``."""
+    path = shipped_policy_path(preset) if str(spec) == "default" else Path(spec)
+    if not path.exists():
+        hint = " (the package ships no policy for it yet)" if str(spec) == "default" else ""
+        raise FileNotFoundError(f"checkpoint not found: {path}{hint}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # corrupt / not a torch file
+        raise ValueError(f"cannot read checkpoint {path}: {type(exc).__name__}: {exc}") from None
+    if not isinstance(blob, dict):
+        raise ValueError(f"{path} is not a jugglerl policy or checkpoint")
+    if blob.get("format") != FORMAT:
+        if "actor_state_dict" in blob and "optimizer_state_dict" in blob:
+            blob = _from_training_checkpoint(path, blob)
+        else:
+            raise ValueError(f"{path} is not a jugglerl policy (format {blob.get('format')!r})")
+    if blob["obs_dim"] != POLICY_OBS_DIM:
+        raise ValueError(f"{path} expects {blob['obs_dim']}-d observations; this version uses {POLICY_OBS_DIM}")
+    policy = Policy(blob["hidden_dims"], blob["activation"], blob["obs_dim"],
+                    meta={"preset": blob.get("preset"), "info": blob.get("info", {}), "path": str(path)})
+    try:
+        policy.actor.load_state_dict(blob["actor_state_dict"], strict=True)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[1].strip() if len(str(exc).splitlines()) > 1 else str(exc)
+        raise ValueError(f"{path} does not match its declared network: {first}") from None
+    return policy.to(device).eval()

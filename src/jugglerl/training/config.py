@@ -1,0 +1,124 @@
+"""Training configuration (PPO via rsl_rl) with hardware profiles.
+
+``TrainConfig.profile("cpu")`` is tuned for a 2-core CPU (64x64 ELU MLPs, 4096 envs x 16 steps);
+``"gpu"`` follows the reference implementation (3x256, 4096 x 64 steps, 4 epochs, 16 minibatches).
+``to_rsl_rl()`` produces the dict rsl_rl's OnPolicyRunner expects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """PPO hyper-parameters and run settings."""
+
+    profile: str = "cpu"
+    """Profile this config came from."""
+    preset: str = "real"
+    """Task preset (see jugglerl.task.config.PRESETS)."""
+    num_envs: int = 4096
+    """Parallel envs."""
+    steps_per_env: int = 16
+    """Rollout length per env per PPO iteration."""
+    hidden_dims: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes of actor and critic MLPs."""
+    activation: str = "elu"
+    """MLP activation."""
+    init_std: float = 0.5
+    """Initial action noise std (actions live in [-1, 1])."""
+    learning_rate: float = 1e-3
+    """Adam learning rate (start value for the adaptive-KL schedule)."""
+    schedule: str = "adaptive"
+    """'adaptive' (KL-driven learning rate) or 'fixed'."""
+    desired_kl: float = 0.01
+    """Target KL for the adaptive schedule."""
+    num_epochs: int = 5
+    """PPO epochs per iteration."""
+    num_minibatches: int = 4
+    """Minibatches per epoch."""
+    clip_param: float = 0.2
+    """PPO ratio (and value) clip."""
+    entropy_coef: float = 0.005
+    """Entropy bonus."""
+    value_loss_coef: float = 1.0
+    """Value loss weight."""
+    gamma: float = 0.99
+    """Discount."""
+    lam: float = 0.95
+    """GAE lambda."""
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip."""
+    reward_scale: float = 0.1
+    """Multiplier on the task reward fed to PPO (logged episode terms stay unscaled)."""
+    init_thrust_at_hover: bool = True
+    """Initialise the actor's thrust output bias to the hover action."""
+    seed: int = 0
+    """Seed for torch, the env generator and PPO."""
+    threads: int = 2
+    """torch.set_num_threads for the run (CPU)."""
+    save_interval: int = 25
+    """Iterations between checkpoints."""
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise ValueError(f"unknown profile {self.profile!r}; valid profiles: {', '.join(PROFILES)}")
+        for name in ("num_envs", "steps_per_env", "num_epochs", "num_minibatches", "threads", "save_interval"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1 (got {getattr(self, name)})")
+        if self.schedule not in ("adaptive", "fixed"):
+            raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed' (got {self.schedule!r})")
+
+    @staticmethod
+    def from_profile(name: str, **overrides: object) -> TrainConfig:
+        if name not in PROFILES:
+            raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(PROFILES)}")
+        return replace(TrainConfig(profile=name, **PROFILES[name]), **overrides)
+
+    def to_rsl_rl(self) -> dict:
+        """The OnPolicyRunner ``train_cfg`` dict."""
+        mlp = {"class_name": "MLPModel", "hidden_dims": list(self.hidden_dims), "activation": self.activation,
+               "obs_normalization": True}
+        return {
+            "num_steps_per_env": self.steps_per_env,
+            "save_interval": self.save_interval,
+            "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+            "logger": "tensorboard",
+            "check_for_nan": False,  # jugglerl's runner does its own check that names the term
+            "algorithm": {
+                "class_name": "PPO",
+                "num_learning_epochs": self.num_epochs,
+                "num_mini_batches": self.num_minibatches,
+                "clip_param": self.clip_param,
+                "gamma": self.gamma,
+                "lam": self.lam,
+                "value_loss_coef": self.value_loss_coef,
+                "entropy_coef": self.entropy_coef,
+                "learning_rate": self.learning_rate,
+                "max_grad_norm": self.max_grad_norm,
+                "schedule": self.schedule,
+                "desired_kl": self.desired_kl,
+            },
+            "actor": {**mlp, "distribution_cfg": {"class_name": "GaussianDistribution",
+                                                  "init_std": self.init_std}},
+            "critic": dict(mlp),
+        }
+
+
+PROFILES: dict[str, dict] = {
+    "cpu": {},
+    "gpu": {
+        "num_envs": 4096,
+        "steps_per_env": 64,
+        "hidden_dims": (256, 256, 256),
+        "num_epochs": 4,
+        "num_minibatches": 16,
+        "clip_param": 0.1,
+        "entropy_coef": 0.0,
+        "gamma": 0.995,
+        "learning_rate": 5e-4,
+        "max_grad_norm": 10.0,
+    },
+}
+"""Profile name -> overrides of the TrainConfig defaults."""

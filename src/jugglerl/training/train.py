@@ -1,0 +1,139 @@
+"""``train()``: build the env, the rsl_rl runner and the run folder, then learn.
+
+Run folder layout (``--out runs/NAME``)::
+
+    config.yaml        resolved task + training config, the command line, seed, machine
+    model_latest.pt    last checkpoint (training state: actor, critic, optimizer, iteration)
+    model_<it>.pt      periodic checkpoints
+    policy.pt          deployable policy (actor + normaliser + metadata), loadable by every command
+    curve.csv          learning curve: iteration, env steps, wall time, successful hits, ...
+    events.out.*       TensorBoard logs (rsl_rl's logger)
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+import yaml
+
+from jugglerl.adapters.rsl_rl import RslRlVecEnv
+from jugglerl.params import to_dict
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.env import JuggleEnv
+from jugglerl.training.checkpoints import save_policy
+from jugglerl.training.config import TrainConfig
+from jugglerl.training.runner import CsvCurve, JuggleRunner
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical cores, torch {torch.__version__}"
+
+
+def _init_thrust_bias(runner: JuggleRunner, hover_action: float) -> None:
+    linears = [m for m in runner.alg.actor.mlp.modules() if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        linears[-1].bias[0] = hover_action
+
+
+def train(
+    cfg: TrainConfig,
+    out: Path,
+    iterations: int | None = None,
+    minutes: float | None = None,
+    device: str = "cpu",
+    resume: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    task: TaskConfig | None = None,
+    command: str | None = None,
+) -> dict:
+    """Train a juggling policy; returns the last iteration's metrics (see JuggleRunner.learn_for).
+
+    Raises FileExistsError if ``out`` holds a run and neither ``resume`` nor ``force`` is set.
+    """
+    out = Path(out)
+    latest = out / "model_latest.pt"
+    if out.exists() and any(out.iterdir()) and not (resume or force):
+        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or --force to overwrite")
+    if resume and not latest.exists():
+        raise FileNotFoundError(f"--resume: no checkpoint {latest}")
+    if force and not resume and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    rank = int(os.getenv("RANK", "0"))
+    world = int(os.getenv("WORLD_SIZE", "1"))
+    if torch.device(device).type == "cpu":
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed + rank)
+    task = task or TaskConfig.preset(cfg.preset)
+    env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank)
+    vec = RslRlVecEnv(env)
+    log_dir = str(out) if rank == 0 else None
+    runner = JuggleRunner(vec, cfg.to_rsl_rl(), log_dir=log_dir, device=device, reward_scale=cfg.reward_scale)
+    if resume:
+        runner.load_checkpoint(latest)
+    elif cfg.init_thrust_at_hover:
+        _init_thrust_bias(runner, float(env.hover_action[0]))
+
+    if rank == 0:
+        meta = {
+            "command": command or " ".join(sys.argv),
+            "seed": cfg.seed,
+            "device": device,
+            "world_size": world,
+            "machine": _machine(),
+            "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+            "train": to_dict(cfg),
+            "task": to_dict(task),
+        }
+        name = "config.yaml" if not resume else f"config_resume_{runner.current_learning_iteration}.yaml"
+        (out / name).write_text(yaml.safe_dump(meta, sort_keys=False))
+
+    curve = CsvCurve(out / "curve.csv") if rank == 0 else None
+
+    def ckpt_paths(it: int) -> list[Path]:
+        return [latest] + ([out / f"model_{it}.pt"] if it % (cfg.save_interval * 4) == 0 else [])
+
+    t0 = time.time()
+    try:
+        metrics = runner.learn_for(iterations=iterations, minutes=minutes, progress=progress,
+                                   on_iteration=curve, checkpoint_path=ckpt_paths)
+    finally:
+        if curve is not None:
+            curve.close()
+    wall = time.time() - t0
+    if rank == 0:
+        info = {
+            "command": command or " ".join(sys.argv),
+            "seed": cfg.seed,
+            "wall_time_s": round(wall, 1),
+            "machine": _machine(),
+            "iterations": runner.current_learning_iteration + 1,
+            "env_steps": metrics.get("env_steps"),
+            "date": time.strftime("%Y-%m-%d"),
+        }
+        save_policy(out / "policy.pt", runner, env, cfg, task, info)
+    return metrics
+
+
+def resolve_task(preset: str, **overrides: object) -> TaskConfig:
+    """Preset + field overrides (e.g. episode_length) -> TaskConfig."""
+    task = TaskConfig.preset(preset)
+    return replace(task, **overrides) if overrides else task
