@@ -1,0 +1,76 @@
+"""``jugglerl eval``: the paper's metric for a policy (successful hits in 60 s episodes)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from jugglerl.task.config import PRESETS
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("eval", help="evaluate a policy with the paper's metric",
+                       description="Successful hits per episode (mean/std/min/max), survival, apex error, "
+                                   "contact radius; deterministic policy (mean action).")
+    p.add_argument("--checkpoint", default="default",
+                   help="'default' (shipped policy for --preset), a policy.pt, or a run's model_*.pt")
+    p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
+    p.add_argument("--seconds", type=float, default=60.0, help="episode length in seconds (default 60)")
+    p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default real)")
+    p.add_argument("--release-height", type=float, default=None,
+                   help="fixed ball release height in m (turns off release-height randomisation)")
+    p.add_argument("--restitution", type=float, default=None,
+                   help="fixed sweet-spot restitution (turns off restitution randomisation)")
+    p.add_argument("--ball-mass", type=float, default=None, help="ball mass in kg (e.g. 0.005)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--json", type=Path, default=None, help="write the result as JSON here")
+    return p
+
+
+def build_task(preset: str, release_height: float | None = None, restitution: float | None = None,
+               ball_mass: float | None = None):
+    """Preset with the eval overrides applied (fixed values switch the matching randomisation off)."""
+    from jugglerl.params import BallParams, RacketParams
+    from jugglerl.task.config import TaskConfig
+
+    task = TaskConfig.preset(preset)
+    dr, sim = task.dr, task.sim
+    if release_height is not None:
+        if not task.ball_z_bounds[0] < release_height < task.ball_z_bounds[1]:
+            raise ValueError(f"--release-height must be inside the ball workspace {task.ball_z_bounds} m")
+        task = replace(task, release_height=release_height)
+        dr = replace(dr, ball_z=())
+    if restitution is not None:
+        racket = RacketParams(**{**sim.racket.__dict__, "e_sweet": restitution})
+        sim = replace(sim, racket=racket)
+        dr = replace(dr, restitution=())
+    if ball_mass is not None:
+        sim = replace(sim, ball=BallParams(**{**sim.ball.__dict__, "mass": ball_mass}))
+        dr = replace(dr, ball_mass=())
+    return replace(task, sim=sim, dr=dr)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from jugglerl.devices import resolve_device
+    from jugglerl.evaluation.evaluate import evaluate, format_result
+    from jugglerl.training.checkpoints import load_policy
+
+    torch.set_num_threads(2)
+    device = resolve_device(args.device)
+    task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass)
+    policy = load_policy(args.checkpoint, preset=args.preset, device=device)
+    result = evaluate(policy, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
+                      device=device, progress=True)
+    print(format_result(result))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        out = result.to_dict()
+        out["checkpoint"] = policy.meta.get("path")
+        args.json.write_text(json.dumps(out, indent=2))
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,36 @@
+"""The one controller interface: a trained policy and the model-based baseline both implement it.
+
+A controller maps the (N, 24) observation to (N, 4) actions in [-1, 1] (thrust, roll, pitch, yaw
+rate; see ``JuggleEnv.action_to_command``). ``reset(mask)`` tells it which envs started a new
+episode (stateful controllers such as a Kalman-filter planner clear their memory there).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import torch
+
+
+@runtime_checkable
+class Controller(Protocol):
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """(N, 24) observations -> (N, 4) actions in [-1, 1]."""
+        ...
+
+
+def reset_controller(controller: Controller, mask: torch.Tensor) -> None:
+    """Call ``controller.reset(mask)`` if the controller has one. mask: (N,) bool."""
+    fn = getattr(controller, "reset", None)
+    if callable(fn):
+        fn(mask)
+
+
+class HoverController:
+    """Holds the hover action: a trivial controller for tests and sanity checks."""
+
+    def __init__(self, hover_action: torch.Tensor) -> None:
+        self.hover_action = hover_action
+
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.hover_action.to(obs).expand(obs.shape[0], 4)

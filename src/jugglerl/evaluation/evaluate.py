@@ -1,0 +1,129 @@
+"""The one evaluation loop: any controller, the paper's metric, identical for policy and MBPP.
+
+``evaluate`` runs ``episodes`` envs in parallel, each for one episode of ``seconds`` (the paper: 100
+episodes of 60 s), and reports successful hits per episode (mean/std/min/max), survival (episodes
+that reach the time limit), mean apex error (|apex - window centre| over apexes that follow a hit),
+mean contact radius of counted hits, termination causes, and the cycle-limited maximum.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+
+import torch
+from tqdm import tqdm
+
+from jugglerl.controllers import Controller, reset_controller
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
+
+
+@dataclass
+class EvalResult:
+    """Evaluation summary (the JSON keys of ``jugglerl eval --json``)."""
+
+    mean_successful_hits: float
+    std_successful_hits: float
+    min_successful_hits: float
+    max_successful_hits: float
+    survival_rate: float
+    cycle_limited_max_hits: float
+    fraction_of_cycle_limit: float
+    mean_apex_error_m: float
+    mean_contact_radius_m: float
+    mean_hits: float
+    mean_episode_s: float
+    episodes: int
+    seconds: float
+    preset: str
+    seed: int
+    termination_causes: dict[str, int] = field(default_factory=dict)
+    successful_hits: list[float] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _nan_div(a: float, b: float) -> float:
+    return a / b if b > 0 else float("nan")
+
+
+@torch.no_grad()
+def evaluate(
+    controller: Controller,
+    task: TaskConfig,
+    episodes: int = 100,
+    seconds: float = 60.0,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    progress: bool = False,
+) -> EvalResult:
+    """Run ``episodes`` episodes of ``seconds`` each with ``controller`` (deterministic actions)."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1 (got {episodes})")
+    steps = int(round(seconds / task.control_dt))
+    if steps < 1:
+        raise ValueError(f"seconds must be >= {task.control_dt} (got {seconds})")
+    task = replace(task, episode_length=steps)
+    env = JuggleEnv(task, episodes, device=device, seed=seed)
+    obs, _ = env.observations()
+    finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
+    stats: dict[str, torch.Tensor] = {}
+    causes = {c: 0 for c in (*TERMINATION_CAUSES, "time_out")}
+    t0 = time.time()
+    for _ in tqdm(range(steps), disable=not progress, desc="eval", unit="step", leave=False):
+        r = env.step(controller.act(obs))
+        obs = r.obs
+        new = r.done & ~finished
+        if bool(new.any()):
+            for k, v in r.episode.items():
+                stats.setdefault(k, torch.zeros(episodes, device=env.device))
+                stats[k] = torch.where(new, v, stats[k])
+            for c, m in r.causes.items():
+                causes[c] += int((m & new).sum())
+            finished |= new
+            reset_controller(controller, r.done)
+        if bool(finished.all()):
+            break
+    hits = stats["successful_hits"].double()
+    limit = task.cycle_limited_max_hits(seconds)
+    mean_hits = float(hits.mean())
+    return EvalResult(
+        mean_successful_hits=mean_hits,
+        std_successful_hits=float(hits.std(unbiased=False)),
+        min_successful_hits=float(hits.min()),
+        max_successful_hits=float(hits.max()),
+        survival_rate=float(stats["survived"].mean()),
+        cycle_limited_max_hits=limit,
+        fraction_of_cycle_limit=mean_hits / limit,
+        mean_apex_error_m=_nan_div(float(stats["apex_error_sum"].sum()), float(stats["apexes"].sum())),
+        mean_contact_radius_m=_nan_div(float(stats["contact_radius_sum"].sum()), float(stats["hits"].sum())),
+        mean_hits=float(stats["hits"].double().mean()),
+        mean_episode_s=float(stats["length"].double().mean()) * task.control_dt,
+        episodes=episodes,
+        seconds=seconds,
+        preset=task.name,
+        seed=seed,
+        termination_causes=causes,
+        successful_hits=[float(x) for x in hits.tolist()],
+        wall_s=time.time() - t0,
+    )
+
+
+def format_result(r: EvalResult) -> str:
+    """Human-readable summary."""
+    causes = ", ".join(f"{k} {v}" for k, v in r.termination_causes.items() if v)
+    apex = "n/a" if math.isnan(r.mean_apex_error_m) else f"{r.mean_apex_error_m * 100:.1f} cm"
+    rad = "n/a" if math.isnan(r.mean_contact_radius_m) else f"{r.mean_contact_radius_m * 100:.1f} cm"
+    return (
+        f"preset {r.preset}, {r.episodes} episodes x {r.seconds:g} s, seed {r.seed}\n"
+        f"successful hits: mean {r.mean_successful_hits:.1f}  std {r.std_successful_hits:.1f}  "
+        f"min {r.min_successful_hits:.0f}  max {r.max_successful_hits:.0f}  "
+        f"({100 * r.fraction_of_cycle_limit:.0f}% of the cycle-limited max {r.cycle_limited_max_hits:.1f})\n"
+        f"survival: {100 * r.survival_rate:.0f}%  mean episode {r.mean_episode_s:.1f} s  "
+        f"apex error {apex}  contact radius {rad}\n"
+        f"episode ends: {causes}"
+    )

@@ -1,0 +1,63 @@
+"""The seven reward terms on hand-made states, against the paper's Eq. 6."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from jugglerl.physics.rotations import quat_from_euler
+from jugglerl.task.config import REWARD_TERMS, RewardWeights
+from jugglerl.task.events import StepEvents
+from jugglerl.task.rewards import reward_terms
+
+
+def events(hit: bool, success: bool, radius: float) -> StepEvents:
+    t = torch.tensor
+    return StepEvents(contact=t([hit]), hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
+                      apex_z=t([1.7 if success else 0.0]), success=t([success]), scored_apex=t([success]),
+                      contact_radius=t([radius]), contact_z=t([1.05]))
+
+
+def test_terms_match_equation_6():
+    quad = torch.tensor([[0.3, 0.4, 1.0]])  # d_quad = 0.5
+    ball = torch.tensor([[0.3, 1.4, 1.8]])  # d_xy = 1.0
+    yaw = 0.2
+    quat = quat_from_euler(torch.tensor([0.0]), torch.tensor([0.0]), torch.tensor([yaw]))
+    a = torch.tensor([[0.1, 0.2, 0.0, 0.0]])
+    a_prev = torch.tensor([[0.1, -0.1, 0.4, 0.0]])  # ||a - a_prev|| = 0.5
+    terms = reward_terms(RewardWeights(), events(True, True, 0.02), quad, quat, ball, a, a_prev)
+    assert tuple(terms) == REWARD_TERMS
+    expect = {
+        "hit": 50.0,
+        "apex": 50.0,
+        "rpos": 1.0 / (1.0 + 1.0),
+        "contact": 10.0 * math.exp(-5 * 0.02),
+        "xy": -0.5,
+        "smooth": 2.0 * math.exp(-0.5),
+        "spin": -10.0 * yaw,
+    }
+    for k, v in expect.items():
+        assert abs(float(terms[k][0]) - v) < 1e-5, k
+
+
+def test_rpos_saturates_below_20cm_and_indicators_off():
+    quad = torch.tensor([[0.0, 0.0, 1.0]])
+    ball = torch.tensor([[0.05, 0.0, 1.5]])
+    quat = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    a = torch.zeros(1, 4)
+    terms = reward_terms(RewardWeights(), events(False, False, 0.0), quad, quat, ball, a, a)
+    assert abs(float(terms["rpos"][0]) - 1 / 1.2) < 1e-6
+    assert float(terms["hit"][0]) == 0 and float(terms["apex"][0]) == 0 and float(terms["contact"][0]) == 0
+    assert abs(float(terms["smooth"][0]) - 2.0) < 1e-6
+    assert float(terms["xy"][0]) == 0 and abs(float(terms["spin"][0])) < 1e-6
+
+
+def test_zero_weight_disables_a_term():
+    quad = torch.tensor([[0.3, 0.4, 1.0]])
+    quat = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    a = torch.zeros(1, 4)
+    w = RewardWeights(xy=0.0, hit=0.0)
+    terms = reward_terms(w, events(True, False, 0.0), quad, quat, quad, a, a)
+    assert float(terms["xy"][0]) == 0.0 and float(terms["hit"][0]) == 0.0
+    assert float(terms["contact"][0]) == 10.0
