@@ -1,0 +1,63 @@
+"""``jugglerl play``: run one episode of a policy, print its hits, write a video and a trajectory plot."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from jugglerl.task.config import PRESETS
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("play", help="watch a policy juggle: one episode -> MP4/GIF + trajectory PNG",
+                       description="Run one episode with a policy (deterministic), print successful hits, "
+                                   "and write DIR/play.mp4 (GIF if ffmpeg fails) and DIR/trajectory.png.")
+    p.add_argument("--checkpoint", default="default",
+                   help="'default' (shipped policy for --preset), a policy.pt, or a run's model_*.pt")
+    p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default real)")
+    p.add_argument("--seconds", type=float, default=20.0, help="episode length in seconds (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode's randomisation (default 0)")
+    p.add_argument("--out", type=Path, default=Path("out/play"), help="output folder (default out/play)")
+    p.add_argument("--no-video", action="store_true", help="skip the video (plot only)")
+    p.add_argument("--fps", type=int, default=25, help="video frame rate (default 25)")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from jugglerl.devices import resolve_device
+    from jugglerl.task.config import TaskConfig
+    from jugglerl.training.checkpoints import load_policy
+    from jugglerl.viz.plots import plot_trajectory
+    from jugglerl.viz.trajectory import rollout
+
+    if args.seconds <= 0:
+        raise ValueError(f"--seconds must be > 0 (got {args.seconds})")
+    if not 1 <= args.fps <= 50:
+        raise ValueError(f"--fps must be in 1..50 (got {args.fps})")
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out} exists and is not a folder")
+    torch.set_num_threads(min(2, torch.get_num_threads()))
+    device = resolve_device(args.device)
+    task = TaskConfig.preset(args.preset)
+    policy = load_policy(args.checkpoint, preset=args.preset, device=device)
+
+    traj = rollout(policy, task, seconds=args.seconds, seed=args.seed, device=device)
+    cause = traj.cause if traj.cause != "time_out" else "time limit reached (survived)"
+    print(f"policy: {policy.meta.get('path')}")
+    print(f"successful hits: {traj.successful_hits}   hits: {traj.hits}   duration: {traj.duration:.2f} s "
+          f"of {args.seconds:g} s   ended: {cause or 'not ended'}")
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    png = plot_trajectory(traj, args.out / "trajectory.png")
+    print(f"trajectory plot: {png}")
+    if not args.no_video:
+        from jugglerl.viz.video import write_video
+
+        t0 = time.perf_counter()
+        video = write_video(traj, args.out / "play.mp4", task, fps=args.fps)
+        print(f"video: {video} ({time.perf_counter() - t0:.1f} s to render)")
+    return 0

@@ -1,0 +1,1 @@
+"""Visualisation: episode recording, trajectory plots, videos and learning curves (matplotlib, Agg)."""
