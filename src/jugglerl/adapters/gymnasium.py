@@ -36,7 +36,6 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from jugglerl.adapters.poststep import attach_tap, final_observations
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import EPISODE_STATS, JuggleEnv, StepResult
 from jugglerl.task.observations import POLICY_OBS_DIM
@@ -95,7 +94,6 @@ class JuggleVectorEnv(gym.vector.VectorEnv):
                  device: str | torch.device = "cpu", seed: int = 0, to_numpy: bool = True,
                  compiled: bool = False) -> None:
         self.env = JuggleEnv(_task(preset, task_cfg), num_envs, device=device, seed=seed, compiled=compiled)
-        self._tap = attach_tap(self.env)
         self.num_envs = num_envs
         self.to_numpy = to_numpy
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (POLICY_OBS_DIM,), np.float32)
@@ -139,7 +137,7 @@ class JuggleVectorEnv(gym.vector.VectorEnv):
         return r.obs, r.reward, r.terminated, r.truncated, infos
 
     def _final_infos(self, r: StepResult, done: torch.Tensor) -> dict[str, Any]:
-        final_obs, _ = final_observations(self.env, self._tap, r.episode["length"])
+        final_obs = r.final_obs
         if not self.to_numpy:
             info: dict[str, Any] = {k: r.episode[k] for k in FINAL_INFO_KEYS}
             info.update({f"_{k}": done for k in FINAL_INFO_KEYS})
@@ -177,7 +175,6 @@ class JuggleGymEnv(gym.Env):
                              f"(got {render_mode!r})")
         self.render_mode = render_mode
         self.env = JuggleEnv(_task(preset, task_cfg), 1, device=device, seed=seed)
-        self._tap = attach_tap(self.env)
         self.observation_space = spaces.Box(-np.inf, np.inf, (POLICY_OBS_DIM,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self._renderer: Any = None
@@ -211,15 +208,13 @@ class JuggleGymEnv(gym.Env):
         if a.shape != (ACTION_DIM,):
             raise ValueError(f"action must have shape ({ACTION_DIM},) (got {tuple(a.shape)})")
         r = self.env.step(a.unsqueeze(0))
-        s = self._tap.state
-        assert s is not None
+        s = r.final_state
         self._t += self.env.cfg.control_dt
         self._hits += int(r.events.success[0])
         self._remember(s.pos[0], s.quat[0], s.ball_pos[0])
         info: dict[str, Any] = {"successful_hit": bool(r.events.success[0]), "hit": bool(r.events.hit[0])}
         if bool(r.done[0]):
-            obs_t, _ = final_observations(self.env, self._tap, r.episode["length"])
-            obs = obs_t[0].cpu().numpy()
+            obs = r.final_obs[0].cpu().numpy()
             info.update({k: float(r.episode[k][0]) for k in FINAL_INFO_KEYS})
             info["cause"] = str(_causes(r)[0])
         else:

@@ -52,6 +52,12 @@ class StepResult:
     episode: dict[str, torch.Tensor]
     """Statistics of the episode that just ended, (N,) each, valid where terminated|truncated:
     EPISODE_STATS plus ``ep_<term>`` reward sums and ``survived`` (reached the time limit)."""
+    final_state: SimState
+    """State after the physics step, before auto-reset (the last state of finished episodes)."""
+    final_obs: torch.Tensor
+    """(N, 24) policy observation of ``final_state`` (equals ``obs`` where not done)."""
+    final_critic_obs: torch.Tensor
+    """(N, 25|27) critic observation of ``final_state``."""
 
     @property
     def done(self) -> torch.Tensor:
@@ -125,9 +131,12 @@ class JuggleEnv:
 
     def observations(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Current (policy obs (N, 24), critic obs (N, 25|27))."""
-        s = self.state
+        return self.observe(self.state, self.episode_step)
+
+    def observe(self, s: SimState, episode_step: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(policy obs (N, 24), critic obs (N, 25|27)) of state ``s`` at (N,) ``episode_step``."""
         obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel)
-        progress = self.episode_step.to(obs.dtype) / self.cfg.episode_length
+        progress = episode_step.to(obs.dtype) / self.cfg.episode_length
         if self.cfg.privileged_physics:
             return obs, critic_observation(obs, progress, s.e_sweet, s.ball_mass)
         return obs, critic_observation(obs, progress)
@@ -152,7 +161,9 @@ class JuggleEnv:
         self.episode_step = self.episode_step + 1
 
         causes = self._termination_causes(state, ev)
-        finite = torch.isfinite(reward)
+        # rows whose physics blew up end with cause non_finite and get reward 0; a non-finite reward on a
+        # finite state is a bug and is passed through (the training loop stops and names the term)
+        finite = ~causes["non_finite"]
         reward = torch.where(finite, reward, torch.zeros_like(reward))
         terminated = torch.zeros_like(ev.contact)
         for v in causes.values():
@@ -179,6 +190,7 @@ class JuggleEnv:
         episode.update({f"ep_{k}": v.clone() for k, v in self._term_sums.items()})
         episode["survived"] = truncated.to(self.dtype)
 
+        final_obs, final_critic = self.observe(state, self.episode_step)
         # auto-reset finished envs in place
         fresh = sample_initial_state(cfg, self.num_envs, self.generator, self.device, self.dtype)
         self.state = state.where(done, fresh)
@@ -190,7 +202,8 @@ class JuggleEnv:
             for k in d:
                 d[k] *= keep
         obs, critic = self.observations()
-        return StepResult(obs, critic, reward, terminated, truncated, terms, causes, ev, contacts, episode)
+        return StepResult(obs, critic, reward, terminated, truncated, terms, causes, ev, contacts, episode,
+                          state, final_obs, final_critic)
 
     def _termination_causes(self, s: SimState, ev: StepEvents) -> dict[str, torch.Tensor]:
         cfg = self.cfg

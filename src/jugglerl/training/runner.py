@@ -54,7 +54,7 @@ class JuggleRunner(OnPolicyRunner):
 
     # -- checks --------------------------------------------------------------------------------
     def _check_step(self, it: int, obs, rewards: torch.Tensor) -> None:
-        for group in obs.keys():
+        for group in obs.keys():  # noqa: SIM118 (iterating a TensorDict walks its batch dim)
             bad = ~torch.isfinite(obs[group])
             if bool(bad.any()):
                 col = int(bad.any(0).nonzero()[0])

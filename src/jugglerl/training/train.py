@@ -69,16 +69,16 @@ def train(
     """
     out = Path(out)
     latest = out / "model_latest.pt"
-    if out.exists() and any(out.iterdir()) and not (resume or force):
-        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or --force to overwrite")
-    if resume and not latest.exists():
-        raise FileNotFoundError(f"--resume: no checkpoint {latest}")
-    if force and not resume and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-
     rank = int(os.getenv("RANK", "0"))
     world = int(os.getenv("WORLD_SIZE", "1"))
+    if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)
+        if out.exists() and any(out.iterdir()) and not (resume or force):
+            raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or --force to overwrite")
+        if force and not resume and out.exists():
+            shutil.rmtree(out)
+        out.mkdir(parents=True, exist_ok=True)
+    if resume and not latest.exists():
+        raise FileNotFoundError(f"--resume: no checkpoint {latest}")
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)

@@ -15,7 +15,6 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from jugglerl.adapters.poststep import attach_tap
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 
@@ -100,7 +99,6 @@ def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20
     steps = max(1, round(seconds / task_cfg.control_dt))
     cfg = task_cfg.with_overrides(episode_length=steps)
     env = JuggleEnv(cfg, 1, device=device, seed=seed)
-    tap = attach_tap(env)
     reset = getattr(controller, "reset", None)
     if callable(reset):
         reset(torch.ones(1, dtype=torch.bool, device=env.device))
@@ -126,7 +124,7 @@ def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20
         for k in range(1, n):
             action = torch.as_tensor(controller.act(obs), dtype=torch.float32, device=env.device)
             r = env.step(action.reshape(1, 4))
-            put(k, tap.state)
+            put(k, r.final_state)
             ev = r.events
             rec["action"][k] = action.reshape(4).clamp(-1, 1).cpu().numpy()
             rec["reward"][k] = float(r.reward[0])

@@ -1,0 +1,101 @@
+"""Training: a short smoke run improves, resume continues, guards, torchrun + gloo."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from jugglerl.cli import main
+from jugglerl.training.config import TrainConfig
+from jugglerl.training.runner import TrainingDiverged
+from jugglerl.training.train import train
+
+
+def _curve(run: Path) -> list[dict]:
+    with (run / "curve.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_smoke_run_improves_episode_length(tmp_path):
+    """Within 30 short iterations PPO keeps the ball up longer than the initial hovering policy."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = TrainConfig(num_envs=512, seed=3, threads=2, save_interval=10)
+    train(cfg, tmp_path / "run", iterations=30, progress=False)
+    ea = EventAccumulator(str(tmp_path / "run"))
+    ea.Reload()
+    lengths = [s.value for s in ea.Scalars("/episode/length_s")]
+    first, last = sum(lengths[:5]) / 5, sum(lengths[-5:]) / 5
+    assert last > 1.2 * first, (first, last)
+    assert len(_curve(tmp_path / "run")) == 30
+    assert (tmp_path / "run" / "policy.pt").exists() and (tmp_path / "run" / "config.yaml").exists()
+
+
+def test_out_refuses_overwrite_and_resume_continues(tmp_path):
+    out = tmp_path / "run"
+    cfg = TrainConfig(num_envs=64, save_interval=1)
+    train(cfg, out, iterations=2, progress=False)
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(cfg, out, iterations=1, progress=False)
+    state = torch.load(out / "model_latest.pt", weights_only=False)
+    assert state["iter"] == 2
+    train(cfg, out, iterations=2, progress=False, resume=True)
+    state = torch.load(out / "model_latest.pt", weights_only=False)
+    assert state["iter"] == 4
+    rows = _curve(out)
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+    train(cfg, out, iterations=1, progress=False, force=True)
+    assert len(_curve(out)) == 1
+
+
+def test_cli_errors_are_one_line(tmp_path, capsys):
+    assert main(["train", "--iterations", "1", "--envs", "8", "--device", "tpu", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "device" in err
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--preset", "nope"])
+    assert exc.value.code == 2
+    assert main(["train", "--resume", "--iterations", "1", "--out", str(tmp_path / "missing")]) == 2
+
+
+def test_nan_stops_training_and_keeps_last_checkpoint(tmp_path, monkeypatch):
+    from jugglerl.task import rewards
+
+    out = tmp_path / "run"
+    cfg = TrainConfig(num_envs=32, save_interval=1)
+    train(cfg, out, iterations=2, progress=False)
+    good = (out / "model_latest.pt").read_bytes()
+    original = rewards.reward_terms
+
+    def broken(*args, **kwargs):
+        terms = original(*args, **kwargs)
+        terms["smooth"] = terms["smooth"] * float("nan")
+        return terms
+
+    monkeypatch.setattr("jugglerl.task.env.reward_terms", broken)
+    with pytest.raises(TrainingDiverged, match=r"iteration 2: non-finite reward term\(s\) \['smooth'\]"):
+        train(cfg, out, iterations=2, progress=False, resume=True)
+    assert (out / "model_latest.pt").read_bytes() == good
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("torchrun") is None and not Path(sys.executable).with_name("torchrun").exists(),
+                    reason="torchrun not installed")
+def test_torchrun_gloo_two_cpu_processes(tmp_path):
+    torchrun = shutil.which("torchrun") or str(Path(sys.executable).with_name("torchrun"))
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [torchrun, "--standalone", "--nproc_per_node", "2", "-m", "jugglerl.cli", "train", "--iterations", "2",
+           "--envs", "64", "--threads", "1", "--no-progress", "--out", str(tmp_path / "ddp")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = _curve(tmp_path / "ddp")
+    assert len(rows) == 2
+    # two ranks x 64 envs x 16 steps per iteration
+    assert int(rows[-1]["env_steps"]) == 2 * 2 * 64 * 16
