@@ -1,118 +1,187 @@
-"""Ball-racket impact: swept detection within a sub-step and a two-body impulse.
+"""Ball-racket impact: swept detection within a sub-step and a two-body impulse, rows layout.
 
-Detection (no tunnelling): the ball centre's signed height above the racket plane is evaluated at
-the start (d0) and end (d1) of the sub-step, each in its own racket pose. An impact happens when the
+Detection (no tunnelling): the ball centre's height above the racket plane is evaluated at the start
+(d0) and end (d1) of the sub-step, each in its own racket pose (body-frame coordinates
+``loc = R^T (p_ball - p_drone)``, carried from one sub-step to the next). An impact happens when the
 ball started above the plane (d0 > 0), ends closer than its radius (d1 < r) while approaching
-(relative normal speed < 0), and the swept contact point, interpolated at the time of impact,
-lies within the racket's outer radius. Because the test uses the swept segment, relative speeds far
-above 15 m/s (7.5 cm per 5 ms sub-step) are caught.
+(relative normal speed u_n < 0), and the contact point, interpolated at the time of impact
+s = (d0 - r) / (d0 - d1), lies within the racket's outer radius. Because the test uses the swept
+segment, relative speeds far above 15 m/s (7.5 cm per 5 ms sub-step) are caught.
 
-Impulse: with contact arm r (CoG -> contact point), normal n and relative velocity
-u = v_ball - (v + omega x r), the normal impulse is j = -(1 + e) u_n / k with the effective inverse
-mass k = 1/m_ball + 1/m + (r x n)^T J^-1 (r x n). The drone receives -j n (linear and angular).
-Optional Coulomb friction uses an impulse min(mu j, |u_t| / k_t), k_t = 1/m_ball + 1/m (the
-rotational part of the tangential effective mass is neglected, documented in docs/physics.md).
-Restitution depends on the contact radius: e_sweet inside ``sweet_radius``, e_outer in the annulus.
+Impulse: with contact arm r (CoG -> contact point, body frame (x, y, offset)), normal n (body z) and
+relative velocity u = v_ball - (v + omega x r), the normal impulse is j = -(1 + e) u_n / k with the
+effective inverse mass k = 1/m_ball + 1/m + (r x n)^T J^-1 (r x n) = 1/m_ball + 1/m + y^2/J_x + x^2/J_y.
+The drone receives -j n (linear and angular). Optional Coulomb friction uses an impulse
+min(mu j, |u_t| / k_t), k_t = 1/m_ball + 1/m (the rotational part of the tangential effective mass
+is neglected, see docs/physics.md). Restitution depends on the contact radius: e_sweet inside
+``sweet_radius`` (inclusive), e_outer in the annulus up to ``outer_radius``.
+
+Two drivers share :func:`resolve_contacts`, so they give the same numbers:
+:func:`contact_masked` runs it on every env with a 0/1 float mask (fixed shapes, no host sync: used
+by ``torch.compile`` and on CUDA); :func:`contact_gathered` (eager CPU) first finds the few envs whose
+ball crossed the racket plane, gathers them, resolves only those and scatters the result back.
 """
 
 from __future__ import annotations
 
 import torch
 
-from jugglerl.params import QuadParams, RacketParams
+from jugglerl.params import SimParams
+
+EVENT_ROWS = 9
+"""Rows of the per-sub-step event tensor: contact, x, y, radius, speed, e, world x, y, z."""
 
 
-def racket_contact(
-    ball_pos0: torch.Tensor,
-    ball_pos1: torch.Tensor,
+def body_coords_rows(ball_pos: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+    """R^T (ball_pos - pos): (3, N) ball centre in body coordinates (from the CoG). rot: (9, N)."""
+    rel = ball_pos - pos
+    return torch.addcmul(torch.addcmul(rot[0:3] * rel[0], rot[3:6], rel[1]), rot[6:9], rel[2])
+
+
+def resolve_contacts(
+    loc0: torch.Tensor,
+    loc1: torch.Tensor,
+    ball_pos: torch.Tensor,
     ball_vel: torch.Tensor,
-    pos0: torch.Tensor,
-    rot0: torch.Tensor,
-    pos1: torch.Tensor,
-    rot1: torch.Tensor,
+    pos: torch.Tensor,
+    rot: torch.Tensor,
     vel: torch.Tensor,
     omega: torch.Tensor,
-    e_sweet: torch.Tensor,
     e_outer: torch.Tensor,
-    ball_mass: torch.Tensor,
-    ball_radius: float,
-    racket: RacketParams,
-    quad: QuadParams,
-    inertia: torch.Tensor,
-    reaction: bool = True,
-) -> tuple[torch.Tensor, ...]:
-    """Detect and resolve impacts for one sub-step.
+    e_delta: torch.Tensor,
+    inv_mb: torch.Tensor,
+    inv_k_lin: torch.Tensor,
+    params: SimParams,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Impact test and impulse for n envs (pure; n = N or a gathered subset).
 
-    Positions (N, 3) world at sub-step start (0) and end (1); rot (N, 3, 3) body->world; vel (N, 3)
-    world and omega (N, 3) body are the drone's end-of-sub-step velocities; e_*, ball_mass (N,).
+    loc0, loc1: (3, n) ball in body coordinates at the sub-step start and end; ball_pos, ball_vel:
+    (3, n) world after free flight; pos (3, n), rot (9, n), vel (3, n) world and omega (3, n) body:
+    the drone at the sub-step end. e_outer, e_delta = e_sweet - e_outer, inv_mb = 1 / m_ball,
+    inv_k_lin = 1/m_ball (+ 1/m with reaction): (n,).
 
-    Returns (ball_pos, ball_vel, vel, omega, contact (N,) bool, local_xy (N, 2), radius (N,),
-    approach_speed (N,), restitution (N,), world_point (N, 3)).
+    Returns (ball_pos, ball_vel, vel, omega, depth (n,), events (9, n)): ``depth`` is how far the ball
+    was pushed out along the normal (add it to loc1[2]); event rows are contact 0/1, contact x, y on
+    the racket, radius, approach speed, restitution, world contact point x, y, z (zero if no contact).
     """
-    n0 = rot0[:, :, 2]
-    n1 = rot1[:, :, 2]
-    centre0 = pos0 + racket.offset * n0
-    centre1 = pos1 + racket.offset * n1
-    rel0 = ball_pos0 - centre0
-    rel1 = ball_pos1 - centre1
-    d0 = (rel0 * n0).sum(-1)
-    d1 = (rel1 * n1).sum(-1)
-    # time of impact as a fraction of the sub-step, and the contact point in racket coordinates
-    s = ((d0 - ball_radius) / (d0 - d1).clamp_min(1e-9)).clamp(0.0, 1.0).unsqueeze(-1)
-    local0 = torch.einsum("nij,ni->nj", rot0, rel0)
-    local1 = torch.einsum("nij,ni->nj", rot1, rel1)
-    local_xy = (local0 + s * (local1 - local0))[:, :2]
-    radius = torch.linalg.vector_norm(local_xy, dim=-1)
-
-    # contact arm from the CoG (body frame) and relative velocity at the contact point
-    offset_col = torch.full_like(radius, racket.offset).unsqueeze(-1)
-    arm_b = torch.cat((local_xy, offset_col), dim=-1)
-    arm_w = torch.einsum("nij,nj->ni", rot1, arm_b)
-    omega_w = torch.einsum("nij,nj->ni", rot1, omega)
-    v_point = vel + torch.linalg.cross(omega_w, arm_w, dim=-1)
-    u = ball_vel - v_point
-    u_n = (u * n1).sum(-1)
-
-    contact = (d0 > 0) & (d1 < ball_radius) & (u_n < 0) & (radius <= racket.outer_radius)
-    e = torch.where(radius <= racket.sweet_radius, e_sweet, e_outer)
-
-    inv_mb = 1.0 / ball_mass
-    if reaction:
-        ix, iy = inertia[0], inertia[1]
-        rot_term = arm_b[:, 1] ** 2 / ix + arm_b[:, 0] ** 2 / iy  # (r x n)^T J^-1 (r x n), n = body z
-        k_n = inv_mb + 1.0 / quad.mass + rot_term
+    racket, ball_r = params.racket, params.ball.radius
+    ix, iy = params.quad.inertia[0], params.quad.inertia[1]
+    off = racket.offset
+    z0, z1 = loc0[2], loc1[2]
+    above = z0 - off  # d0
+    pen = (off + ball_r) - z1  # r - d1
+    s = ((above - ball_r) / (z0 - z1).clamp_min(1e-9)).clamp(0.0, 1.0)
+    xy = torch.lerp(loc0[:2], loc1[:2], s)
+    radius = torch.linalg.vecdot(xy, xy, dim=0).sqrt()
+    normal = rot[2::3]
+    # relative normal velocity at the time of impact: ball_vel is the end-of-sub-step velocity, so add back
+    # the gravity of the (1 - s) dt after the impact (otherwise bounces gain ~(1 + e) g (1 - s) dt of speed)
+    u_n = torch.linalg.vecdot(ball_vel - vel, normal, dim=0)
+    u_n = torch.addcmul(u_n, normal[2], (1.0 - s) * (params.quad.gravity * params.dt))
+    u_n = torch.addcmul(torch.addcmul(u_n, omega[0], xy[1], value=-1.0), omega[1], xy[0])
+    zero = u_n.new_zeros(())
+    cond = torch.minimum(torch.minimum(above, pen), torch.minimum(-u_n, racket.outer_radius - radius))
+    mask = torch.heaviside(cond, zero)
+    e = torch.addcmul(e_outer, e_delta, torch.heaviside(racket.sweet_radius - radius, zero + 1.0))
+    ep1 = e + 1.0
+    if params.ball_reaction:
+        sq = xy * xy
+        k_n = torch.add(inv_k_lin, sq[0], alpha=1.0 / iy).add_(sq[1], alpha=1.0 / ix)
     else:
-        k_n = inv_mb
-    j_n = torch.where(contact, -(1.0 + e) * u_n / k_n, torch.zeros_like(u_n))
-    impulse = j_n.unsqueeze(-1) * n1  # on the ball, world frame
+        k_n = inv_k_lin
+    j_neg = ep1 * u_n / k_n * mask  # = -j <= 0: the impulse on the ball is -j_neg n
 
     if racket.friction > 0:
-        u_t = u - u_n.unsqueeze(-1) * n1
-        speed_t = torch.linalg.vector_norm(u_t, dim=-1)
-        k_t = inv_mb + (1.0 / quad.mass if reaction else 0.0)
-        j_t = torch.minimum(racket.friction * j_n, speed_t / k_t)
-        impulse = impulse - (j_t / speed_t.clamp_min(1e-9)).unsqueeze(-1) * u_t
-
-    ball_vel = ball_vel + impulse * inv_mb.unsqueeze(-1)
-    if reaction:
-        vel = vel - impulse / quad.mass
-        impulse_b = torch.einsum("nij,ni->nj", rot1, impulse)
-        omega = omega - torch.linalg.cross(arm_b, impulse_b, dim=-1) / inertia
+        ball_vel, vel, omega = _friction_impulse(ball_vel - vel, rot, omega, xy, j_neg, inv_mb, ball_vel,
+                                                 vel, params)
+    ball_vel = torch.addcmul(ball_vel, normal, j_neg * inv_mb, value=-1.0)
+    if params.ball_reaction:
+        vel = torch.addcmul(vel, normal, j_neg, value=1.0 / params.quad.mass)
+        # omega -= J^-1 (r x (0, 0, j)) = J^-1 (y j, -x j, 0)
+        d_omega = torch.stack((xy[1] * (j_neg / ix), xy[0] * (j_neg / -iy)))
+        omega = torch.cat((omega[:2] + d_omega, omega[2:]))
     # push the ball out of the racket: reflect the penetration, scaled by e (outgoing speed ratio)
-    depth = (ball_radius - d1).clamp_min(0.0) * (1.0 + e)
-    ball_pos = ball_pos1 + torch.where(contact, depth, torch.zeros_like(depth)).unsqueeze(-1) * n1
+    depth = pen.clamp_min(0.0) * ep1 * mask
+    ball_pos = torch.addcmul(ball_pos, normal, depth)
 
-    world_point = centre1 + torch.einsum("nij,nj->ni", rot1[:, :, :2], local_xy)
-    zero = torch.zeros_like(radius)
-    return (
-        ball_pos,
-        ball_vel,
-        vel,
-        omega,
-        contact,
-        local_xy * contact.unsqueeze(-1),
-        torch.where(contact, radius, zero),
-        torch.where(contact, -u_n, zero),
-        torch.where(contact, e, zero),
-        world_point * contact.unsqueeze(-1),
+    world = torch.addcmul(torch.addcmul(torch.add(pos, normal, alpha=off), rot[0::3], xy[0]), rot[1::3], xy[1])
+    events = torch.cat((mask.unsqueeze(0), xy, radius.unsqueeze(0), (-u_n).unsqueeze(0), e.unsqueeze(0), world))
+    return ball_pos, ball_vel, vel, omega, depth, events * mask
+
+
+def contact_masked(
+    loc0: torch.Tensor, ball_pos: torch.Tensor, ball_vel: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor,
+    vel: torch.Tensor, omega: torch.Tensor, per_env: tuple[torch.Tensor, ...], params: SimParams,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Branch-free contact for all N envs. Shapes as :func:`resolve_contacts` with n = N;
+    per_env = (e_outer, e_delta, inv_mb, inv_k_lin). Returns (ball_pos, ball_vel, vel, omega, loc1, events)."""
+    loc1 = body_coords_rows(ball_pos, pos, rot)
+    ball_pos, ball_vel, vel, omega, depth, events = resolve_contacts(
+        loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, *per_env, params
     )
+    loc1 = torch.cat((loc1[:2], (loc1[2] + depth).unsqueeze(0)))
+    return ball_pos, ball_vel, vel, omega, loc1, events
+
+
+def contact_gathered(
+    loc0: torch.Tensor, ball_pos: torch.Tensor, ball_vel: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor,
+    vel: torch.Tensor, omega: torch.Tensor, per_env: tuple[torch.Tensor, ...], params: SimParams,
+    events_out: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Eager contact on the candidate envs only (data-dependent shapes; host sync, cheap on CPU).
+
+    Candidates are the envs whose ball centre started above the racket plane and ended within a
+    radius of it, a superset of the impacts. ``ball_pos``, ``ball_vel``, ``vel`` and ``omega`` must be
+    fresh tensors: they are updated in place. ``events_out`` (9, N) receives the candidates' events
+    (other columns untouched). Returns (ball_pos, ball_vel, vel, omega, loc1).
+    """
+    off = params.racket.offset
+    loc1 = body_coords_rows(ball_pos, pos, rot)
+    cand = torch.minimum(loc0[2] - off, (off + params.ball.radius) - loc1[2]) > 0
+    idx = cand.nonzero().squeeze(1)
+    if idx.numel() == 0:
+        return ball_pos, ball_vel, vel, omega, loc1
+    sub = [t.index_select(-1, idx) for t in (loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, *per_env)]
+    bp, bv, v, w, depth, ev = resolve_contacts(*sub, params)
+    ball_pos.index_copy_(1, idx, bp)
+    ball_vel.index_copy_(1, idx, bv)
+    vel.index_copy_(1, idx, v)
+    omega.index_copy_(1, idx, w)
+    loc1[2].index_add_(0, idx, depth)
+    events_out.index_copy_(1, idx, ev)
+    return ball_pos, ball_vel, vel, omega, loc1
+
+
+def _friction_impulse(
+    dv: torch.Tensor,
+    rot: torch.Tensor,
+    omega: torch.Tensor,
+    xy: torch.Tensor,
+    j_neg: torch.Tensor,
+    inv_mb: torch.Tensor,
+    ball_vel: torch.Tensor,
+    vel: torch.Tensor,
+    params: SimParams,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Coulomb friction impulse (only built when ``racket.friction > 0``); shapes as in the caller."""
+    off, mu = params.racket.offset, params.racket.friction
+    m, inertia = params.quad.mass, params.quad.inertia
+    # tangential relative velocity in body coordinates: R^T dv - omega x (x, y, off)
+    dvb = torch.addcmul(torch.addcmul(rot[0:3] * dv[0], rot[3:6], dv[1]), rot[6:9], dv[2])
+    ut_x = dvb[0] - (omega[1] * off - omega[2] * xy[1])
+    ut_y = dvb[1] - (omega[2] * xy[0] - omega[0] * off)
+    speed_t = (ut_x * ut_x + ut_y * ut_y).sqrt()
+    reaction = params.ball_reaction
+    k_t = inv_mb + (1.0 / m if reaction else 0.0)
+    j_t = torch.minimum(-mu * j_neg, speed_t / k_t)  # >= 0
+    scale = j_t / speed_t.clamp_min(1e-9)
+    imp_x, imp_y = -scale * ut_x, -scale * ut_y  # tangential impulse on the ball, body frame
+    imp_w = rot[0::3] * imp_x + rot[1::3] * imp_y
+    ball_vel = torch.addcmul(ball_vel, imp_w, inv_mb)
+    if reaction:
+        vel = vel - imp_w / m
+        # omega -= J^-1 (r x i), r = (x, y, off), i = (imp_x, imp_y, 0)
+        cross = torch.stack((-off * imp_y, off * imp_x, xy[0] * imp_y - xy[1] * imp_x))
+        j_body = torch.tensor(inertia, dtype=omega.dtype, device=omega.device).unsqueeze(-1)
+        omega = omega - cross / j_body
+    return ball_vel, vel, omega

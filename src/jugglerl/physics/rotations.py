@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import torch
 
+from jugglerl.physics.linmap import LinearMap
+
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
     """(N, 4) unit quaternions -> (N, 3, 3) rotation matrices R (v_world = R v_body)."""
@@ -71,3 +73,41 @@ def quat_from_euler(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor) 
         ),
         dim=-1,
     )
+
+
+# ---- rows layout (component-major: (4, N) quaternions, (3, N) vectors, (9, N) matrices) -----------
+
+
+def quat_rows_to_matrix(q: torch.Tensor, from_outer: LinearMap) -> torch.Tensor:
+    """(4, N) unit quaternions -> (9, N) row-major rotation matrices (entry 3 i + j is R_ij).
+
+    ``from_outer`` is the (9, 16) constant :attr:`Consts.quat_from_outer`: every entry of R is a
+    quadratic form of q, so R = B (q q^T) flattened, two ops for the whole batch.
+    """
+    n = q.shape[-1]
+    return from_outer((q.unsqueeze(1) * q.unsqueeze(0)).view(16, n))
+
+
+def _quat_times_pure(q: torch.Tensor, omega: torch.Tensor, mul_index: torch.Tensor) -> torch.Tensor:
+    """q x (0, omega) for (4, N) q and (3, N) omega -> (4, N)."""
+    if torch.compiler.is_compiling():  # explicit formulas fuse best
+        w, x, y, z = q.unbind(0)
+        a, b, c = omega.unbind(0)
+        return torch.stack((-x * a - y * b - z * c, w * a - z * b + y * c, z * a + w * b - x * c,
+                            -y * a + x * b + w * c))
+    n = q.shape[-1]
+    lq = torch.cat((q, -q)).index_select(0, mul_index).view(4, 3, n)  # L(q) with q x (0, v) = L(q) v
+    return (lq * omega.unsqueeze(0)).sum(1)
+
+
+def integrate_quat_rows(q: torch.Tensor, omega: torch.Tensor, dt: float, mul_index: torch.Tensor) -> torch.Tensor:
+    """Exact exponential-map update q <- q x (cos(|w| dt/2), sin(|w| dt/2) w/|w|), then renormalise.
+
+    q: (4, N); omega: (3, N) body rates, rad/s; mul_index: :attr:`Consts.quat_mul_index`.
+    Returns (4, N).
+    """
+    rate = torch.linalg.vecdot(omega, omega, dim=0).sqrt()
+    half = rate * (0.5 * dt)
+    sin_over_rate = torch.sin(half) / rate.clamp_min(1e-30)  # -> dt/2 as rate -> 0; 0 * (w = 0) is exact
+    out = torch.addcmul(q * torch.cos(half), _quat_times_pure(q, omega, mul_index), sin_over_rate)
+    return out * torch.linalg.vecdot(out, out, dim=0).rsqrt()
