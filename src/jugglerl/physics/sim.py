@@ -181,20 +181,27 @@ def step(state: SimState, command: torch.Tensor, params: SimParams) -> tuple[Sim
 
 _COMPILED: dict[tuple, Callable] = {}
 
+COMPILE_OPTIONS_CPU: dict[str, object] = {"cpp_wrapper": True, "max_fusion_size": 1024}
+"""Inductor options for CPU: a C++ wrapper (no per-call Python buffer allocation) and one fused loop
+per control step (the default fusion limit splits it into ~4 loops that pass state through memory)."""
+
 
 def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     """``fn(state, command) -> (state, events)`` for fixed params; ``compiled`` wraps it in torch.compile.
 
-    Compiled functions are cached per (params, num_envs, device, dtype): a new batch shape gets its own
-    compiled graph (``dynamic=False``, one graph without breaks) instead of recompiling a shared one.
-    The first call for a new key compiles (tens of seconds on CPU).
+    Compiled functions are cached per (params, num_envs, device, dtype, torch threads): a new batch
+    shape gets its own compiled graph (``dynamic=False``, one graph without breaks) instead of
+    recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
+    on-disk cache makes later processes faster). The compiled path runs :mod:`jugglerl.physics.fused`
+    (the same equations written per component, which Inductor fuses into one loop) unless the racket
+    has friction, which only the rows implementation has.
     """
     if not compiled:
         return lambda state, command: step(state, command, params)
 
     def run(state: SimState, command: torch.Tensor) -> tuple[SimState, ContactEvents]:
         _check_command(state, command)
-        key = (params, state.num_envs, str(state.device), state.dtype)
+        key = (params, state.num_envs, str(state.device), state.dtype, torch.get_num_threads())
         fn = _COMPILED.get(key)
         if fn is None:
             c = consts(params, state.device, state.dtype)
@@ -208,7 +215,11 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
                 def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
                     return _step_rows(params, c, rows, per_env, cmd, False)
 
-            fn = torch.compile(rows_step, dynamic=False, fullgraph=True)
+            options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
+            keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
+            if keep_tensor_guards is not None:  # params/consts are fixed per cache key: only guard tensors
+                options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
+            fn = torch.compile(rows_step, dynamic=False, fullgraph=True, options=options)
             _COMPILED[key] = fn
         rows, per_env = _state_rows(state)
         out_rows, ev, contact = fn(rows, per_env, _rows(command.to(state.dtype)))
