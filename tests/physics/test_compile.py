@@ -1,0 +1,73 @@
+"""The compiled step (per-component implementation, torch.compile) matches the eager step."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+import torch
+
+from jugglerl.params import SimParams
+from jugglerl.physics import make_step
+from jugglerl.physics.fused import step_components
+from jugglerl.physics.rate_controller import consts
+from jugglerl.physics.sim import _rows, _state_rows, _step_rows
+
+from .helpers import F64, ctbr_from_action, drop_state
+
+FIELDS = ("pos", "quat", "vel", "omega", "rotor_speed", "ball_pos", "ball_vel", "rate_integral", "rate_filtered")
+
+
+def _scenario(p: SimParams, n: int, dtype: torch.dtype, seed: int = 0):
+    gen = torch.Generator().manual_seed(seed)
+    state = drop_state(p, n, 0.05 + 0.25 * torch.rand(n, generator=gen, dtype=F64), dtype=dtype)
+    state = state.replace(ball_pos=state.ball_pos + 0.02 * torch.randn(n, 3, generator=gen, dtype=dtype))
+    actions = [0.4 * (torch.rand(n, 4, generator=gen, dtype=dtype) * 2 - 1) for _ in range(30)]
+    return state, [ctbr_from_action(a, p) for a in actions]
+
+
+@pytest.mark.parametrize("params", [SimParams(), SimParams(ball_drag=False), SimParams(ball_reaction=False)])
+def test_component_implementation_matches_rows_eagerly(params: SimParams) -> None:
+    """What torch.compile runs, executed eagerly, equals the eager rows step (float64)."""
+    state, commands = _scenario(params, 128, F64)
+    c = consts(params, state.device, F64)
+    rows_a, per_env = _state_rows(state)
+    rows_b = rows_a
+    contacts = 0
+    for cmd in commands:
+        cmd_rows = _rows(cmd)
+        rows_a, ev_a, ct_a = _step_rows(params, c, rows_a, per_env, cmd_rows, True)
+        rows_b, ev_b, ct_b = step_components(params, c, rows_b, per_env, cmd_rows)
+        assert torch.equal(ct_a, ct_b)
+        assert torch.allclose(ev_a, ev_b, atol=1e-9)
+        contacts += int(ct_a.sum())
+    assert contacts > 20
+    for a, b in zip(rows_a, rows_b, strict=True):
+        assert torch.allclose(a, b, atol=1e-8)
+
+
+def _compiler_available() -> bool:
+    return shutil.which("gcc") is not None or shutil.which("g++") is not None or shutil.which("cc") is not None
+
+
+@pytest.mark.skipif(not _compiler_available(), reason="torch.compile on CPU needs a C++ compiler")
+def test_compiled_step_matches_eager() -> None:
+    p = SimParams(control_dt=0.01)  # 2 sub-steps: a smaller graph compiles faster, same code paths
+    n = 64
+    state, commands = _scenario(p, n, torch.float32)
+    eager, compiled = make_step(p), make_step(p, compiled=True)
+    s_e, s_c = state, state
+    contacts = 0
+    for cmd in commands:
+        s_e, ev_e = eager(s_e, cmd)
+        s_c, ev_c = compiled(s_c, cmd)
+        assert torch.equal(ev_e.contact, ev_c.contact)
+        assert torch.allclose(ev_e.relative_speed, ev_c.relative_speed, atol=1e-4)
+        assert torch.allclose(ev_e.world_position, ev_c.world_position, atol=1e-5)
+        contacts += int(ev_e.contact.sum())
+    assert contacts >= 10
+    for name in FIELDS:
+        a, b = getattr(s_e, name), getattr(s_c, name)
+        scale = max(1.0, float(a.abs().max()))
+        assert torch.allclose(a, b, atol=2e-4 * scale), name
+    assert s_c.pos.shape == (n, 3) and s_c.quat.dtype == torch.float32

@@ -1,0 +1,98 @@
+"""Long random rollouts stay finite with unit quaternions; determinism; float32 vs float64."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from jugglerl.params import SimParams
+from jugglerl.physics import make_step, reset
+
+from .helpers import F64, ctbr_from_action, drop_state, hover_command
+
+
+def _random_rollout(mode: str, n: int = 4096, steps: int = 250, seed: int = 0) -> None:
+    """n x steps env-steps (10^6 by default) of random or saturated (+-1) CTBR actions."""
+    p = SimParams()
+    gen = torch.Generator().manual_seed(seed)
+    pos = torch.zeros(n, 3)
+    pos[:, 2] = 1.0
+    ball = pos + torch.tensor([0.0, 0.0, 0.3]) + 0.03 * torch.randn(n, 3, generator=gen)
+    state = reset(p, pos, ball)
+    fn = make_step(p)
+    contacts = 0
+    for k in range(steps):
+        a = torch.rand(n, 4, generator=gen) * 2 - 1
+        if mode == "extreme":
+            a = a.sign()
+        state, ev = fn(state, ctbr_from_action(a, p))
+        if k % 25 == 24:
+            contacts += int(ev.contact.sum())
+            for name in ("pos", "quat", "vel", "omega", "rotor_speed", "ball_pos", "ball_vel"):
+                assert torch.isfinite(getattr(state, name)).all(), name
+            assert ((state.quat.norm(dim=1) - 1).abs() < 1e-5).all()
+            assert (state.rotor_speed >= 0).all() and (state.rotor_speed <= p.quad.omega_max * 1.0001).all()
+            assert (state.rate_integral.abs() <= p.controller.integral_limit + 1e-6).all()
+            assert torch.isfinite(ev.world_position).all() and torch.isfinite(ev.relative_speed).all()
+    assert contacts > 0 or mode == "extreme"
+
+
+def test_random_commands_million_env_steps() -> None:
+    _random_rollout("random")
+
+
+def test_saturated_commands_million_env_steps() -> None:
+    _random_rollout("extreme")
+
+
+def test_same_seed_same_trajectory() -> None:
+    def rollout(seed: int) -> list[torch.Tensor]:
+        p = SimParams()
+        gen = torch.Generator().manual_seed(seed)
+        state = drop_state(p, 64, torch.rand(64, generator=gen, dtype=F64) * 0.5, dtype=torch.float32)
+        out = []
+        for _ in range(40):
+            a = torch.rand(64, 4, generator=gen) * 2 - 1
+            state, ev = make_step(p)(state, ctbr_from_action(a * 0.3, p))
+            out += [state.pos, state.quat, state.ball_pos, ev.relative_speed]
+        return out
+
+    a, b, c = rollout(7), rollout(7), rollout(8)
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(torch.equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_float32_matches_float64_over_a_short_horizon() -> None:
+    """0.5 s of gentle random commands with a bounce: float32 tracks float64."""
+    p = SimParams()
+    n = 32
+    gen = torch.Generator().manual_seed(1)
+    s64 = drop_state(p, n, 0.15 + 0.1 * torch.rand(n, generator=gen, dtype=F64), xy=(0.01, 0.0))
+    s32 = s64.to(dtype=torch.float32)
+    contacts = 0
+    for _ in range(25):
+        cmd = hover_command(p, n) + torch.cat(
+            (0.5 * torch.randn(n, 1, generator=gen, dtype=F64), 0.2 * torch.randn(n, 3, generator=gen, dtype=F64)), 1
+        )
+        s64, e64 = make_step(p)(s64, cmd)
+        s32, e32 = make_step(p)(s32, cmd.float())
+        assert torch.equal(e64.contact, e32.contact)
+        contacts += int(e64.contact.sum())
+    assert contacts >= n
+    for name, tol in (("pos", 1e-4), ("vel", 1e-3), ("quat", 1e-4), ("omega", 1e-3), ("ball_pos", 1e-4),
+                      ("ball_vel", 1e-3)):
+        err = (getattr(s32, name).double() - getattr(s64, name)).abs().max()
+        assert err < tol, f"{name}: {err:.2e}"
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_device_and_dtype_follow_the_inputs(dtype: torch.dtype) -> None:
+    p = SimParams()
+    state = drop_state(p, 3, 0.2, dtype=dtype)
+    new, ev = make_step(p)(state, hover_command(p, 3, dtype))
+    for name in ("pos", "quat", "vel", "omega", "rotor_speed", "ball_pos", "ball_vel", "e_sweet"):
+        t = getattr(new, name)
+        assert t.dtype == dtype and t.device == state.device and t.shape == getattr(state, name).shape
+    assert ev.relative_speed.dtype == dtype and ev.contact.dtype == torch.bool
+    assert new.pos.T.is_contiguous()  # fields are transposed views of the rows storage
+    assert new.pos.reshape(-1).shape == (9,)
