@@ -55,7 +55,6 @@ def step_components(
     rate_cmd = cmd[1:]
     inv_mb = ball_mass.reciprocal()
     inv_k_lin = inv_mb + 1.0 / quad.mass if params.ball_reaction else inv_mb
-    e_delta = e_sweet - e_outer
     if params.ball_drag:
         ball = params.ball
         k_drag = (0.5 * ball.air_density * ball.drag_coefficient * math.pi * ball.radius**2) / ball_mass
@@ -140,10 +139,10 @@ def step_components(
         u_n = u_n - w[0] * y_c + w[1] * x_c
         cond = torch.minimum(torch.minimum(above, pen), torch.minimum(-u_n, racket.outer_radius - radius))
         mask = (cond > 0).to(cond.dtype)  # = heaviside(cond, 0), which Inductor does not vectorise
-        e = torch.addcmul(e_outer, e_delta, (racket.sweet_radius - radius >= 0).to(cond.dtype))
+        e = torch.where(radius <= racket.sweet_radius, e_sweet, e_outer)
         ep1 = e + 1.0
         k_n = inv_k_lin + x_c * x_c * (1.0 / iy) + y_c * y_c * (1.0 / ix) if params.ball_reaction else inv_k_lin
-        j_neg = ep1 * u_n / k_n * mask
+        j_neg = ep1 * u_n * mask / k_n
         if racket.friction > 0:
             raise NotImplementedError("friction is only implemented in the eager step")
         jb = j_neg * inv_mb

@@ -48,5 +48,5 @@ def rigid_body_rows(
     vel = torch.addcmul(vel + c.gravity_dt, rot[2::3], acc[0], value=dt)  # rot[2::3]: body z in world
     pos = torch.add(pos, vel, alpha=dt)
     omega = torch.addcmul(torch.add(omega, acc[1:], alpha=dt), prods, c.gyro_inv_j, value=-dt)
-    quat = integrate_quat_rows(quat, omega, dt, c.quat_mul_index)
+    quat = integrate_quat_rows(quat, omega, dt, c.quat_mul)
     return pos, quat, vel, omega, rotor

@@ -47,18 +47,17 @@ def resolve_contacts(
     rot: torch.Tensor,
     vel: torch.Tensor,
     omega: torch.Tensor,
-    e_outer: torch.Tensor,
-    e_delta: torch.Tensor,
-    inv_mb: torch.Tensor,
-    inv_k_lin: torch.Tensor,
+    env: torch.Tensor,
     params: SimParams,
+    prefiltered: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Impact test and impulse for n envs (pure; n = N or a gathered subset).
 
     loc0, loc1: (3, n) ball in body coordinates at the sub-step start and end; ball_pos, ball_vel:
     (3, n) world after free flight; pos (3, n), rot (9, n), vel (3, n) world and omega (3, n) body:
-    the drone at the sub-step end. e_outer, e_delta = e_sweet - e_outer, inv_mb = 1 / m_ball,
-    inv_k_lin = 1/m_ball (+ 1/m with reaction): (n,).
+    the drone at the sub-step end. env: (4, n) per-env constants from :func:`contact_env`.
+    ``prefiltered``: every env already started above the racket plane and ended within a ball radius
+    of it (the gathered candidates), so those two tests are skipped.
 
     Returns (ball_pos, ball_vel, vel, omega, depth (n,), events (9, n)): ``depth`` is how far the ball
     was pushed out along the normal (add it to loc1[2]); event rows are contact 0/1, contact x, y on
@@ -67,6 +66,7 @@ def resolve_contacts(
     racket, ball_r = params.racket, params.ball.radius
     ix, iy = params.quad.inertia[0], params.quad.inertia[1]
     off = racket.offset
+    e_sweet, e_outer, inv_mb, inv_k_lin = env.unbind(0)
     z0, z1 = loc0[2], loc1[2]
     above = z0 - off  # d0
     pen = (off + ball_r) - z1  # r - d1
@@ -79,17 +79,18 @@ def resolve_contacts(
     u_n = torch.linalg.vecdot(ball_vel - vel, normal, dim=0)
     u_n = torch.addcmul(u_n, normal[2], (1.0 - s) * (params.quad.gravity * params.dt))
     u_n = torch.addcmul(torch.addcmul(u_n, omega[0], xy[1], value=-1.0), omega[1], xy[0])
-    zero = u_n.new_zeros(())
-    cond = torch.minimum(torch.minimum(above, pen), torch.minimum(-u_n, racket.outer_radius - radius))
-    mask = torch.heaviside(cond, zero)
-    e = torch.addcmul(e_outer, e_delta, torch.heaviside(racket.sweet_radius - radius, zero + 1.0))
+    cond = torch.minimum(-u_n, racket.outer_radius - radius)
+    if not prefiltered:
+        cond = torch.minimum(torch.minimum(above, pen), cond)
+    mask = (cond > 0).to(u_n.dtype)
+    e = torch.where(radius <= racket.sweet_radius, e_sweet, e_outer)
     ep1 = e + 1.0
     if params.ball_reaction:
         sq = xy * xy
         k_n = torch.add(inv_k_lin, sq[0], alpha=1.0 / iy).add_(sq[1], alpha=1.0 / ix)
     else:
         k_n = inv_k_lin
-    j_neg = ep1 * u_n / k_n * mask  # = -j <= 0: the impulse on the ball is -j_neg n
+    j_neg = ep1 * u_n * mask / k_n  # = -j <= 0: the impulse on the ball is -j_neg n
 
     if racket.friction > 0:
         ball_vel, vel, omega = _friction_impulse(ball_vel - vel, rot, omega, xy, j_neg, inv_mb, ball_vel,
@@ -98,8 +99,8 @@ def resolve_contacts(
     if params.ball_reaction:
         vel = torch.addcmul(vel, normal, j_neg, value=1.0 / params.quad.mass)
         # omega -= J^-1 (r x (0, 0, j)) = J^-1 (y j, -x j, 0)
-        d_omega = torch.stack((xy[1] * (j_neg / ix), xy[0] * (j_neg / -iy)))
-        omega = torch.cat((omega[:2] + d_omega, omega[2:]))
+        inv_j = torch.tensor(((1.0 / ix,), (-1.0 / iy,)), dtype=xy.dtype, device=xy.device)
+        omega = torch.cat((torch.addcmul(omega[:2], xy.flip(0), j_neg * inv_j), omega[2:]))
     # push the ball out of the racket: reflect the penetration, scaled by e (outgoing speed ratio)
     depth = pen.clamp_min(0.0) * ep1 * mask
     ball_pos = torch.addcmul(ball_pos, normal, depth)
@@ -109,15 +110,25 @@ def resolve_contacts(
     return ball_pos, ball_vel, vel, omega, depth, events * mask
 
 
+def contact_env(
+    e_sweet: torch.Tensor, e_outer: torch.Tensor, ball_mass: torch.Tensor, params: SimParams
+) -> torch.Tensor:
+    """(4, N) per-env contact constants: e_sweet, e_outer, 1/m_ball, 1/m_ball + 1/m (or 1/m_ball when
+    the drone ignores impacts). Built once per control step."""
+    inv_mb = ball_mass.reciprocal()
+    inv_k_lin = inv_mb + 1.0 / params.quad.mass if params.ball_reaction else inv_mb
+    return torch.stack((e_sweet, e_outer, inv_mb, inv_k_lin))
+
+
 def contact_masked(
     loc0: torch.Tensor, ball_pos: torch.Tensor, ball_vel: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor,
-    vel: torch.Tensor, omega: torch.Tensor, per_env: tuple[torch.Tensor, ...], params: SimParams,
+    vel: torch.Tensor, omega: torch.Tensor, env: torch.Tensor, params: SimParams,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Branch-free contact for all N envs. Shapes as :func:`resolve_contacts` with n = N;
-    per_env = (e_outer, e_delta, inv_mb, inv_k_lin). Returns (ball_pos, ball_vel, vel, omega, loc1, events)."""
+    """Branch-free contact for all N envs. Shapes as :func:`resolve_contacts` with n = N.
+    Returns (ball_pos, ball_vel, vel, omega, loc1, events)."""
     loc1 = body_coords_rows(ball_pos, pos, rot)
     ball_pos, ball_vel, vel, omega, depth, events = resolve_contacts(
-        loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, *per_env, params
+        loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, env, params
     )
     loc1 = torch.cat((loc1[:2], (loc1[2] + depth).unsqueeze(0)))
     return ball_pos, ball_vel, vel, omega, loc1, events
@@ -125,8 +136,7 @@ def contact_masked(
 
 def contact_gathered(
     loc0: torch.Tensor, ball_pos: torch.Tensor, ball_vel: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor,
-    vel: torch.Tensor, omega: torch.Tensor, per_env: tuple[torch.Tensor, ...], params: SimParams,
-    events_out: torch.Tensor,
+    vel: torch.Tensor, omega: torch.Tensor, env: torch.Tensor, params: SimParams, events_out: torch.Tensor,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Eager contact on the candidate envs only (data-dependent shapes; host sync, cheap on CPU).
 
@@ -141,8 +151,8 @@ def contact_gathered(
     idx = cand.nonzero().squeeze(1)
     if idx.numel() == 0:
         return ball_pos, ball_vel, vel, omega, loc1
-    sub = [t.index_select(-1, idx) for t in (loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, *per_env)]
-    bp, bv, v, w, depth, ev = resolve_contacts(*sub, params)
+    sub = [t.index_select(1, idx) for t in (loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, env)]
+    bp, bv, v, w, depth, ev = resolve_contacts(*sub, params, prefiltered=True)
     ball_pos.index_copy_(1, idx, bp)
     ball_vel.index_copy_(1, idx, bv)
     vel.index_copy_(1, idx, v)

@@ -29,6 +29,7 @@ import torch
 
 from jugglerl.params import QuadParams, SimParams
 from jugglerl.physics.linmap import LinearMap
+from jugglerl.physics.rotations import quat_pure_product_matrix
 
 ROTOR_ANGLES_DEG = (45.0, 135.0, 225.0, 315.0)
 """Rotor azimuths in the body frame (X layout); rotor j sits at arm * (cos, sin, 0)."""
@@ -72,8 +73,8 @@ class Consts:
     """[3, 1] (0, 0, -g)."""
     quat_from_outer: LinearMap
     """[9, 16] rotation matrix (row-major) from the outer product q q^T of a unit quaternion."""
-    quat_mul_index: torch.Tensor
-    """[12] int64 rows of cat(q, -q) forming the (4, 3) matrix L(q) with q x (0, v) = L(q) v."""
+    quat_mul: torch.Tensor
+    """[12, 4] E with q x (0, v) = sum_k v_k E_k q (rotations.quat_pure_product_matrix)."""
     x_layout: dict[str, float]
     """Python-float coefficients of the X layout for the per-component compiled step: roll/pitch
     deltas rp0 = a01 tau_x + a02 tau_y, rp1 = a11 tau_x + a12 tau_y (rp2 = -rp0, rp3 = -rp1), yaw delta
@@ -134,7 +135,7 @@ def consts(params: SimParams, device: torch.device, dtype: torch.dtype) -> Const
         gravity_dt=torch.tensor(((0.0,), (0.0,), (-quad.gravity * params.dt,)), **kw),
         gravity=torch.tensor(((0.0,), (0.0,), (-quad.gravity,)), **kw),
         quat_from_outer=LinearMap(b.reshape(9, 16).to(**kw)),
-        quat_mul_index=torch.tensor((5, 6, 7, 0, 7, 2, 3, 0, 5, 6, 1, 0), dtype=torch.int64, device=device),
+        quat_mul=quat_pure_product_matrix().to(**kw),
         x_layout=x_layout,
     )
 

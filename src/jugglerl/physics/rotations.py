@@ -88,26 +88,37 @@ def quat_rows_to_matrix(q: torch.Tensor, from_outer: LinearMap) -> torch.Tensor:
     return from_outer((q.unsqueeze(1) * q.unsqueeze(0)).view(16, n))
 
 
-def _quat_times_pure(q: torch.Tensor, omega: torch.Tensor, mul_index: torch.Tensor) -> torch.Tensor:
-    """q x (0, omega) for (4, N) q and (3, N) omega -> (4, N)."""
+def quat_pure_product_matrix() -> torch.Tensor:
+    """(12, 4) float64 E with q x (0, v) = sum_k v_k E_k q, E_k = E[4 k : 4 k + 4] (Hamilton product)."""
+    e = torch.zeros(3, 4, 4, dtype=torch.float64)
+    # q x (0, v) = (-q_v . v, q_w v + q_v x v); column k of that linear map in v is E_k q
+    for k, rows in enumerate((((1, -1), (0, 1), (3, 1), (2, -1)),
+                              ((2, -1), (3, -1), (0, 1), (1, 1)),
+                              ((3, -1), (2, 1), (1, -1), (0, 1)))):
+        for out, (src, sign) in enumerate(rows):
+            e[k, out, src] = sign
+    return e.reshape(12, 4)
+
+
+def _quat_times_pure(q: torch.Tensor, omega: torch.Tensor, mul: torch.Tensor) -> torch.Tensor:
+    """q x (0, omega) for (4, N) q and (3, N) omega -> (4, N); ``mul``: :func:`quat_pure_product_matrix`."""
     if torch.compiler.is_compiling():  # explicit formulas fuse best
         w, x, y, z = q.unbind(0)
         a, b, c = omega.unbind(0)
         return torch.stack((-x * a - y * b - z * c, w * a - z * b + y * c, z * a + w * b - x * c,
                             -y * a + x * b + w * c))
-    n = q.shape[-1]
-    lq = torch.cat((q, -q)).index_select(0, mul_index).view(4, 3, n)  # L(q) with q x (0, v) = L(q) v
-    return (lq * omega.unsqueeze(0)).sum(1)
+    eq = (mul @ q).view(3, 4, q.shape[-1])  # E_k q, one GEMM for the batch
+    return torch.addcmul(torch.addcmul(eq[0] * omega[0], eq[1], omega[1]), eq[2], omega[2])
 
 
-def integrate_quat_rows(q: torch.Tensor, omega: torch.Tensor, dt: float, mul_index: torch.Tensor) -> torch.Tensor:
+def integrate_quat_rows(q: torch.Tensor, omega: torch.Tensor, dt: float, mul: torch.Tensor) -> torch.Tensor:
     """Exact exponential-map update q <- q x (cos(|w| dt/2), sin(|w| dt/2) w/|w|), then renormalise.
 
-    q: (4, N); omega: (3, N) body rates, rad/s; mul_index: :attr:`Consts.quat_mul_index`.
-    Returns (4, N).
+    q: (4, N); omega: (3, N) body rates, rad/s; mul: :attr:`Consts.quat_mul` (see
+    :func:`quat_pure_product_matrix`). Returns (4, N).
     """
     rate = torch.linalg.vecdot(omega, omega, dim=0).sqrt()
     half = rate * (0.5 * dt)
     sin_over_rate = torch.sin(half) / rate.clamp_min(1e-30)  # -> dt/2 as rate -> 0; 0 * (w = 0) is exact
-    out = torch.addcmul(q * torch.cos(half), _quat_times_pure(q, omega, mul_index), sin_over_rate)
+    out = torch.addcmul(q * torch.cos(half), _quat_times_pure(q, omega, mul), sin_over_rate)
     return out * torch.linalg.vecdot(out, out, dim=0).rsqrt()

@@ -19,7 +19,7 @@ from jugglerl.params import SimParams
 from jugglerl.physics.ball import ball_drag_k, ball_step_rows
 from jugglerl.physics.fused import step_components
 from jugglerl.physics.quadrotor import hover_rotor_speed, rigid_body_rows
-from jugglerl.physics.racket import EVENT_ROWS, body_coords_rows, contact_gathered, contact_masked
+from jugglerl.physics.racket import EVENT_ROWS, body_coords_rows, contact_env, contact_gathered, contact_masked
 from jugglerl.physics.rate_controller import Consts, consts, rate_control_rows, thrust_split
 from jugglerl.physics.rotations import quat_rows_to_matrix
 from jugglerl.physics.state import ContactEvents, SimState
@@ -117,9 +117,7 @@ def _step_rows(
     quad, dt, n_sub = params.quad, params.dt, params.substeps
     base, headroom = thrust_split(command[0], quad)
     rate_cmd = command[1:]
-    inv_mb = ball_mass.reciprocal()
-    inv_k_lin = inv_mb + 1.0 / quad.mass if params.ball_reaction else inv_mb
-    contact_env = (e_outer, e_sweet - e_outer, inv_mb, inv_k_lin)
+    env = contact_env(e_sweet, e_outer, ball_mass, params)
     k_drag = ball_drag_k(params.ball, ball_mass) if params.ball_drag else None
 
     rot = quat_rows_to_matrix(q, c.quat_from_outer)
@@ -134,9 +132,9 @@ def _step_rows(
         rot = quat_rows_to_matrix(q, c.quat_from_outer)
         bp, bv = ball_step_rows(bp, bv, k_drag, c.gravity, dt)
         if gather_contacts:
-            bp, bv, v, w, loc = contact_gathered(loc, bp, bv, p, rot, v, w, contact_env, params, ev[k])
+            bp, bv, v, w, loc = contact_gathered(loc, bp, bv, p, rot, v, w, env, params, ev[k])
         else:
-            bp, bv, v, w, loc, e_k = contact_masked(loc, bp, bv, p, rot, v, w, contact_env, params)
+            bp, bv, v, w, loc, e_k = contact_masked(loc, bp, bv, p, rot, v, w, env, params)
             events.append(e_k)
     if not gather_contacts:
         ev = torch.stack(events)  # (S, 9, N)
