@@ -132,10 +132,13 @@ class RateControllerParams:
     """Body-rate PID (runs every physics sub-step) and mixer.
 
     Gains are angular-acceleration gains (1/s, 1/s^2, dimensionless); the torque is the gain times
-    the axis inertia, so the same gains work for any airframe mass/inertia. Tuned by a grid search
-    on the simulator (1 rad/s roll-rate step from hover at 200 Hz): kp 30, ki 3, kd 0.1 reach 90 % in
-    70 ms with 9 % overshoot; the small integral removes steady-state error from disturbances
-    without adding overshoot. See ``docs/physics.md``.
+    the axis inertia, so the same gains work for any airframe mass/inertia. With the rotor lag T_m the
+    roll/pitch loop is T_m s^2 + (1 + kd) s + kp: kp = 30 /s, kd = 0.1 give w_n = 33 rad/s and damping
+    0.61 (9 % overshoot); kp ~ 19 (damping 0.7) is too slow for 90 % in 80 ms. Measured on the simulator
+    (1 rad/s roll-rate step from hover, 200 Hz, tests/physics/test_quadrotor.py): 90 % after 70 ms,
+    9 % overshoot, 0.3 % error after 0.5 s. The small integral (ki = 3) removes steady-state error from
+    disturbances without adding overshoot. Yaw (kp 12) is slower: drag torques are weak. See
+    ``docs/physics.md``.
     """
 
     kp: tuple[float, float, float] = (30.0, 30.0, 12.0)

@@ -79,8 +79,9 @@ def test_float32_matches_float64_over_a_short_horizon() -> None:
         assert torch.equal(e64.contact, e32.contact)
         contacts += int(e64.contact.sum())
     assert contacts >= n
-    for name, tol in (("pos", 1e-4), ("vel", 1e-3), ("quat", 1e-4), ("omega", 1e-3), ("ball_pos", 1e-4),
-                      ("ball_vel", 1e-3)):
+    # measured: ~1e-6 (drone), ~1e-5 (ball velocity after impacts)
+    for name, tol in (("pos", 1e-5), ("vel", 1e-5), ("quat", 1e-5), ("omega", 2e-5), ("ball_pos", 2e-5),
+                      ("ball_vel", 2e-4)):
         err = (getattr(s32, name).double() - getattr(s64, name)).abs().max()
         assert err < tol, f"{name}: {err:.2e}"
 

@@ -132,7 +132,7 @@ def step_components(
         above = z0 - off
         pen = (off + ball_r) - z1
         s = ((above - ball_r) / (z0 - z1).clamp_min(1e-9)).clamp(0.0, 1.0)
-        x_c, y_c = torch.lerp(loc[0], loc1[0], s), torch.lerp(loc[1], loc1[1], s)
+        x_c, y_c = loc[0] + (loc1[0] - loc[0]) * s, loc[1] + (loc1[1] - loc[1]) * s
         radius = (x_c * x_c + y_c * y_c).sqrt()
         n = [rot[2], rot[5], rot[8]]
         u_n = (bv[0] - v[0]) * n[0] + (bv[1] - v[1]) * n[1] + (bv[2] + g * dt * (1.0 - s) - v[2]) * n[2]

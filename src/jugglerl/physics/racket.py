@@ -71,7 +71,7 @@ def resolve_contacts(
     above = z0 - off  # d0
     pen = (off + ball_r) - z1  # r - d1
     s = ((above - ball_r) / (z0 - z1).clamp_min(1e-9)).clamp(0.0, 1.0)
-    xy = torch.lerp(loc0[:2], loc1[:2], s)
+    xy = torch.addcmul(loc0[:2], loc1[:2] - loc0[:2], s)  # contact point at the time of impact
     radius = torch.linalg.vecdot(xy, xy, dim=0).sqrt()
     normal = rot[2::3]
     # relative normal velocity at the time of impact: ball_vel is the end-of-sub-step velocity, so add back
