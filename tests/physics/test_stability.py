@@ -97,3 +97,16 @@ def test_device_and_dtype_follow_the_inputs(dtype: torch.dtype) -> None:
     assert ev.relative_speed.dtype == dtype and ev.contact.dtype == torch.bool
     assert new.pos.T.is_contiguous()  # fields are transposed views of the rows storage
     assert new.pos.reshape(-1).shape == (9,)
+
+
+def test_where_selects_rows_and_keeps_the_layout() -> None:
+    p = SimParams()
+    a = drop_state(p, 6, 0.3)
+    b, _ = make_step(p)(a, hover_command(p, 6) * 1.1)
+    mask = torch.tensor([True, False, True, False, False, True])
+    for first, second in ((b, a), (a, b)):
+        mixed = first.where(mask, second)
+        for name in ("pos", "quat", "ball_vel", "e_sweet"):
+            got, x, y = getattr(mixed, name), getattr(first, name), getattr(second, name)
+            assert torch.equal(got[mask], y[mask]) and torch.equal(got[~mask], x[~mask])
+    assert b.where(mask, a).pos.T.is_contiguous()  # stepping the result needs no transpose

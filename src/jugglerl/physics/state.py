@@ -63,8 +63,11 @@ class SimState:
         out = {}
         for f in fields(self):
             a, b = getattr(self, f.name), getattr(other, f.name)
-            m = mask.view(-1, *([1] * (a.dim() - 1)))
-            out[f.name] = torch.where(m, b, a)
+            if a.dim() == 2 and a.T.is_contiguous():  # keep the simulator's rows layout (no copy next step)
+                rows = torch.empty_like(a.T, memory_format=torch.contiguous_format)
+                out[f.name] = torch.where(mask.view(1, -1), b.T, a.T, out=rows).T
+            else:
+                out[f.name] = torch.where(mask.view(-1, *([1] * (a.dim() - 1))), b, a)
         return SimState(**out)
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> SimState:
