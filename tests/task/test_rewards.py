@@ -61,21 +61,3 @@ def test_zero_weight_disables_a_term():
     terms = reward_terms(w, events(True, False, 0.0), quad, quat, quad, a, a)
     assert float(terms["xy"][0]) == 0.0 and float(terms["hit"][0]) == 0.0
     assert float(terms["contact"][0]) == 10.0
-
-
-def test_reward_profiles():
-    assert RewardWeights.profile("paper") == RewardWeights()
-    shaped = RewardWeights.profile("shaped")
-    assert shaped.rpos_floor == 0.02 and shaped.hit == 50.0
-    quad = torch.zeros(1, 3)
-    ball = torch.tensor([[0.1, 0.0, 1.5]])
-    quat = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
-    a = torch.zeros(1, 4)
-    paper_t = reward_terms(RewardWeights(), events(False, False, 0.0), quad, quat, ball, a, a)
-    shaped_t = reward_terms(shaped, events(False, False, 0.0), quad, quat, ball, a, a)
-    assert abs(float(paper_t["rpos"][0]) - 1 / 1.2) < 1e-6  # no gradient below 20 cm
-    assert abs(float(shaped_t["rpos"][0]) - 1 / 1.1) < 1e-6
-    import pytest
-
-    with pytest.raises(ValueError, match="valid: paper, shaped"):
-        RewardWeights.profile("nope")

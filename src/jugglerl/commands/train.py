@@ -17,8 +17,6 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default: real)")
     p.add_argument("--profile", default="cpu", choices=sorted(PROFILES),
                    help="hyper-parameter profile: cpu (64x64, 2-core laptop) or gpu (3x256, reference)")
-    p.add_argument("--reward", default="paper", choices=["paper", "shaped"],
-                   help="reward profile: paper (Eq. 6 as published) or shaped (r_rpos floor 2 cm; docs/task.md)")
     p.add_argument("--envs", type=int, default=None, help="parallel envs (default: profile's, 4096)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--minutes", type=float, default=None, help="wall-clock budget in minutes")
@@ -40,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.training.train import train
 
     device = str(resolve_device(args.device))
-    overrides: dict = {"preset": args.preset, "seed": args.seed, "reward_profile": args.reward}
+    overrides: dict = {"preset": args.preset, "seed": args.seed}
     if args.envs is not None:
         overrides["num_envs"] = args.envs
     if args.threads is not None:

@@ -34,31 +34,13 @@ class RewardWeights:
     """r_smooth = w * exp(-||a_t - a_{t-1}||) (dense)."""
     spin: float = 10.0
     """r_spin = -w * |yaw| (dense)."""
-    rpos_floor: float = 0.2
-    """d_xy floor of r_rpos in m (paper: 0.2, so r_rpos gives no gradient closer than 20 cm)."""
 
     def as_dict(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in REWARD_TERMS}
 
-    @staticmethod
-    def profile(name: str) -> RewardWeights:
-        """Named reward profiles: ``paper`` (Eq. 6 as published) or ``shaped`` (see REWARD_PROFILES)."""
-        if name not in REWARD_PROFILES:
-            raise ValueError(f"unknown reward profile {name!r}; valid: {', '.join(REWARD_PROFILES)}")
-        return RewardWeights(**REWARD_PROFILES[name])
-
 
 REWARD_TERMS = ("hit", "apex", "rpos", "contact", "xy", "smooth", "spin")
 """Names of the reward terms, in the paper's order."""
-
-REWARD_PROFILES: dict[str, dict[str, float]] = {
-    "paper": {},
-    # r_rpos keeps a gradient down to 2 cm: with the paper's 20 cm floor the dense term says nothing
-    # about getting under a ball released up to 14 cm away, so the first catch is learned from the
-    # sparse hit reward alone (see docs/task.md).
-    "shaped": {"rpos_floor": 0.02},
-}
-"""Reward profile name -> RewardWeights overrides."""
 
 
 @dataclass(frozen=True)

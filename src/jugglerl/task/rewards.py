@@ -33,7 +33,7 @@ def reward_terms(
     return {
         "hit": w.hit * hit,
         "apex": w.apex * events.success.to(quad_pos.dtype),
-        "rpos": w.rpos / (1.0 + d_xy.clamp_min(w.rpos_floor)),
+        "rpos": w.rpos / (1.0 + d_xy.clamp_min(0.2)),
         "contact": w.contact * torch.exp(-5.0 * events.contact_radius) * hit,
         "xy": -w.xy * d_quad,
         "smooth": w.smooth * torch.exp(-eps),

@@ -18,8 +18,6 @@ class TrainConfig:
     """Profile this config came from."""
     preset: str = "real"
     """Task preset (see jugglerl.task.config.PRESETS)."""
-    reward_profile: str = "paper"
-    """Reward profile used for training (jugglerl.task.config.REWARD_PROFILES): paper or shaped."""
     num_envs: int = 4096
     """Parallel envs."""
     steps_per_env: int = 16

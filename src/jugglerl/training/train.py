@@ -25,7 +25,7 @@ import yaml
 
 from jugglerl.adapters.rsl_rl import RslRlVecEnv
 from jugglerl.params import to_dict
-from jugglerl.task.config import RewardWeights, TaskConfig
+from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 from jugglerl.training.checkpoints import save_policy
 from jugglerl.training.config import TrainConfig
@@ -82,9 +82,7 @@ def train(
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
-    if task is None:
-        task = TaskConfig.preset(cfg.preset)
-        task = replace(task, rewards=RewardWeights.profile(cfg.reward_profile))
+    task = task or TaskConfig.preset(cfg.preset)
     env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank)
     vec = RslRlVecEnv(env)
     log_dir = str(out) if rank == 0 else None
