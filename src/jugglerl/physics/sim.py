@@ -207,11 +207,11 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
             if params.racket.friction == 0:
 
                 def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                    return step_components(params, c, rows, per_env, cmd)
+                    return step_components(params, c, rows, per_env, cmd)[:2]
             else:  # friction is only in the rows implementation
 
                 def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                    return _step_rows(params, c, rows, per_env, cmd, False)
+                    return _step_rows(params, c, rows, per_env, cmd, False)[:2]
 
             options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
             keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
@@ -220,7 +220,8 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
             fn = torch.compile(rows_step, dynamic=False, fullgraph=True, options=options)
             _COMPILED[key] = fn
         rows, per_env = _state_rows(state)
-        out_rows, ev, contact = fn(rows, per_env, _rows(command.to(state.dtype)))
+        out_rows, ev = fn(rows, per_env, _rows(command.to(state.dtype)))
+        contact = ev[:, 0].T > 0.5  # outside the graph: Inductor writes bool outputs with scalar loops
         return _wrap(out_rows, per_env, ev, contact)
 
     return run
