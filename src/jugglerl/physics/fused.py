@@ -158,4 +158,4 @@ def step_components(
 
     out_rows = tuple(torch.stack(x) for x in (p, q, v, w, r, bp, bv, integ, filt))
     ev = torch.stack(events)
-    return out_rows, ev, ev[:, 0].T > 0.5
+    return out_rows, ev, (ev[:, 0] > 0.5).T

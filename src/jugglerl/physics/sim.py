@@ -138,7 +138,7 @@ def _step_rows(
             events.append(e_k)
     if not gather_contacts:
         ev = torch.stack(events)  # (S, 9, N)
-    return (p, q, v, w, r, bp, bv, integ, filt), ev, ev[:, 0].T > 0.5
+    return (p, q, v, w, r, bp, bv, integ, filt), ev, (ev[:, 0] > 0.5).T
 
 
 def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
@@ -221,7 +221,7 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
             _COMPILED[key] = fn
         rows, per_env = _state_rows(state)
         out_rows, ev = fn(rows, per_env, _rows(command.to(state.dtype)))
-        contact = ev[:, 0].T > 0.5  # outside the graph: Inductor writes bool outputs with scalar loops
+        contact = (ev[:, 0] > 0.5).T  # outside the graph: Inductor writes bool outputs with scalar loops
         return _wrap(out_rows, per_env, ev, contact)
 
     return run
