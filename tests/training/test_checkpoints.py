@@ -60,3 +60,16 @@ def test_shipped_default_policy_loads():
     for key in ("command", "seed", "wall_time_s", "machine"):
         assert key in info, key
     assert path.stat().st_size < 5 * 1024 * 1024
+
+
+def test_shipped_policy_juggles():
+    """The shipped `real` policy keeps juggling over short episodes (a weak floor; BENCHMARKS.md has
+    the full 100 x 60 s evaluation)."""
+    from jugglerl.evaluation.evaluate import evaluate
+    from jugglerl.task.config import TaskConfig
+
+    torch.set_num_threads(1)
+    result = evaluate(load_policy("default", preset="real"), TaskConfig.preset("real"), episodes=16,
+                      seconds=10.0, seed=123)
+    assert result.mean_successful_hits >= 8.0, result.mean_successful_hits
+    assert result.survival_rate >= 0.75

@@ -89,6 +89,10 @@ def train(
     runner = JuggleRunner(vec, cfg.to_rsl_rl(), log_dir=log_dir, device=device, reward_scale=cfg.reward_scale)
     if resume:
         runner.load_checkpoint(latest)
+        # every env restarts at once on resume: spread the time-outs so episode statistics (and the
+        # batch) are not one synchronised wave
+        env.episode_step = torch.randint(0, task.episode_length, (cfg.num_envs,), generator=env.generator,
+                                         device=env.device)
     elif cfg.init_thrust_at_hover:
         _init_thrust_bias(runner, float(env.hover_action[0]))
 
