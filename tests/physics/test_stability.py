@@ -110,3 +110,23 @@ def test_where_selects_rows_and_keeps_the_layout() -> None:
             got, x, y = getattr(mixed, name), getattr(first, name), getattr(second, name)
             assert torch.equal(got[mask], y[mask]) and torch.equal(got[~mask], x[~mask])
     assert b.where(mask, a).pos.T.is_contiguous()  # stepping the result needs no transpose
+
+
+def test_outputs_are_ordinary_tensors() -> None:
+    """The eager step runs in inference mode internally but returns normal tensors: they can be
+    updated in place and used in autograd; inputs that require grad are differentiated through."""
+    p = SimParams()
+    state, ev = make_step(p)(drop_state(p, 4, 0.3, dtype=torch.float32), hover_command(p, 4, torch.float32))
+    for t in (state.pos, state.quat, state.ball_vel, ev.relative_speed, ev.contact):
+        assert not t.is_inference()
+    state.pos[0, 2] += 1.0  # in-place works
+    layer = torch.nn.Linear(3, 1)
+    layer(state.ball_pos).sum().backward()  # can be saved for backward
+    thrust = torch.tensor(p.quad.mass * p.quad.gravity, requires_grad=True)
+    cmd = torch.cat((thrust.expand(4, 1), torch.zeros(4, 3)), 1)
+    new, _ = make_step(p)(drop_state(p, 4, 5.0, dtype=torch.float32), cmd)
+    new.pos[:, 2].sum().backward()
+    assert thrust.grad is not None and thrust.grad > 0
+    with torch.inference_mode():  # inside inference mode no copy is made
+        s, _ = make_step(p)(drop_state(p, 4, 0.3, dtype=torch.float32), hover_command(p, 4, torch.float32))
+        assert s.pos.is_inference()

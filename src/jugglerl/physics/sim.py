@@ -172,9 +172,20 @@ def step(state: SimState, command: torch.Tensor, params: SimParams) -> tuple[Sim
     _check_command(state, command)
     c = consts(params, state.device, state.dtype)
     rows, per_env = _state_rows(state)
+    cmd = _rows(command.to(state.dtype))
     gather = state.device.type == "cpu"
-    out_rows, ev, contact = _step_rows(params, c, rows, per_env, _rows(command.to(state.dtype)), gather)
-    return _wrap(out_rows, per_env, ev, contact)
+    if torch.is_inference_mode_enabled() or any(t.requires_grad for t in (*rows, *per_env, cmd)):
+        out_rows, ev, contact = _step_rows(params, c, rows, per_env, cmd, gather)
+        return _wrap(out_rows, per_env, ev, contact)
+    # The ~300 small ops of a step run ~15 % faster in inference mode (no autograd dispatch). Inference
+    # tensors cannot be updated in place or saved for backward outside it, so the results are copied
+    # out once (one packed copy of the state rows and one of the events) as ordinary tensors.
+    with torch.inference_mode():
+        out_rows, ev, _ = _step_rows(params, c, rows, per_env, cmd, gather)
+    packed = torch.cat(out_rows)
+    sizes = [x.shape[0] for x in out_rows]
+    ev = ev.clone()
+    return _wrap(tuple(packed.split(sizes)), per_env, ev, (ev[:, 0] > 0.5).T)
 
 
 _COMPILED: dict[tuple, Callable] = {}
