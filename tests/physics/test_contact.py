@@ -292,3 +292,16 @@ def test_gathered_and_masked_contact_drivers_agree() -> None:
     for a, b in zip(rows_g, rows_m, strict=True):
         assert torch.allclose(a, b, atol=1e-12)
     assert contacts > n // 2
+
+
+@pytest.mark.parametrize(("mu", "expected_vx"), [(0.0, 1.0), (0.1, 1.0 - 0.1 * 1.82 * 3.0), (0.5, 0.0)])
+def test_coulomb_friction_on_oblique_impact(mu: float, expected_vx: float) -> None:
+    """Fixed racket, no gravity: tangential speed drops by mu (1 + e) |u_n| until the ball sticks."""
+    racket = RacketParams(friction=mu)
+    p = SimParams(quad=QuadParams(gravity=0.0), racket=racket, ball_reaction=False, ball_drag=False,
+                  control_dt=0.005)
+    state = drop_state(p, 1, 0.005, ball_vel=torch.tensor([[1.0, 0.0, -3.0]], dtype=F64))
+    state, ev = step(state, torch.zeros(1, 4, dtype=F64), p)
+    assert ev.contact.any()
+    assert abs(float(state.ball_vel[0, 0]) - expected_vx) < 1e-9
+    assert abs(float(state.ball_vel[0, 2]) - 0.82 * 3.0) < 1e-9
