@@ -7,18 +7,16 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from jugglerl.task.config import PRESETS
+from jugglerl.commands import add_policy_args
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate a policy with the paper's metric",
                        description="Successful hits per episode (mean/std/min/max), survival, apex error, "
                                    "contact radius; deterministic policy (mean action).")
-    p.add_argument("--checkpoint", default="default",
-                   help="'default' (shipped policy for --preset), a policy.pt, or a run's model_*.pt")
+    add_policy_args(p)
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seconds", type=float, default=60.0, help="episode length in seconds (default 60)")
-    p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default real)")
     p.add_argument("--release-height", type=float, default=None,
                    help="fixed ball release height in m (turns off release-height randomisation)")
     p.add_argument("--restitution", type=float, default=None,

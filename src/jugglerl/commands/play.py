@@ -6,16 +6,14 @@ import argparse
 import time
 from pathlib import Path
 
-from jugglerl.task.config import PRESETS
+from jugglerl.commands import add_policy_args
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("play", help="watch a policy juggle: one episode -> MP4/GIF + trajectory PNG",
                        description="Run one episode with a policy (deterministic), print successful hits, "
                                    "and write DIR/play.mp4 (GIF if ffmpeg fails) and DIR/trajectory.png.")
-    p.add_argument("--checkpoint", default="default",
-                   help="'default' (shipped policy for --preset), a policy.pt, or a run's model_*.pt")
-    p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default real)")
+    add_policy_args(p)
     p.add_argument("--seconds", type=float, default=20.0, help="episode length in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode's randomisation (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/play"), help="output folder (default out/play)")
