@@ -99,3 +99,14 @@ def test_torchrun_gloo_two_cpu_processes(tmp_path):
     assert len(rows) == 2
     # two ranks x 64 envs x 16 steps per iteration
     assert int(rows[-1]["env_steps"]) == 2 * 2 * 64 * 16
+
+
+def test_set_overrides_parse_and_reject():
+    from jugglerl.commands.train import parse_overrides
+
+    assert parse_overrides(["entropy_coef=0.01", "hidden_dims=128,128", "num_epochs=3"]) == {
+        "entropy_coef": 0.01, "hidden_dims": (128, 128), "num_epochs": 3}
+    with pytest.raises(ValueError, match="FIELD one of"):
+        parse_overrides(["nope=1"])
+    with pytest.raises(ValueError, match="not a valid int"):
+        parse_overrides(["num_epochs=x"])

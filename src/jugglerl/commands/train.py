@@ -28,7 +28,35 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run in --out from model_latest.pt")
     p.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a TrainConfig field, e.g. --set entropy_coef=0.01 --set hidden_dims=128,128 "
+                        "(repeatable; see jugglerl/training/config.py)")
     return p
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``["entropy_coef=0.01", "hidden_dims=128,128"]`` -> typed TrainConfig overrides."""
+    from dataclasses import fields
+
+    from jugglerl.training.config import TrainConfig
+
+    types = {f.name: type(getattr(TrainConfig(), f.name)) for f in fields(TrainConfig)}
+    out: dict = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in types:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(sorted(types))}")
+        kind = types[key]
+        try:
+            if kind is tuple:
+                out[key] = tuple(int(x) for x in text.split(",") if x)
+            elif kind is bool:
+                out[key] = text.lower() in ("1", "true", "yes", "on")
+            else:
+                out[key] = kind(text)
+        except ValueError:
+            raise ValueError(f"--set {item!r}: {text!r} is not a valid {kind.__name__}") from None
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         overrides["num_envs"] = args.envs
     if args.threads is not None:
         overrides["threads"] = args.threads
+    overrides.update(parse_overrides(args.set))
     cfg = TrainConfig.from_profile(args.profile, **overrides)
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
