@@ -25,12 +25,3 @@ def reset_controller(controller: Controller, mask: torch.Tensor) -> None:
     if callable(fn):
         fn(mask)
 
-
-class HoverController:
-    """Holds the hover action: a trivial controller for tests and sanity checks."""
-
-    def __init__(self, hover_action: torch.Tensor) -> None:
-        self.hover_action = hover_action
-
-    def act(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.hover_action.to(obs).expand(obs.shape[0], 4)

@@ -17,7 +17,6 @@ import platform
 import shutil
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -136,8 +135,3 @@ def train(
         save_policy(out / "policy.pt", runner, env, cfg, task, info)
     return metrics
 
-
-def resolve_task(preset: str, **overrides: object) -> TaskConfig:
-    """Preset + field overrides (e.g. episode_length) -> TaskConfig."""
-    task = TaskConfig.preset(preset)
-    return replace(task, **overrides) if overrides else task
