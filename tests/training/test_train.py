@@ -110,3 +110,17 @@ def test_set_overrides_parse_and_reject():
         parse_overrides(["nope=1"])
     with pytest.raises(ValueError, match="not a valid int"):
         parse_overrides(["num_epochs=x"])
+
+
+def test_episode_length_override_reaches_the_env_and_the_saved_config(tmp_path):
+    import yaml
+
+    from jugglerl.commands.train import parse_overrides
+
+    assert parse_overrides(["episode_length=250"]) == {"episode_length": 250}
+    assert parse_overrides(["episode_length=none"]) == {"episode_length": None}
+    with pytest.raises(ValueError, match="episode_length"):
+        TrainConfig(episode_length=0)
+    train(TrainConfig(num_envs=16, episode_length=7), tmp_path / "run", iterations=1, progress=False)
+    meta = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())
+    assert meta["task"]["episode_length"] == 7 and meta["train"]["episode_length"] == 7

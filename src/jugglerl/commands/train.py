@@ -48,7 +48,9 @@ def parse_overrides(items: list[str]) -> dict:
             raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(sorted(types))}")
         kind = types[key]
         try:
-            if kind is tuple:
+            if kind is type(None):  # optional int fields (None by default)
+                out[key] = None if text.lower() == "none" else int(text)
+            elif kind is tuple:
                 out[key] = tuple(int(x) for x in text.split(",") if x)
             elif kind is bool:
                 out[key] = text.lower() in ("1", "true", "yes", "on")
