@@ -112,15 +112,30 @@ def test_set_overrides_parse_and_reject():
         parse_overrides(["num_epochs=x"])
 
 
-def test_episode_length_override_reaches_the_env_and_the_saved_config(tmp_path):
+def test_task_overrides_dotted_typed_and_validated():
+    from jugglerl.commands.train import apply_task_overrides
+    from jugglerl.task.config import TaskConfig
+
+    base = TaskConfig.preset("real")
+    t = apply_task_overrides(base, ["rewards.xy=0", "dr.ball_xy=-0.1,0.1", "episode_length=250",
+                                    "dr.ball_mass=", "sim.racket.e_outer=0.5", "wrong_hit_terminates=off"])
+    assert t.rewards.xy == 0.0 and t.rewards.hit == base.rewards.hit
+    assert t.dr.ball_xy == (-0.1, 0.1) and t.dr.ball_mass == () and t.episode_length == 250
+    assert t.sim.racket.e_outer == 0.5 and t.wrong_hit_terminates is False
+    assert base.rewards.xy == 1.0  # the preset is untouched
+    for bad, msg in [("rewards.nope=1", "valid: hit, apex"), ("rewards=1", "is a group"),
+                     ("episode_length=x", "not a valid int"), ("episode_length", "FIELD=VALUE"),
+                     ("episode_length.x=1", "no sub-fields"), ("dr.ball_xy=0.2,0.1", "lo <= hi")]:
+        with pytest.raises(ValueError, match=msg):
+            apply_task_overrides(base, [bad])
+
+
+def test_train_cli_saves_task_overrides(tmp_path):
     import yaml
 
-    from jugglerl.commands.train import parse_overrides
-
-    assert parse_overrides(["episode_length=250"]) == {"episode_length": 250}
-    assert parse_overrides(["episode_length=none"]) == {"episode_length": None}
-    with pytest.raises(ValueError, match="episode_length"):
-        TrainConfig(episode_length=0)
-    train(TrainConfig(num_envs=16, episode_length=7), tmp_path / "run", iterations=1, progress=False)
-    meta = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())
-    assert meta["task"]["episode_length"] == 7 and meta["train"]["episode_length"] == 7
+    out = tmp_path / "run"
+    assert main(["train", "--iterations", "1", "--envs", "16", "--threads", "1", "--no-progress", "--out",
+                 str(out), "--task", "episode_length=7", "--task", "rewards.spin=0"]) == 0
+    meta = yaml.safe_load((out / "config.yaml").read_text())
+    assert meta["task"]["episode_length"] == 7 and meta["task"]["rewards"]["spin"] == 0.0
+    assert main(["train", "--iterations", "1", "--out", str(tmp_path / "bad"), "--task", "nope=1"]) == 2

@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from dataclasses import fields, is_dataclass, replace
 from pathlib import Path
 
-from jugglerl.task.config import PRESETS
+from jugglerl.task.config import PRESETS, TaskConfig
 from jugglerl.training.config import PROFILES
 
 
@@ -31,6 +32,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a TrainConfig field, e.g. --set entropy_coef=0.01 --set hidden_dims=128,128 "
                         "(repeatable; see jugglerl/training/config.py)")
+    p.add_argument("--task", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a task field of the preset, dotted for nested ones, e.g. --task rewards.xy=0 "
+                        "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; see "
+                        "jugglerl/task/config.py; saved in config.yaml; pass the same ones again with --resume)")
     return p
 
 
@@ -48,9 +53,7 @@ def parse_overrides(items: list[str]) -> dict:
             raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(sorted(types))}")
         kind = types[key]
         try:
-            if kind is type(None):  # optional int fields (None by default)
-                out[key] = None if text.lower() == "none" else int(text)
-            elif kind is tuple:
+            if kind is tuple:
                 out[key] = tuple(int(x) for x in text.split(",") if x)
             elif kind is bool:
                 out[key] = text.lower() in ("1", "true", "yes", "on")
@@ -59,6 +62,57 @@ def parse_overrides(items: list[str]) -> dict:
         except ValueError:
             raise ValueError(f"--set {item!r}: {text!r} is not a valid {kind.__name__}") from None
     return out
+
+
+def _parse_value(text: str, current: object, item: str) -> object:
+    """Parse ``text`` as the type of ``current`` (bool, tuple of floats, int, float/None, str)."""
+    try:
+        if isinstance(current, bool):
+            if text.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                raise ValueError
+            return text.lower() in ("1", "true", "yes", "on")
+        if isinstance(current, tuple):
+            return tuple(float(x) for x in text.split(",") if x)
+        if isinstance(current, int):
+            return int(text)
+        if isinstance(current, float) or current is None:
+            return None if text.lower() == "none" else float(text)
+        if isinstance(current, str):
+            return text
+    except ValueError:
+        raise ValueError(f"--task {item!r}: {text!r} is not a valid {type(current).__name__}") from None
+    raise ValueError(f"--task {item!r}: this field cannot be set from the command line")
+
+
+def apply_task_overrides(task: TaskConfig, items: list[str]) -> TaskConfig:
+    """``["rewards.xy=0", "dr.ball_xy=-0.1,0.1", "episode_length=250"]`` -> a new TaskConfig.
+
+    Dotted paths reach nested config dataclasses (``rewards``, ``dr``, ``sim.racket`` ...); a value takes
+    the type of the current value; an empty value (``dr.ball_mass=``) gives an empty range. The
+    TaskConfig's own validation runs on the result.
+    """
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--task {item!r}: expected FIELD=VALUE, e.g. rewards.xy=0")
+
+        def set_path(obj: object, names: list[str], prefix: str, item: str = item, text: str = text) -> object:
+            valid = [f.name for f in fields(obj)]
+            if names[0] not in valid:
+                raise ValueError(f"--task {item!r}: {prefix or 'TaskConfig.'}{names[0]} is not a field; "
+                                 f"valid: {', '.join(valid)}")
+            current = getattr(obj, names[0])
+            if len(names) == 1:
+                if is_dataclass(current):
+                    raise ValueError(f"--task {item!r}: {prefix}{names[0]} is a group; set one of its fields "
+                                     f"({', '.join(f.name for f in fields(current))})")
+                return replace(obj, **{names[0]: _parse_value(text, current, item)})
+            if not is_dataclass(current):
+                raise ValueError(f"--task {item!r}: {prefix}{names[0]} has no sub-fields")
+            return replace(obj, **{names[0]: set_path(current, names[1:], f"{prefix}{names[0]}.")})
+
+        task = set_path(task, key.split("."), "")
+    return task
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,10 +133,11 @@ def run(args: argparse.Namespace) -> int:
     if iterations is None and minutes is None:
         minutes = 10.0
     out = args.out or Path("runs") / f"{args.preset}-s{args.seed}"
+    task = apply_task_overrides(TaskConfig.preset(args.preset), args.task)
     command = "jugglerl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
     try:
         m = train(cfg, out, iterations=iterations, minutes=minutes, device=device, resume=args.resume,
-                  force=args.force, progress=not args.no_progress, command=command)
+                  force=args.force, progress=not args.no_progress, task=task, command=command)
     except TrainingDiverged as exc:
         print(f"jugglerl train: stopped: {exc}; last good checkpoint: {out / 'model_latest.pt'}",
               file=sys.stderr)

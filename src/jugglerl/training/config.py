@@ -54,9 +54,6 @@ class TrainConfig:
     """Multiplier on the task reward fed to PPO (logged episode terms stay unscaled)."""
     init_thrust_at_hover: bool = True
     """Initialise the actor's thrust output bias to the hover action."""
-    episode_length: int | None = None
-    """Training episode length override, control steps (None: the task's, 500 = 10 s). Shorter episodes
-    mean more resets, i.e. more first catches of a freshly released ball, per env-step."""
     seed: int = 0
     """Seed for torch, the env generator and PPO."""
     threads: int = 2
@@ -70,8 +67,6 @@ class TrainConfig:
         for name in ("num_envs", "steps_per_env", "num_epochs", "num_minibatches", "threads", "save_interval"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1 (got {getattr(self, name)})")
-        if self.episode_length is not None and self.episode_length < 1:
-            raise ValueError(f"TrainConfig.episode_length must be >= 1 or None (got {self.episode_length})")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed' (got {self.schedule!r})")
 

@@ -17,7 +17,6 @@ import platform
 import shutil
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -83,8 +82,6 @@ def train(
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
     task = task or TaskConfig.preset(cfg.preset)
-    if cfg.episode_length is not None:
-        task = replace(task, episode_length=cfg.episode_length)
     env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank)
     vec = RslRlVecEnv(env)
     log_dir = str(out) if rank == 0 else None
