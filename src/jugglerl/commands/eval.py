@@ -29,12 +29,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def build_task(preset: str, release_height: float | None = None, restitution: float | None = None,
-               ball_mass: float | None = None):
-    """Preset with the eval overrides applied (fixed values switch the matching randomisation off)."""
+               ball_mass: float | None = None, params: Path | None = None):
+    """Preset (physics from the ``params`` file if given) with the eval overrides applied (fixed values
+    switch the matching randomisation off)."""
+    from jugglerl.commands import task_from_args
     from jugglerl.params import BallParams, RacketParams
-    from jugglerl.task.config import TaskConfig
 
-    task = TaskConfig.preset(preset)
+    task = task_from_args(preset, params)
     dr, sim = task.dr, task.sim
     if release_height is not None:
         if not task.ball_z_bounds[0] < release_height < task.ball_z_bounds[1]:
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(2)
     device = resolve_device(args.device)
-    task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass)
+    task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass, args.params)
     policy = load_policy(args.checkpoint, preset=args.preset, device=device)
     result = evaluate(policy, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
                       device=device, progress=True)

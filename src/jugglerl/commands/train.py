@@ -7,6 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from jugglerl.commands import add_params_arg, task_from_args
 from jugglerl.task.config import PRESETS
 from jugglerl.training.config import PROFILES
 
@@ -15,6 +16,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a juggling policy with PPO (rsl_rl)",
                        description="Train a juggling policy with PPO (rsl_rl OnPolicyRunner, asymmetric critic).")
     p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default: real)")
+    add_params_arg(p)
     p.add_argument("--profile", default="cpu", choices=sorted(PROFILES),
                    help="hyper-parameter profile: cpu (64x64, 2-core laptop) or gpu (3x256, reference)")
     p.add_argument("--envs", type=int, default=None, help="parallel envs (default: profile's, 4096)")
@@ -73,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         overrides["threads"] = args.threads
     overrides.update(parse_overrides(args.set))
     cfg = TrainConfig.from_profile(args.profile, **overrides)
+    task = task_from_args(args.preset, args.params)  # saved in the run's config.yaml and policy.pt
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0
@@ -80,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     command = "jugglerl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
     try:
         m = train(cfg, out, iterations=iterations, minutes=minutes, device=device, resume=args.resume,
-                  force=args.force, progress=not args.no_progress, command=command)
+                  force=args.force, progress=not args.no_progress, command=command, task=task)
     except TrainingDiverged as exc:
         print(f"jugglerl train: stopped: {exc}; last good checkpoint: {out / 'model_latest.pt'}",
               file=sys.stderr)

@@ -1,0 +1,168 @@
+"""The YAML parameter file: every physical parameter of the simulator, with units, validated on load.
+
+The file mirrors :class:`jugglerl.params.SimParams`: top-level sections ``quad``, ``ball``, ``racket``,
+``controller`` (one key per dataclass field) plus the integration settings ``dt``, ``control_dt``,
+``ball_drag`` and ``ball_reaction``. Units are SI (m, s, kg, N, rad); :func:`dump_params` writes each
+field's unit and meaning as a comment (taken from the field docstrings in ``params.py``). A field that
+is missing from a file takes the paper's default (the dataclass default), not a preset's value.
+
+``jugglerl train/eval/play --params FILE`` replace the preset's physical parameters (``TaskConfig.sim``)
+by the file's. The package ships the defaults as ``jugglerl/data/params_default.yaml``.
+"""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import math
+from dataclasses import fields, is_dataclass, replace
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from jugglerl import params as params_module
+from jugglerl.params import SimParams
+
+DEFAULT_PARAMS_FILE = "params_default.yaml"
+"""Name of the shipped default parameter file inside ``jugglerl/data``."""
+
+
+def default_params_path() -> Path:
+    """Path of the shipped parameter file with the paper's values."""
+    return Path(str(resources.files("jugglerl") / "data" / DEFAULT_PARAMS_FILE))
+
+
+@lru_cache(maxsize=1)
+def field_docs() -> dict[str, dict[str, str]]:
+    """{dataclass name: {field: first docstring line}} parsed from ``params.py`` (empty if no source)."""
+    try:
+        tree = ast.parse(inspect.getsource(params_module))
+    except (OSError, TypeError):
+        return {}
+    out: dict[str, dict[str, str]] = {}
+    for node in tree.body:
+        if not isinstance(node, ast.ClassDef):
+            continue
+        docs: dict[str, str] = {}
+        body = node.body
+        for a, b in zip(body, body[1:], strict=False):
+            if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr)
+                    and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)):
+                docs[a.target.id] = " ".join(b.value.value.split())
+        out[node.name] = docs
+    return out
+
+
+def _fmt(value: Any) -> str:
+    """One YAML scalar/flow value that ``yaml.safe_load`` reads back exactly."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        text = repr(value)
+        mant, e, exp = text.partition("e")
+        if "." not in mant:
+            mant += ".0"
+        if e and exp[0] not in "+-":
+            exp = "+" + exp
+        return mant + (("e" + exp) if e else "")
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to a params file")
+
+
+def _section_lines(obj: Any, indent: str) -> list[str]:
+    docs = field_docs().get(type(obj).__name__, {})
+    lines = []
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        doc = docs.get(f.name, "")
+        if is_dataclass(value):
+            lines.append(f"{indent}{f.name}:" + (f"  # {doc}" if doc else ""))
+            lines.extend(_section_lines(value, indent + "  "))
+        else:
+            lines.append(f"{indent}{f.name}: {_fmt(value)}" + (f"  # {doc}" if doc else ""))
+    return lines
+
+
+def dump_params(sim: SimParams, header: str | None = None) -> str:
+    """YAML text of ``sim`` with a unit/meaning comment on every field (round-trips exactly)."""
+    lines = ["# jugglerl parameter file: every physical parameter of the simulator.",
+             "# Units are SI (m, s, kg, N, rad); the comment after each field gives its meaning and unit.",
+             "# Missing fields take the paper's defaults. Load with: jugglerl train/eval/play --params FILE"]
+    if header:
+        lines += [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += _section_lines(sim, "")
+    return "\n".join(lines) + "\n"
+
+
+def save_params(path: str | Path, sim: SimParams, header: str | None = None) -> Path:
+    """Write :func:`dump_params` to ``path`` (parent folders are created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(dump_params(sim, header))
+    return path
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _build(cls: type, data: Any, where: str, source: str) -> Any:
+    """Typed construction of the dataclass ``cls`` from ``data``; errors name the field and the file."""
+    if not isinstance(data, dict):
+        raise ValueError(f"params file {source}: {where or 'the file'} must be a mapping of fields "
+                         f"(got {type(data).__name__})")
+    default = cls()
+    valid = [f.name for f in fields(cls)]
+    unknown = sorted(set(map(str, data)) - set(valid))
+    if unknown:
+        names = ", ".join(f"{where}.{k}" if where else k for k in unknown)
+        raise ValueError(f"params file {source}: unknown field(s) {names}; valid "
+                         f"{where + ' ' if where else ''}fields: {', '.join(valid)}")
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        key = f"{where}.{name}" if where else name
+        ref = getattr(default, name)
+        if is_dataclass(ref):
+            kwargs[name] = _build(type(ref), value, key, source)
+        elif isinstance(ref, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"params file {source}: {key} must be true or false (got {value!r})")
+            kwargs[name] = value
+        elif isinstance(ref, tuple):
+            if not (isinstance(value, list) and len(value) == len(ref) and all(map(_is_number, value))):
+                raise ValueError(f"params file {source}: {key} must be a list of {len(ref)} numbers "
+                                 f"(got {value!r})")
+            kwargs[name] = tuple(float(v) for v in value)
+        else:
+            if not _is_number(value) or not math.isfinite(value):
+                raise ValueError(f"params file {source}: {key} must be a finite number (got {value!r})")
+            kwargs[name] = float(value) if isinstance(ref, float) else value
+    try:
+        return replace(default, **kwargs)
+    except ValueError as exc:
+        raise ValueError(f"params file {source}: {exc}") from None
+
+
+def parse_params(text: str, source: str = "<text>") -> SimParams:
+    """SimParams from YAML text (see the module docstring); ValueError names the bad field and ``source``."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"params file {source}: not valid YAML: {exc}") from None
+    if data is None:
+        data = {}
+    return _build(SimParams, data, "", source)
+
+
+def load_params(path: str | Path) -> SimParams:
+    """Read and validate a parameter file. FileNotFoundError if absent, ValueError if invalid."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"params file {path} not found")
+    return parse_params(path.read_text(), str(path))
