@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_RK4_STEP = 0.002
+MAX_RK4_STEP = 0.005
 """Largest RK4 step of the ball-flight integrator, s."""
 
 
@@ -52,10 +52,10 @@ def segments(t: np.ndarray, max_gap: float) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:], strict=True))
 
 
-def local_acceleration(t: np.ndarray, p: np.ndarray, half: int = 7) -> np.ndarray:
+def local_acceleration(t: np.ndarray, p: np.ndarray, half: int = 7, max_span: float = 2.0) -> np.ndarray:
     """(T, 3) acceleration of a local quadratic fit over samples i-half..i+half ((T,) t, (T, 3) p).
 
-    NaN near the ends and where the window spans more than 1.5 x its nominal duration (dropouts).
+    NaN near the ends and where the window spans more than ``max_span`` x its nominal duration (dropouts).
     """
     n = t.size
     out = np.full((n, 3), np.nan)
@@ -70,7 +70,7 @@ def local_acceleration(t: np.ndarray, p: np.ndarray, half: int = 7) -> np.ndarra
     aty = np.einsum("mwi,mwk->mik", a, p[win])
     coef = np.linalg.solve(ata, aty)  # (M, 3 coefficients, 3 axes)
     nominal = 2 * half * np.median(np.diff(t))
-    ok = (tau[:, -1] - tau[:, 0]) <= 1.5 * nominal
+    ok = (tau[:, -1] - tau[:, 0]) <= max_span * nominal
     out[idx[ok]] = 2.0 * coef[ok, 2, :]
     return out
 

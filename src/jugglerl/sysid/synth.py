@@ -10,7 +10,8 @@ Kinds (what a lab would record):
 
 * ``hover``: the drone holds a set-point that moves +-5 cm every 1.5 s (k_f from the hover throttle).
 * ``step``: level attitude, open-loop throttle steps +-delta around hover (motor time constant).
-* ``drop``: the drone hovers, balls are released at rest above random racket points (restitution).
+* ``drop``: the drone hovers, balls are released at rest above random racket points and caught
+  (hidden) at the apex after the first bounce (restitution).
 * ``throw``: balls thrown upward beside the hovering drone (drag coefficient).
 
 Mocap artefacts: Gaussian position noise (``noise_m``, default 1 mm), attitude noise
@@ -56,7 +57,7 @@ class SynthConfig:
     burst_len: float = 3.0
     """Mean length of a dropout burst, samples."""
     segment_s: float | None = None
-    """Length of a segment, s (None: per kind, hover 6, step 3.5, drop 2.2, throw 1.8)."""
+    """Length of a segment, s (None: per kind, hover 6, step 3.5, drop 1.0, throw 1.8)."""
     gap_s: float = 1.0
     """Time between the end of a segment and the start of the next, s."""
     hide_below_m: float = 0.3
@@ -85,7 +86,7 @@ class SynthConfig:
     @property
     def duration(self) -> float:
         """Length of one segment, s."""
-        default = {"hover": 6.0, "step": 3.5, "drop": 2.2, "throw": 1.8}[self.kind]
+        default = {"hover": 6.0, "step": 3.5, "drop": 1.0, "throw": 1.8}[self.kind]
         return self.segment_s if self.segment_s is not None else default
 
 
@@ -200,6 +201,9 @@ def synth_log(params: SimParams, cfg: SynthConfig) -> Log:
     quad_q = np.empty((steps, n, 4))
     ball_p = np.empty((steps, n, 3))
     throttle = np.empty((steps, n))
+    caught = np.zeros((steps, n), dtype=bool)
+    bounced = torch.zeros(n, dtype=torch.bool)
+    held = torch.zeros(n, dtype=torch.bool)
     for k in range(steps):
         time_k = k / cfg.rate_hz
         if cfg.kind == "hover":
@@ -210,18 +214,24 @@ def synth_log(params: SimParams, cfg: SynthConfig) -> Log:
         cmd[:, 0] = cmd[:, 0].clamp(0.0, f_max4)
         quad_p[k], quad_q[k], ball_p[k] = state.pos.numpy(), state.quat.numpy(), state.ball_pos.numpy()
         throttle[k] = (cmd[:, 0] / f_max4).numpy()
-        state, _ = physics.step(state, cmd, sp)
+        held |= bounced & (state.ball_vel[:, 2] <= 0)  # drop tests: caught at the apex after a bounce
+        caught[k] = held.numpy()
+        state, events = physics.step(state, cmd, sp)
+        bounced |= events.contact.any(1)
 
     period = cfg.duration + cfg.gap_s
     t = (np.arange(steps)[:, None] / cfg.rate_hz + period * np.arange(n)[None, :]).T.reshape(-1)
     flat = {name: arr.transpose(1, 0, *range(2, arr.ndim)).reshape(n * steps, -1)
-            for name, arr in (("qp", quad_p), ("qq", quad_q), ("bp", ball_p), ("u", throttle[..., None]))}
+            for name, arr in (("qp", quad_p), ("qq", quad_q), ("bp", ball_p), ("u", throttle[..., None]),
+                              ("c", caught[..., None]))}
     total = n * steps
     qp = flat["qp"] + rng.normal(0.0, cfg.noise_m, (total, 3))
     qq = _noisy_quat(rng, flat["qq"], cfg.quat_noise_rad)
     bp = flat["bp"] + rng.normal(0.0, cfg.noise_m, (total, 3))
     quad_lost = _dropout_mask(rng, total, cfg.dropout, cfg.burst_len)
     ball_lost = _dropout_mask(rng, total, cfg.dropout, cfg.burst_len) | (flat["bp"][:, 2] < cfg.hide_below_m)
+    if cfg.kind == "drop":
+        ball_lost |= flat["c"][:, 0]
     qp[quad_lost] = np.nan
     qq[quad_lost] = np.nan
     bp[ball_lost] = np.nan
