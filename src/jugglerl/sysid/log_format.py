@@ -155,6 +155,26 @@ def read_log(path: str | Path) -> Log:
     return make_log(t, cols, str(path), tuple(comments))
 
 
+def concat_logs(logs: list[Log], gap_s: float = 1.0) -> Log:
+    """One log from several: each is shifted to start ``gap_s`` after the previous one ends (so the
+    tools see separate segments); columns are the union, NaN where a log lacks one."""
+    if not logs:
+        raise ValueError("no logs given")
+    if len(logs) == 1:
+        return logs[0]
+    names = sorted(set().union(*(lg.columns for lg in logs)))
+    times, cols = [], {n: [] for n in names}
+    offset = 0.0
+    for lg in logs:
+        shift = offset - lg.t[0]
+        times.append(lg.t + shift)
+        for n in names:
+            cols[n].append(lg.columns.get(n, np.full(len(lg), np.nan)))
+        offset = lg.t[-1] + shift + gap_s
+    return make_log(np.concatenate(times), {n: np.concatenate(v) for n, v in cols.items()},
+                    " + ".join(lg.source for lg in logs), tuple(c for lg in logs for c in lg.comments))
+
+
 def _cell(v: float) -> str:
     return "" if not math.isfinite(v) else f"{v:.6f}"
 

@@ -160,8 +160,7 @@ def fit_restitution(log: Log, params: SimParams, window_s: float = 0.25, min_bou
     over up to ``racket_window_s`` before the impact.
     """
     log.require("restitution")
-    quad, ball, racket = params.quad, params.ball, params.racket
-    g = quad.gravity
+    ball, racket = params.ball, params.racket
     k_drag = ball.drag_k if params.ball_drag else 0.0
     ok = log.valid(*BALL_POS)
     t, p = log.t[ok], log.get(*BALL_POS)[ok]

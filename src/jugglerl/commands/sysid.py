@@ -1,0 +1,217 @@
+"""``jugglerl sysid``: calibrate the simulator from logs (thrust, restitution, drag), make synthetic logs,
+write the default parameter file. See docs/sysid.md for the workflow."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+
+def _common(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--log", type=Path, nargs="+", required=True, metavar="FILE",
+                   help=f"CSV log(s) with {what} (format: docs/sysid.md); several are used together")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="parameter file with the measured values the fit needs (default: the paper's values)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="write the --params file with the fitted values here (may be the --params file)")
+    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON here")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("sysid", help="system identification: calibrate the simulator's parameters from logs",
+                       description="Fit physical parameters from mocap/flight logs and write a parameter file "
+                                   "that train/eval/play load with --params (docs/sysid.md).")
+    tools = p.add_subparsers(dest="tool", metavar="TOOL", required=True)
+
+    t = tools.add_parser("thrust", help="k_f from hover throttle and mass; T_m from a throttle-step log",
+                         description="k_f = m (g + a_z) / (4 mean(throttle cos tilt) omega_max^2) over hover "
+                                     "segments (the paper's method); optionally the motor time constant T_m "
+                                     "from throttle steps.")
+    _common(t, "throttle, drone height and attitude while hovering")
+    t.add_argument("--step-log", type=Path, nargs="+", default=None, metavar="FILE",
+                   help="log(s) with open-loop throttle steps to fit the motor time constant T_m")
+    t.add_argument("--mass", type=float, default=None, help="measured total mass in kg (default: --params)")
+    t.add_argument("--omega-max", type=float, default=None,
+                   help="maximum rotor speed in rad/s (default: --params)")
+
+    r = tools.add_parser("restitution", help="restitution zones from drop tests + heat-map PNG",
+                         description="Detect bounces of balls dropped on the hovering racket, estimate e per "
+                                     "bounce from the relative normal velocity (drag, recoil by momentum), fit "
+                                     "the sweet-spot radius and e_sweet/e_outer, draw a Fig. 4-style heat map.")
+    _common(r, "the ball marker and the drone pose during drop tests")
+    r.add_argument("--outer-radius", type=float, default=None,
+                   help="physical racket radius in m (default: --params racket.outer_radius)")
+    r.add_argument("--plot", type=Path, default=Path("out/sysid/restitution_heatmap.png"),
+                   help="heat-map PNG (default out/sysid/restitution_heatmap.png)")
+    r.add_argument("--min-bounces", type=int, default=10, help="fewest usable bounces to accept (default 10)")
+
+    d = tools.add_parser("drag", help="ball drag coefficient C_d from free-flight tracks",
+                         description="Find free-flight ball tracks (|a + g| small) and fit p'' = g - k|v|v; "
+                                     "C_d = 2 m k / (rho pi r^2) with the ball mass, radius and air density "
+                                     "from --params.")
+    _common(d, "the ball marker in free flight (throws)")
+
+    s = tools.add_parser("synth", help="synthetic logs from the simulator with known parameters",
+                         description="Simulate hover, throttle-step, drop-test or throw segments and write a "
+                                     "log with mocap noise, dropouts and the given rate.")
+    s.add_argument("kind", choices=("hover", "step", "drop", "throw"), help="what the log records")
+    s.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV log to write")
+    s.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="true parameters (default: the twin preset: paper values, racket annulus to 10 cm)")
+    s.add_argument("--segments", type=int, default=None,
+                   help="segments: drops, throws, step runs or hover runs (default hover 4, step 4, drop 80, "
+                        "throw 8)")
+    s.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    s.add_argument("--noise", type=float, default=0.001, help="mocap position noise std in m (default 0.001)")
+    s.add_argument("--rate", type=float, default=120.0, help="mocap sample rate in Hz (default 120)")
+    s.add_argument("--dropout", type=float, default=0.02, help="fraction of lost mocap samples (default 0.02)")
+
+    q = tools.add_parser("params", help="write a parameter file (the paper's values or a preset's)",
+                         description="Write the physical parameters of a preset as a commented YAML file.")
+    q.add_argument("--out", type=Path, required=True, metavar="FILE", help="YAML file to write")
+    q.add_argument("--preset", default=None, help="take a task preset's physics (default: the paper's values)")
+    return p
+
+
+def _base(path: Path | None):
+    from jugglerl.params import SimParams
+    from jugglerl.params_file import load_params
+
+    return SimParams() if path is None else load_params(path)
+
+
+def _logs(paths: list[Path]):
+    from jugglerl.sysid.log_format import concat_logs, read_log
+
+    return concat_logs([read_log(p) for p in paths])
+
+
+def _history(path: Path | None) -> list[str]:
+    if path is None or not path.is_file():
+        return []
+    return [line[2:] for line in path.read_text().splitlines() if line.startswith("# sysid ")]
+
+
+def _write(args: argparse.Namespace, sim, note: str, result: dict) -> None:
+    from jugglerl.params_file import save_params
+
+    if args.out is not None:
+        stamp = time.strftime("%Y-%m-%d %H:%M")
+        logs = ", ".join(str(p) for p in [*args.log, *(getattr(args, "step_log", None) or [])])
+        header = "\n".join([*_history(args.params), f"sysid {args.tool} {stamp}: {note} (logs: {logs})"])
+        save_params(args.out, sim, header)
+        print(f"wrote {args.out}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+        print(f"wrote {args.json}")
+
+
+def _thrust(args: argparse.Namespace) -> int:
+    from jugglerl.sysid.thrust import fit_motor_time_constant, fit_thrust
+
+    sim = _base(args.params)
+    quad = sim.quad
+    mass = quad.mass if args.mass is None else args.mass
+    omega_max = quad.omega_max if args.omega_max is None else args.omega_max
+    fit = fit_thrust(_logs(args.log), mass, omega_max, quad.gravity)
+    print(f"k_f = {fit.k_f:.4e} N/(rad/s)^2   (f_max {fit.f_max:.3f} N per rotor, hover throttle "
+          f"{fit.hover_throttle:.4f}; {fit.duration_s:.1f} s of hover in {fit.segments} segments; mass {mass:g} kg, "
+          f"omega_max {omega_max:g} rad/s)")
+    changes = {"mass": mass, "omega_max": omega_max, "k_f": float(fit.k_f)}
+    result = {"k_f": fit.k_f, "f_max": fit.f_max, "hover_throttle": fit.hover_throttle,
+              "hover_s": fit.duration_s, "mass": mass, "omega_max": omega_max}
+    note = f"k_f {fit.k_f:.4e}"
+    if args.step_log:
+        motor = fit_motor_time_constant(_logs(args.step_log))
+        print(f"T_m = {motor.time_constant:.4f} s   ({motor.steps} throttle steps, height rms "
+              f"{motor.rms_m * 1000:.2f} mm)")
+        changes["motor_time_constant"] = float(motor.time_constant)
+        result.update(motor_time_constant=motor.time_constant, steps=motor.steps)
+        note += f", T_m {motor.time_constant:.4f} s"
+    _write(args, replace(sim, quad=replace(quad, **changes)), note, result)
+    return 0
+
+
+def _restitution(args: argparse.Namespace) -> int:
+    from jugglerl.sysid.heatmap import plot_restitution_heatmap
+    from jugglerl.sysid.restitution import fit_restitution
+
+    sim = _base(args.params)
+    if args.outer_radius is not None:
+        if not args.outer_radius > 0:
+            raise ValueError(f"--outer-radius must be > 0 (got {args.outer_radius})")
+        sim = replace(sim, racket=replace(sim.racket, outer_radius=args.outer_radius,
+                                          sweet_radius=min(sim.racket.sweet_radius, args.outer_radius)))
+    fit = fit_restitution(_logs(args.log), sim, min_bounces=args.min_bounces)
+    print(f"sweet-spot radius = {fit.sweet_radius * 100:.2f} cm   e_sweet = {fit.e_sweet:.3f} +- "
+          f"{fit.e_sweet_std:.4f} ({fit.n_sweet} bounces)   e_outer = {fit.e_outer:.3f} +- {fit.e_outer_std:.4f} "
+          f"({fit.n_outer} bounces); {fit.rejected} candidate bounces rejected")
+    if fit.sweet_radius > sim.racket.outer_radius:
+        raise ValueError(f"fitted sweet-spot radius {fit.sweet_radius:.4f} m exceeds racket.outer_radius "
+                         f"{sim.racket.outer_radius} m: pass the physical racket radius with --outer-radius")
+    png = plot_restitution_heatmap(fit, sim.racket.outer_radius, args.plot)
+    print(f"heat map: {png}")
+    racket = replace(sim.racket, sweet_radius=fit.sweet_radius, e_sweet=fit.e_sweet, e_outer=fit.e_outer)
+    result = {"sweet_radius": fit.sweet_radius, "e_sweet": fit.e_sweet, "e_outer": fit.e_outer,
+              "e_sweet_std": fit.e_sweet_std, "e_outer_std": fit.e_outer_std, "n_sweet": fit.n_sweet,
+              "n_outer": fit.n_outer, "rejected": fit.rejected,
+              "bounces": [{"t": b.t, "x": b.x, "y": b.y, "e": b.e, "speed_in": b.speed_in} for b in fit.bounces]}
+    note = f"sweet_radius {fit.sweet_radius:.4f} m, e_sweet {fit.e_sweet:.3f}, e_outer {fit.e_outer:.3f}"
+    _write(args, replace(sim, racket=racket), note, result)
+    return 0
+
+
+def _drag(args: argparse.Namespace) -> int:
+    from jugglerl.sysid.drag import fit_drag
+
+    sim = _base(args.params)
+    fit = fit_drag(_logs(args.log), sim.ball, sim.quad.gravity)
+    print(f"C_d = {fit.drag_coefficient:.3f} +- {fit.drag_coefficient_std:.3f}   (k = {fit.k:.3e} 1/m; "
+          f"{fit.tracks} free-flight tracks, {fit.samples} samples, rms {fit.rms_m * 1000:.2f} mm; ball "
+          f"{sim.ball.mass * 1000:g} g, r {sim.ball.radius * 100:g} cm)")
+    result = {"drag_coefficient": fit.drag_coefficient, "drag_coefficient_std": fit.drag_coefficient_std,
+              "k": fit.k, "tracks": fit.tracks, "per_track": list(fit.per_track_cd)}
+    ball = replace(sim.ball, drag_coefficient=float(fit.drag_coefficient))
+    _write(args, replace(sim, ball=ball), f"C_d {fit.drag_coefficient:.3f}", result)
+    return 0
+
+
+def _synth(args: argparse.Namespace) -> int:
+    import torch
+
+    from jugglerl.params_file import load_params
+    from jugglerl.sysid.log_format import write_log
+    from jugglerl.sysid.synth import SynthConfig, synth_log
+    from jugglerl.task.config import TaskConfig
+
+    torch.set_num_threads(1)
+    sim = TaskConfig.preset("twin").sim if args.params is None else load_params(args.params)
+    segments = args.segments or {"hover": 4, "step": 4, "drop": 80, "throw": 8}[args.kind]
+    cfg = SynthConfig(kind=args.kind, segments=segments, seed=args.seed, rate_hz=args.rate, noise_m=args.noise,
+                      dropout=args.dropout)
+    log = synth_log(sim, cfg)
+    write_log(args.out, log)
+    print(f"wrote {args.out}: {len(log)} rows, {segments} {args.kind} segments, {args.rate:g} Hz, "
+          f"noise {args.noise * 1000:g} mm")
+    return 0
+
+
+def _params(args: argparse.Namespace) -> int:
+    from jugglerl.params import SimParams
+    from jugglerl.params_file import save_params
+    from jugglerl.task.config import TaskConfig
+
+    sim = SimParams() if args.preset is None else TaskConfig.preset(args.preset).sim
+    note = "the paper's values" if args.preset is None else f"physics of the {args.preset} preset"
+    save_params(args.out, sim, f"{note}; written by jugglerl sysid params")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return {"thrust": _thrust, "restitution": _restitution, "drag": _drag, "synth": _synth,
+            "params": _params}[args.tool](args)
