@@ -94,7 +94,7 @@ def _validate_time(t: np.ndarray, source: str) -> None:
     if (step <= 0).any():
         i = int((step <= 0).argmax())
         raise ValueError(f"log {source}: time is not strictly increasing at data row {i + 2} "
-                         f"(t = {t[i + 1]!r} after {t[i]!r})")
+                         f"(t = {float(t[i + 1]):g} after {float(t[i]):g})")
 
 
 def make_log(t: np.ndarray, columns: dict[str, np.ndarray], source: str = "<memory>",
