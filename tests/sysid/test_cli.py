@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from jugglerl.cli import main
 from jugglerl.commands import task_from_args
 from jugglerl.params_file import load_params
 
 
+@pytest.mark.slow
 def test_workflow_from_logs_to_a_calibrated_file(tmp_path, capsys):
     d = tmp_path
     assert main(["sysid", "params", "--preset", "twin", "--out", str(d / "base.yaml")]) == 0

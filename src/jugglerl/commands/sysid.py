@@ -69,6 +69,15 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     s.add_argument("--rate", type=float, default=120.0, help="mocap sample rate in Hz (default 120)")
     s.add_argument("--dropout", type=float, default=0.02, help="fraction of lost mocap samples (default 0.02)")
 
+    a = tools.add_parser("accuracy", help="recovery errors of the tools on synthetic logs (several seeds)",
+                         description="Simulate hover, step, drop and throw logs with known parameters for each "
+                                     "seed, fit them, and print the errors against the truth and the targets.")
+    a.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default 5)")
+    a.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="true parameters (default: the twin preset)")
+    a.add_argument("--noise", type=float, default=0.001, help="mocap position noise std in m (default 0.001)")
+    a.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the errors as JSON here")
+
     q = tools.add_parser("params", help="write a parameter file (the paper's values or a preset's)",
                          description="Write the physical parameters of a preset as a commented YAML file.")
     q.add_argument("--out", type=Path, required=True, metavar="FILE", help="YAML file to write")
@@ -212,6 +221,34 @@ def _params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _accuracy(args: argparse.Namespace) -> int:
+    import torch
+
+    from jugglerl.params_file import load_params
+    from jugglerl.sysid.accuracy import TARGETS, recovery_errors
+    from jugglerl.task.config import TaskConfig
+
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1 (got {args.seeds})")
+    torch.set_num_threads(1)
+    sim = TaskConfig.preset("twin").sim if args.params is None else load_params(args.params)
+    rows = []
+    print("seed  " + "  ".join(f"{k:>18}" for k in TARGETS))
+    for seed in range(args.seeds):
+        err = recovery_errors(sim, seed, noise_m=args.noise)
+        rows.append(err)
+        print(f"{seed:4d}  " + "  ".join(f"{err[k]:+18.4f}" for k in TARGETS))
+    worst = {k: max(abs(r[k]) for r in rows) for k in TARGETS}
+    print("worst " + "  ".join(f"{worst[k]:18.4f}" for k in TARGETS))
+    print("target" + "  ".join(f"{TARGETS[k]:18.4f}" for k in TARGETS))
+    ok = all(worst[k] < TARGETS[k] for k in TARGETS)
+    print("all targets met" if ok else "some targets missed")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"errors": rows, "worst": worst, "targets": TARGETS}, indent=2))
+    return 0 if ok else 1
+
+
 def run(args: argparse.Namespace) -> int:
     return {"thrust": _thrust, "restitution": _restitution, "drag": _drag, "synth": _synth,
-            "params": _params}[args.tool](args)
+            "params": _params, "accuracy": _accuracy}[args.tool](args)

@@ -2,8 +2,8 @@
 
 Each log is a set of independent segments simulated as a batch (one env per segment) and laid out one
 after another in time (``segment_s + gap_s`` apart). The simulator runs with control period
-1 / rate_hz and ten physics sub-steps per sample (about 0.8 ms at 120 Hz, closer to continuous time
-than the training default of 5 ms), so every control step gives one mocap sample. A position-hold
+1 / rate_hz and ``substeps`` (10) physics sub-steps per sample (0.83 ms at 120 Hz, closer to continuous
+time than the training default of 5 ms), so every control step gives one mocap sample. A position-hold
 controller (PD on position, P on attitude, in CTBR commands) flies the drone from the true state.
 
 Kinds (what a lab would record):
@@ -66,12 +66,15 @@ class SynthConfig:
     """Range of the relative throttle step size for ``step`` logs."""
     drop_height: tuple[float, float] = (0.4, 0.8)
     """Release height range of ``drop`` balls above the racket, m."""
+    substeps: int = 10
+    """Physics sub-steps per sample (10 at 120 Hz: dt = 0.83 ms)."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"SynthConfig.kind must be one of {', '.join(KINDS)} (got {self.kind!r})")
-        if self.segments < 1:
-            raise ValueError(f"SynthConfig.segments must be >= 1 (got {self.segments})")
+        for name in ("segments", "substeps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"SynthConfig.{name} must be >= 1 (got {getattr(self, name)})")
         for name in ("rate_hz", "burst_len"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SynthConfig.{name} must be > 0 (got {getattr(self, name)})")
@@ -90,9 +93,9 @@ class SynthConfig:
         return self.segment_s if self.segment_s is not None else default
 
 
-def sample_params(params: SimParams, rate_hz: float) -> SimParams:
-    """``params`` with one control step per sample and ten physics sub-steps per sample."""
-    return replace(params, control_dt=1.0 / rate_hz, dt=1.0 / (10.0 * rate_hz))
+def sample_params(params: SimParams, rate_hz: float, substeps: int = 10) -> SimParams:
+    """``params`` with one control step per sample and ``substeps`` physics sub-steps per sample."""
+    return replace(params, control_dt=1.0 / rate_hz, dt=1.0 / (substeps * rate_hz))
 
 
 def hold_command(state, target: torch.Tensor, params: SimParams, thrust: torch.Tensor | None = None) -> torch.Tensor:
@@ -187,7 +190,7 @@ def _throttle_schedule(cfg: SynthConfig, params: SimParams, rng: np.random.Gener
 def synth_log(params: SimParams, cfg: SynthConfig) -> Log:
     """Simulate ``cfg.segments`` segments of ``cfg.kind`` with ``params`` and return the noisy log."""
     rng = np.random.default_rng(cfg.seed)
-    sp = sample_params(params, cfg.rate_hz)
+    sp = sample_params(params, cfg.rate_hz, cfg.substeps)
     steps = int(round(cfg.duration * cfg.rate_hz))
     pos0, ball0, vel0 = _initial(cfg, params, rng)
     f64 = torch.float64
