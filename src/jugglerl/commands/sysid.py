@@ -147,7 +147,7 @@ def _thrust(args: argparse.Namespace) -> int:
 
 def _restitution(args: argparse.Namespace) -> int:
     from jugglerl.sysid.heatmap import plot_restitution_heatmap
-    from jugglerl.sysid.restitution import fit_restitution
+    from jugglerl.sysid.restitution import RestitutionConfig, fit_restitution
 
     sim = _base(args.params)
     if args.outer_radius is not None:
@@ -155,10 +155,13 @@ def _restitution(args: argparse.Namespace) -> int:
             raise ValueError(f"--outer-radius must be > 0 (got {args.outer_radius})")
         sim = replace(sim, racket=replace(sim.racket, outer_radius=args.outer_radius,
                                           sweet_radius=min(sim.racket.sweet_radius, args.outer_radius)))
-    fit = fit_restitution(_logs(args.log), sim, min_bounces=args.min_bounces)
+    fit = fit_restitution(_logs(args.log), sim, RestitutionConfig(min_bounces=args.min_bounces))
     print(f"sweet-spot radius = {fit.sweet_radius * 100:.2f} cm   e_sweet = {fit.e_sweet:.3f} +- "
           f"{fit.e_sweet_std:.4f} ({fit.n_sweet} bounces)   e_outer = {fit.e_outer:.3f} +- {fit.e_outer_std:.4f} "
           f"({fit.n_outer} bounces); {fit.rejected} candidate bounces rejected")
+    if fit.outside:
+        print(f"note: {fit.outside} bounce-like minima beyond racket.outer_radius + 2 cm were ignored; if they "
+              f"are racket hits, pass the physical racket radius with --outer-radius")
     if fit.sweet_radius > sim.racket.outer_radius:
         raise ValueError(f"fitted sweet-spot radius {fit.sweet_radius:.4f} m exceeds racket.outer_radius "
                          f"{sim.racket.outer_radius} m: pass the physical racket radius with --outer-radius")
@@ -167,7 +170,7 @@ def _restitution(args: argparse.Namespace) -> int:
     racket = replace(sim.racket, sweet_radius=fit.sweet_radius, e_sweet=fit.e_sweet, e_outer=fit.e_outer)
     result = {"sweet_radius": fit.sweet_radius, "e_sweet": fit.e_sweet, "e_outer": fit.e_outer,
               "e_sweet_std": fit.e_sweet_std, "e_outer_std": fit.e_outer_std, "n_sweet": fit.n_sweet,
-              "n_outer": fit.n_outer, "rejected": fit.rejected,
+              "n_outer": fit.n_outer, "rejected": fit.rejected, "outside": fit.outside,
               "bounces": [{"t": b.t, "x": b.x, "y": b.y, "e": b.e, "speed_in": b.speed_in} for b in fit.bounces]}
     note = f"sweet_radius {fit.sweet_radius:.4f} m, e_sweet {fit.e_sweet:.3f}, e_outer {fit.e_outer:.3f}"
     _write(args, replace(sim, racket=racket), note, result)

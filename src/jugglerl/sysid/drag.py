@@ -25,6 +25,21 @@ MAX_GAP_S = 0.1
 
 
 @dataclass(frozen=True)
+class DragConfig:
+    """Free-flight detection of :func:`fit_drag`."""
+
+    tol: float = 3.0
+    """Largest |a + g| (local quadratic fit) still counted as free flight, m/s^2."""
+    min_track_s: float = 0.3
+    """Shortest free-flight track used, s."""
+
+    def __post_init__(self) -> None:
+        for name in ("tol", "min_track_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"DragConfig.{name} must be > 0 (got {getattr(self, name)})")
+
+
+@dataclass(frozen=True)
 class DragFit:
     """Result of :func:`fit_drag`."""
 
@@ -64,9 +79,10 @@ def free_flight_tracks(t: np.ndarray, p: np.ndarray, gravity: float, tol: float 
     return tracks
 
 
-def fit_drag(log: Log, ball: BallParams, gravity: float = 9.81, tol: float = 3.0,
-             min_track_s: float = 0.3) -> DragFit:
+def fit_drag(log: Log, ball: BallParams, gravity: float = 9.81, cfg: DragConfig | None = None) -> DragFit:
     """C_d of ``ball`` (mass, radius, air density taken from it) from the ball tracks in ``log``."""
+    cfg = cfg or DragConfig()
+    tol, min_track_s = cfg.tol, cfg.min_track_s
     log.require("drag")
     ok = log.valid(*BALL_POS)
     t, p = log.t[ok], log.get(*BALL_POS)[ok]

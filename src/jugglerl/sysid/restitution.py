@@ -36,6 +36,34 @@ MAX_GAP_S = 0.1
 
 
 @dataclass(frozen=True)
+class RestitutionConfig:
+    """Bounce detection windows and quality gates of :func:`fit_restitution`."""
+
+    window_s: float = 0.25
+    """Longest ball flight fitted on each side of a bounce, s."""
+    min_bounces: int = 10
+    """Fewest usable bounces to accept the log."""
+    min_per_zone: int = 3
+    """Fewest bounces in each restitution zone."""
+    min_speed: float = 1.0
+    """Slowest accepted approach speed along the racket normal, m/s."""
+    racket_window_s: float = 0.3
+    """Racket track fitted before the impact (its velocity and rotation rate), s."""
+    settle_s: float = 0.8
+    """Bounces this soon after the previous impact are rejected (the drone still recovers), s."""
+
+    def __post_init__(self) -> None:
+        for name in ("window_s", "min_speed", "racket_window_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"RestitutionConfig.{name} must be > 0 (got {getattr(self, name)})")
+        if self.settle_s < 0:
+            raise ValueError(f"RestitutionConfig.settle_s must be >= 0 (got {self.settle_s})")
+        if self.min_per_zone < 1 or self.min_bounces < 2 * self.min_per_zone:
+            raise ValueError(f"RestitutionConfig.min_bounces must be >= 2 * min_per_zone >= 2 (got "
+                             f"{self.min_bounces}, {self.min_per_zone})")
+
+
+@dataclass(frozen=True)
 class Bounce:
     """One detected impact."""
 
@@ -78,6 +106,8 @@ class RestitutionFit:
     """Every bounce used."""
     rejected: int
     """Candidate bounces rejected (short windows, bad fits, implausible e)."""
+    outside: int
+    """Bounce-like minima beyond racket.outer_radius + 2 cm, ignored (is the racket radius right?)."""
 
 
 def _racket_track(log: Log, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -97,10 +127,10 @@ def _interp_rows(t: np.ndarray, tr: np.ndarray, values: np.ndarray) -> np.ndarra
 def find_bounces(t: np.ndarray, height: np.ndarray, lateral: np.ndarray, ball_radius: float,
                  outer_radius: float) -> np.ndarray:
     """Indices of bounce candidates: local minima of ``height`` (T,) (ball centre above the racket
-    plane) within ball_radius + 3 cm, ``lateral`` (T,) distance from the racket axis within the racket
-    (+ 2 cm), with the ball >= 1 cm higher within 0.1 s on both sides."""
-    out = []
-    near = np.flatnonzero((height < ball_radius + 0.03) & (lateral < outer_radius + 0.02))
+    plane) within ball_radius + 3 cm, ``lateral`` (T,) distance from the racket axis within
+    ``outer_radius``, with the ball >= 1 cm higher within 0.1 s on both sides."""
+    out: list[int] = []
+    near = np.flatnonzero((height < ball_radius + 0.03) & (lateral < outer_radius))
     for i in near:
         lo, hi = max(i - 3, 0), min(i + 4, t.size)
         if height[i] > height[lo:hi].min() or (out and i - out[-1] <= 3):
@@ -148,17 +178,14 @@ def fit_zones(radius: np.ndarray, e: np.ndarray, min_per_zone: int = 3) -> tuple
     return 0.5 * (r[s - 1] + r[s]), float(m_in), float(m_out), int(s)
 
 
-def fit_restitution(log: Log, params: SimParams, window_s: float = 0.25, min_bounces: int = 10,
-                    min_per_zone: int = 3, min_speed: float = 1.0, racket_window_s: float = 0.3,
-                    settle_s: float = 0.8) -> RestitutionFit:
+def fit_restitution(log: Log, params: SimParams, cfg: RestitutionConfig | None = None) -> RestitutionFit:
     """Bounces, per-bounce restitution and the two-zone fit from a drop-test log (see module docstring).
 
     ``params`` supplies the racket offset and outer radius, the ball radius/mass/drag, the drone mass
-    and inertia and gravity (the measured values: pass the calibrated parameter file). Bounces slower
-    than ``min_speed`` (m/s along the normal) or within ``settle_s`` of the previous impact (the drone
-    is still recovering from its kick) are rejected; the racket velocity comes from a quadratic fit
-    over up to ``racket_window_s`` before the impact.
+    and inertia and gravity (the measured values: pass the calibrated parameter file). ``cfg`` sets the
+    windows and quality gates (see :class:`RestitutionConfig`).
     """
+    cfg = cfg or RestitutionConfig()
     log.require("restitution")
     ball, racket = params.ball, params.racket
     k_drag = ball.drag_k if params.ball_drag else 0.0
@@ -175,34 +202,36 @@ def fit_restitution(log: Log, params: SimParams, window_s: float = 0.25, min_bou
     rel = p - c_b
     height = np.sum(rel * n_b, axis=1)
     lateral = np.linalg.norm(rel - height[:, None] * n_b, axis=1)
-    cand = find_bounces(t, height, lateral, ball.radius, racket.outer_radius)
+    cand = find_bounces(t, height, lateral, ball.radius, racket.outer_radius + 0.02)
+    outside = len(find_bounces(t, height, lateral, ball.radius, np.inf)) - len(cand)
     bounces: list[Bounce] = []
     rejected = 0
     for j, i in enumerate(cand):
         lo_idx = cand[j - 1] + 2 if j > 0 else 0
         hi_idx = cand[j + 1] - 1 if j + 1 < len(cand) else t.size
-        pre = _window(t, i, lo_idx, hi_idx, window_s, -1)
-        post = _window(t, i, lo_idx, hi_idx, window_s, +1)
+        pre = _window(t, i, lo_idx, hi_idx, cfg.window_s, -1)
+        post = _window(t, i, lo_idx, hi_idx, cfg.window_s, +1)
         t_prev = t[cand[j - 1]] if j > 0 else -math.inf
         b = None
         if min(pre.size, post.size) >= 6:
-            b = _bounce(t, p, pre, post, i, tr, centre, rot, params, k_drag, t_prev + settle_s, min_speed,
-                        racket_window_s)
+            b = _bounce(t, p, pre, post, i, tr, centre, rot, params, k_drag, t_prev + cfg.settle_s,
+                        cfg.min_speed, cfg.racket_window_s)
         if b is None:
             rejected += 1
         else:
             bounces.append(b)
-    if len(bounces) < min_bounces:
-        raise ValueError(f"log {log.source}: found {len(bounces)} usable bounces ({rejected} rejected), need >= "
-                         f"{min_bounces}: drop more balls on the hovering racket (see docs/sysid.md)")
+    if len(bounces) < cfg.min_bounces:
+        hint = f"; {outside} more beyond the racket radius + 2 cm: check racket.outer_radius" if outside else ""
+        raise ValueError(f"log {log.source}: found {len(bounces)} usable bounces ({rejected} rejected{hint}), "
+                         f"need >= {cfg.min_bounces}: drop more balls on the hovering racket (see docs/sysid.md)")
     radius = np.array([b.radius for b in bounces])
     e = np.array([b.e for b in bounces])
-    sweet, e_s, e_o, n_in = fit_zones(radius, e, min_per_zone)
+    sweet, e_s, e_o, n_in = fit_zones(radius, e, cfg.min_per_zone)
     inner = radius <= sweet
     std = [float(np.std(e[m], ddof=1) / math.sqrt(m.sum())) for m in (inner, ~inner)]
     return RestitutionFit(sweet_radius=float(sweet), e_sweet=e_s, e_outer=e_o, e_sweet_std=std[0],
                           e_outer_std=std[1], n_sweet=n_in, n_outer=len(bounces) - n_in,
-                          bounces=tuple(bounces), rejected=rejected)
+                          bounces=tuple(bounces), rejected=rejected, outside=outside)
 
 
 def _bounce(t, p, pre, post, i, tr, centre, rot, params: SimParams, k_drag: float, t_settled: float,

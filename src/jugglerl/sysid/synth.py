@@ -68,6 +68,8 @@ class SynthConfig:
     """Release height range of ``drop`` balls above the racket, m."""
     substeps: int = 10
     """Physics sub-steps per sample (10 at 120 Hz: dt = 0.83 ms)."""
+    catch: bool = True
+    """``drop``: hide the ball from the apex after its first bounce (False: it keeps bouncing)."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -233,7 +235,7 @@ def synth_log(params: SimParams, cfg: SynthConfig) -> Log:
     bp = flat["bp"] + rng.normal(0.0, cfg.noise_m, (total, 3))
     quad_lost = _dropout_mask(rng, total, cfg.dropout, cfg.burst_len)
     ball_lost = _dropout_mask(rng, total, cfg.dropout, cfg.burst_len) | (flat["bp"][:, 2] < cfg.hide_below_m)
-    if cfg.kind == "drop":
+    if cfg.kind == "drop" and cfg.catch:
         ball_lost |= flat["c"][:, 0]
     qp[quad_lost] = np.nan
     qq[quad_lost] = np.nan

@@ -29,6 +29,27 @@ MAX_GAP_S = 0.2
 
 
 @dataclass(frozen=True)
+class MotorConfig:
+    """Step detection and search range of :func:`fit_motor_time_constant`."""
+
+    min_rel_step: float = 0.05
+    """Smallest throttle change counted as a step, relative to the throttle before it."""
+    pre_s: float = 0.2
+    """Height track fitted before each step (at most; stops at the previous step), s."""
+    post_s: float = 0.3
+    """Height track fitted after each step (at most; stops at the next step), s."""
+    bounds: tuple[float, float] = (0.002, 0.2)
+    """Search range of T_m, s."""
+
+    def __post_init__(self) -> None:
+        for name in ("min_rel_step", "pre_s", "post_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MotorConfig.{name} must be > 0 (got {getattr(self, name)})")
+        if not 0 < self.bounds[0] < self.bounds[1]:
+            raise ValueError(f"MotorConfig.bounds must be (lo, hi) with 0 < lo < hi (got {self.bounds})")
+
+
+@dataclass(frozen=True)
 class ThrustFit:
     """Result of :func:`fit_thrust`."""
 
@@ -184,15 +205,16 @@ def _residual(grid: np.ndarray, phi: np.ndarray, t: np.ndarray, z: np.ndarray, w
     return float(r @ r), int(y.size)
 
 
-def fit_motor_time_constant(log: Log, min_rel_step: float = 0.05, pre_s: float = 0.2, post_s: float = 0.3,
-                            bounds: tuple[float, float] = (0.002, 0.2)) -> MotorFit:
+def fit_motor_time_constant(log: Log, cfg: MotorConfig | None = None) -> MotorFit:
     """T_m from a throttle-step log (columns t, throttle, quad_z, quad quaternion)."""
+    cfg = cfg or MotorConfig()
+    min_rel_step, bounds = cfg.min_rel_step, cfg.bounds
     log.require("thrust")
     u = _forward_fill(log.columns[THROTTLE])
     r33 = _tilt_cos(log)
     z = log.columns["quad_z"]
     ok = np.isfinite(z)
-    windows = _step_windows(log, u, min_rel_step, pre_s, post_s)
+    windows = _step_windows(log, u, min_rel_step, cfg.pre_s, cfg.post_s)
     if not windows:
         raise ValueError(f"log {log.source}: no throttle steps found (need throttle changes of > "
                          f"{100 * min_rel_step:g} % with >= 0.04 s before and 0.08 s after them)")
