@@ -8,6 +8,7 @@ import sys
 from dataclasses import fields, is_dataclass, replace
 from pathlib import Path
 
+from jugglerl.commands import add_params_arg, task_from_args
 from jugglerl.task.config import PRESETS, TaskConfig
 from jugglerl.training.config import PROFILES
 
@@ -16,6 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a juggling policy with PPO (rsl_rl)",
                        description="Train a juggling policy with PPO (rsl_rl OnPolicyRunner, asymmetric critic).")
     p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default: real)")
+    add_params_arg(p)
     p.add_argument("--profile", default="cpu", choices=sorted(PROFILES),
                    help="hyper-parameter profile: cpu (64x64, 2-core laptop) or gpu (3x256, reference)")
     p.add_argument("--envs", type=int, default=None, help="parallel envs (default: profile's, 4096)")
@@ -129,11 +131,12 @@ def run(args: argparse.Namespace) -> int:
         overrides["threads"] = args.threads
     overrides.update(parse_overrides(args.set))
     cfg = TrainConfig.from_profile(args.profile, **overrides)
+    # preset, then the parameter file, then --task overrides; saved in the run's config.yaml and policy.pt
+    task = apply_task_overrides(task_from_args(args.preset, args.params), args.task)
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0
     out = args.out or Path("runs") / f"{args.preset}-s{args.seed}"
-    task = apply_task_overrides(TaskConfig.preset(args.preset), args.task)
     command = "jugglerl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
     try:
         m = train(cfg, out, iterations=iterations, minutes=minutes, device=device, resume=args.resume,
