@@ -126,3 +126,19 @@ def test_first_order_rotor_lag() -> None:
         state, _ = step(state, cmd, p)
         expected = target * (1 - math.exp(-k * p.dt / p.quad.motor_time_constant))
         assert torch.allclose(state.rotor_speed, torch.full((1, 4), expected, dtype=F64), rtol=1e-9)
+
+
+def test_thrust_impulse_matches_the_continuous_rotor_lag() -> None:
+    """Climb velocity after a thrust step from rest (no gravity) equals the closed-form integral of
+    k_f * Omega(t)^2 / m for Omega(t) = W (1 - exp(-t / T_m)), at the default 5 ms sub-step."""
+    p = SimParams(quad=QuadParams(gravity=0.0))
+    state = reset(p, torch.zeros(1, 3, dtype=F64), torch.full((1, 3), 10.0, dtype=F64))
+    cmd = torch.tensor([[4 * 2.0, 0.0, 0.0, 0.0]], dtype=F64)  # 2 N per rotor from rest
+    tau, m, w2 = p.quad.motor_time_constant, p.quad.mass, 2.0 / p.quad.k_f
+    for k in range(1, 6):  # 5 control steps = 20 sub-steps = 0.1 s
+        state, _ = step(state, cmd, p)
+        t = k * p.control_dt
+        # integral of (1 - e^{-s/T})^2 ds from 0 to t
+        integral = t - 2 * tau * (1 - math.exp(-t / tau)) + tau / 2 * (1 - math.exp(-2 * t / tau))
+        expected = 4 * p.quad.k_f * w2 * integral / m
+        assert state.vel[0, 2].item() == pytest.approx(expected, rel=1e-9)

@@ -16,6 +16,7 @@ import math
 import torch
 
 from jugglerl.params import SimParams
+from jugglerl.physics.quadrotor import lag_coefficients, mean_square_lag
 from jugglerl.physics.rate_controller import ROTOR_SPIN, Consts
 
 Vec = list[torch.Tensor]
@@ -58,7 +59,7 @@ def step_components(
     if params.ball_drag:
         ball = params.ball
         k_drag = (0.5 * ball.air_density * ball.drag_coefficient * math.pi * ball.radius**2) / ball_mass
-    decay = math.exp(-dt / quad.motor_time_constant)
+    decay, k1, k2 = lag_coefficients(dt, quad.motor_time_constant)
     spin = ROTOR_SPIN
     half_top = 0.5 * top
     g = quad.gravity
@@ -96,8 +97,8 @@ def step_components(
         z = torch.minimum(torch.maximum(yaw, -half_top - u_min), half_top - u_max)
         rotor_cmd = [(f[j] + z * spin[j]).clamp(0.0, top).sqrt() for j in range(4)]
         # rotor lag + rigid body (quadrotor.rigid_body_rows)
+        sq = [mean_square_lag(r[j], rotor_cmd[j], k1, k2) for j in range(4)]
         r = [torch.lerp(rotor_cmd[j], r[j], decay) for j in range(4)]
-        sq = [x * x for x in r]
         sum02, sum13, dif02, dif13 = sq[0] + sq[2], sq[1] + sq[3], sq[0] - sq[2], sq[1] - sq[3]
         thrust_dt = (xl["w_t"] * dt) * (sum02 + sum13)
         acc = [xl["w_x"] * (dif02 + dif13), xl["w_y"] * (dif13 - dif02), xl["w_z"] * (sum02 - sum13)]

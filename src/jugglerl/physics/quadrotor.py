@@ -2,7 +2,10 @@
 
 Rotor speeds follow a first-order lag, integrated exactly over the sub-step:
 Omega <- Omega_cmd + (Omega - Omega_cmd) exp(-dt / T_m). Forces f_j = k_f Omega_j^2 and drag torques
-k_m Omega_j^2 come from the updated rotor speeds; velocity is updated before position
+k_m Omega_j^2 use the exact mean of Omega_j(t)^2 over the sub-step (``mean_square_lag``), so the
+thrust impulse of a sub-step equals that of the continuous first-order rotor (using the end-of-step
+speed instead would make the rotors lead by about one sub-step: an effective T_m of ~22 ms instead
+of 27 ms at dt = 5 ms, found by the SysID motor-step fit); velocity is updated before position
 (semi-implicit/symplectic Euler), the attitude with the exact exponential map of the new rate.
 Rows layout: (3, N) vectors, (4, N) quaternions/rotors, (9, N) row-major rotation matrices.
 """
@@ -21,6 +24,24 @@ from jugglerl.physics.rotations import integrate_quat_rows
 def hover_rotor_speed(quad: QuadParams) -> float:
     """Rotor speed at which four rotors carry the weight, rad/s."""
     return math.sqrt(quad.mass * quad.gravity / (4.0 * quad.k_f))
+
+
+def lag_coefficients(dt: float, time_constant: float) -> tuple[float, float, float]:
+    """(decay, k1, k2) of the first-order rotor lag over one sub-step of ``dt`` s.
+
+    With Omega(t) = c + b exp(-t / T) (c the command, b = Omega(0) - c): Omega(dt) = c + b * decay and
+    mean over [0, dt] of Omega(t)^2 = c^2 + 2 c b k1 + b^2 k2.
+    """
+    decay = math.exp(-dt / time_constant)
+    k1 = time_constant / dt * (1.0 - decay)
+    k2 = time_constant / (2.0 * dt) * (1.0 - decay * decay)
+    return decay, k1, k2
+
+
+def mean_square_lag(rotor: torch.Tensor, rotor_cmd: torch.Tensor, k1: float, k2: float) -> torch.Tensor:
+    """Exact sub-step mean of Omega^2 for rotor speeds ``rotor`` at the start and command ``rotor_cmd``."""
+    b = rotor - rotor_cmd
+    return rotor_cmd * rotor_cmd + b * (rotor_cmd * (2.0 * k1) + b * k2)
 
 
 def rigid_body_rows(
@@ -42,9 +63,9 @@ def rigid_body_rows(
     (from the rate controller). Returns (pos, quat, vel, omega, rotor).
     """
     dt = params.dt
-    decay = math.exp(-dt / params.quad.motor_time_constant)
+    decay, k1, k2 = lag_coefficients(dt, params.quad.motor_time_constant)
+    acc = c.wrench(mean_square_lag(rotor, rotor_cmd, k1, k2))  # (4, N): T/m, tau/J
     rotor = torch.lerp(rotor_cmd, rotor, decay)
-    acc = c.wrench(rotor * rotor)  # (4, N): T/m, tau/J
     vel = torch.addcmul(vel + c.gravity_dt, rot[2::3], acc[0], value=dt)  # rot[2::3]: body z in world
     pos = torch.add(pos, vel, alpha=dt)
     omega = torch.addcmul(torch.add(omega, acc[1:], alpha=dt), prods, c.gyro_inv_j, value=-dt)
