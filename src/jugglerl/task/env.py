@@ -64,6 +64,18 @@ class StepResult:
         return self.terminated | self.truncated
 
 
+def action_to_ctbr(action: torch.Tensor, cfg: TaskConfig) -> torch.Tensor:
+    """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [collective thrust N, body rates rad/s].
+
+    The one action mapping (training, evaluation and the deployment runtime use it): thrust =
+    (a0 + 1) / 2 * ``cfg.thrust_max_acc`` * mass, body rates = a1..a3 * ``cfg.rate_max``. Actions
+    outside [-1, 1] are clipped.
+    """
+    a = action.clamp(-1.0, 1.0)
+    thrust = (a[:, :1] + 1.0) * (0.5 * cfg.thrust_max_acc * cfg.sim.quad.mass)
+    return torch.cat((thrust, a[:, 1:] * cfg.rate_max), dim=-1)
+
+
 def _uniform(rng: tuple[float, ...], nominal: float, n: int, gen: torch.Generator,
              device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     if not rng:
@@ -142,10 +154,8 @@ class JuggleEnv:
         return obs, critic_observation(obs, progress)
 
     def action_to_command(self, action: torch.Tensor) -> torch.Tensor:
-        """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [thrust N, body rates rad/s] (the one mapping)."""
-        a = action.clamp(-1.0, 1.0)
-        thrust = (a[:, :1] + 1.0) * (0.5 * self.cfg.thrust_max_acc * self.cfg.sim.quad.mass)
-        return torch.cat((thrust, a[:, 1:] * self.cfg.rate_max), dim=-1)
+        """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [thrust N, body rates rad/s] (see action_to_ctbr)."""
+        return action_to_ctbr(action, self.cfg)
 
     # ----------------------------------------------------------------------------------------------
     def step(self, action: torch.Tensor) -> StepResult:

@@ -108,7 +108,8 @@ def load_policy(spec: str | Path = "default", preset: str = "real", device: str 
     if blob["obs_dim"] != POLICY_OBS_DIM:
         raise ValueError(f"{path} expects {blob['obs_dim']}-d observations; this version uses {POLICY_OBS_DIM}")
     policy = Policy(blob["hidden_dims"], blob["activation"], blob["obs_dim"],
-                    meta={"preset": blob.get("preset"), "info": blob.get("info", {}), "path": str(path)})
+                    meta={"preset": blob.get("preset"), "info": blob.get("info", {}), "path": str(path),
+                          "task": blob.get("task")})
     try:
         policy.actor.load_state_dict(blob["actor_state_dict"], strict=True)
     except RuntimeError as exc:

@@ -1,0 +1,249 @@
+"""State transports: LCP over UDP, and a deliberately conventional baseline (JSON lines over TCP).
+
+Both carry the same content (``lcp.StateMsg``) and keep only the newest state by sequence number.
+Receivers are non-blocking: ``fileno()`` for ``select``, ``drain()`` reads everything waiting.
+
+The baseline ships state the way a middleware bridge does: one self-describing message per update
+(a ``nav_msgs/Odometry``-like JSON object with a header, frame ids, pose and twist with their 6x6
+covariances, and the ball as point + twist), newline-delimited over one TCP stream with default
+socket options (Nagle on), decoded with ``json.loads``. It is the comparison point for LCP's
+latency (``jugglerl deploy bench transport``), not something to deploy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import time
+from dataclasses import dataclass
+from urllib.parse import urlparse
+
+from jugglerl.deploy.lcp import MAX_DATAGRAM, MSG_STATE, SEQ_MOD, Datagram, NewestFilter, StateMsg, pack
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A parsed ``scheme://host:port`` address."""
+
+    scheme: str
+    """udp, tcp or mavlink (mavlink endpoints keep pymavlink's own string in ``raw``)."""
+    host: str
+    """Host name or IP."""
+    port: int
+    """Port number."""
+    raw: str
+    """The original string."""
+
+
+def parse_endpoint(url: str, schemes: tuple[str, ...]) -> Endpoint:
+    """Parse ``udp://host:port`` style URLs; raises ValueError naming the bad part."""
+    u = urlparse(url)
+    if u.scheme not in schemes:
+        raise ValueError(f"endpoint {url!r}: scheme must be one of {', '.join(s + '://' for s in schemes)}")
+    if u.scheme == "mavlink":
+        return Endpoint("mavlink", u.hostname or "", u.port or 0, url)
+    try:
+        port = u.port
+    except ValueError:
+        port = None
+    if not u.hostname or port is None:
+        raise ValueError(f"endpoint {url!r}: expected {u.scheme}://HOST:PORT")
+    return Endpoint(u.scheme, u.hostname, port, url)
+
+
+class LcpUdpSender:
+    """Sends LCP messages to ``host:port`` over UDP with its own sequence counter."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.connect((host, port))
+        self.seq = 0
+
+    def send(self, msg, stamp_ns: int | None = None) -> None:
+        self.sock.send(pack(msg, self.seq, stamp_ns))
+        self.seq = (self.seq + 1) % SEQ_MOD
+
+    def send_raw(self, data: bytes) -> None:
+        self.sock.send(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class LcpUdpReceiver:
+    """Bound non-blocking UDP socket; keeps the newest valid message of ``msg_type``.
+
+    ``port`` 0 picks a free port (see ``address``). Invalid datagrams are counted in
+    ``filter.rejected`` and never raise.
+    """
+
+    def __init__(self, host: str, port: int, msg_type: int = MSG_STATE) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.filter = NewestFilter(msg_type)
+        self.last_rx_ns = 0
+        self._buf = bytearray(MAX_DATAGRAM + 1)  # one extra byte detects oversized datagrams
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    @property
+    def latest(self) -> Datagram | None:
+        return self.filter.latest
+
+    def drain(self, on_message=None) -> int:
+        """Read every waiting datagram; returns how many became the newest. ``on_message(dg, rx_ns)``
+        is called for each accepted one."""
+        new = 0
+        while True:
+            try:
+                n = self.sock.recv_into(self._buf)
+            except (BlockingIOError, InterruptedError):
+                return new
+            except OSError:  # e.g. ICMP port unreachable surfacing on a UDP socket
+                return new
+            rx_ns = time.time_ns()
+            dg = self.filter.offer(bytes(self._buf[:n]))
+            if dg is not None:
+                new += 1
+                self.last_rx_ns = rx_ns
+                if on_message is not None:
+                    on_message(dg, rx_ns)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+# ------------------------------------------------------------------------------------------------
+# Baseline: self-describing JSON over TCP
+
+def _vec(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def state_to_json(msg: StateMsg, seq: int, stamp_ns: int) -> bytes:
+    """One baseline message (Odometry-like JSON object + newline)."""
+    zero_cov = [0.0] * 36
+    w, x, y, z = msg.quat
+    header = {"seq": seq, "stamp": {"secs": stamp_ns // 1_000_000_000, "nsecs": stamp_ns % 1_000_000_000},
+              "frame_id": "world"}
+    obj = {
+        "header": header,
+        "child_frame_id": "drone/base_link",
+        "pose": {"pose": {"position": _vec(msg.pos), "orientation": {"x": x, "y": y, "z": z, "w": w}},
+                 "covariance": zero_cov},
+        "twist": {"twist": {"linear": _vec(msg.vel), "angular": _vec(msg.omega)}, "covariance": zero_cov},
+        "ball": {"header": header, "child_frame_id": "ball", "point": _vec(msg.ball_pos),
+                 "twist": {"linear": _vec(msg.ball_vel), "angular": _vec((0.0, 0.0, 0.0))},
+                 "covariance": zero_cov},
+    }
+    return (json.dumps(obj) + "\n").encode()
+
+
+def state_from_json(line: bytes) -> tuple[StateMsg, int, int]:
+    """Parse one baseline message -> (state, seq, stamp_ns); ValueError on anything malformed."""
+    try:
+        obj = json.loads(line)
+        h = obj["header"]
+        p, q = obj["pose"]["pose"]["position"], obj["pose"]["pose"]["orientation"]
+        tw, b = obj["twist"]["twist"], obj["ball"]
+
+        def v3(d):
+            return (float(d["x"]), float(d["y"]), float(d["z"]))
+
+        msg = StateMsg(v3(p), (float(q["w"]), float(q["x"]), float(q["y"]), float(q["z"])), v3(tw["linear"]),
+                       v3(tw["angular"]), v3(b["point"]), v3(b["twist"]["linear"]))
+        seq = int(h["seq"])
+        stamp = int(h["stamp"]["secs"]) * 1_000_000_000 + int(h["stamp"]["nsecs"])
+    except (KeyError, TypeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"malformed baseline message: {type(exc).__name__}") from None
+    if not all(math.isfinite(v) for v in msg.values()):
+        raise ValueError("malformed baseline message: non-finite value")
+    return msg, seq, stamp
+
+
+class BaselineTcpSender:
+    """Connects to a :class:`BaselineTcpReceiver` and writes one JSON line per state."""
+
+    def __init__(self, host: str, port: int, timeout: float = 5.0) -> None:
+        self.sock = socket.create_connection((host, port), timeout=timeout)
+        self.seq = 0
+
+    def send(self, msg: StateMsg, stamp_ns: int | None = None) -> None:
+        stamp_ns = time.time_ns() if stamp_ns is None else stamp_ns
+        self.sock.sendall(state_to_json(msg, self.seq, stamp_ns))
+        self.seq += 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class BaselineTcpReceiver:
+    """Listens on ``host:port``, accepts one sender, keeps the newest state by sequence number."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind((host, port))
+        self.server.listen(1)
+        self.conn: socket.socket | None = None
+        self._pending = b""
+        self.latest: Datagram | None = None
+        self.accepted = 0
+        self.rejected = 0
+        self.last_rx_ns = 0
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.server.getsockname()
+
+    def accept(self, timeout: float = 5.0) -> None:
+        self.server.settimeout(timeout)
+        self.conn, _ = self.server.accept()
+        self.conn.setblocking(False)
+
+    def fileno(self) -> int:
+        return self.conn.fileno() if self.conn is not None else self.server.fileno()
+
+    def drain(self, on_message=None) -> int:
+        if self.conn is None:
+            self.accept()
+        new = 0
+        while True:
+            try:
+                chunk = self.conn.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            if not chunk:
+                break
+            self._pending += chunk
+        rx_ns = time.time_ns()
+        *lines, self._pending = self._pending.split(b"\n")
+        for line in lines:
+            try:
+                msg, seq, stamp = state_from_json(line)
+            except ValueError:
+                self.rejected += 1
+                continue
+            if self.latest is not None and seq <= self.latest.seq:
+                self.rejected += 1
+                continue
+            self.latest = Datagram(MSG_STATE, seq, stamp, msg)
+            self.accepted += 1
+            self.last_rx_ns = rx_ns
+            new += 1
+            if on_message is not None:
+                on_message(self.latest, rx_ns)
+        return new
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()
+        self.server.close()
