@@ -1,0 +1,132 @@
+"""``jugglerl deploy run|bench``: the 50 Hz runtime on a drone, and its latency benchmarks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("deploy", help="run the ONNX policy on a vehicle (LCP state in, CTBR out) or benchmark it",
+                       description="Deployment runtime and its benchmarks; see docs/deploy.md.")
+    dsub = p.add_subparsers(dest="deploy_command", metavar="SUBCOMMAND", required=True)
+
+    r = dsub.add_parser("run", help="50 Hz loop: newest LCP state -> policy -> CTBR command",
+                        description="Receive LCP state on --state, run the ONNX policy at --rate Hz and send CTBR "
+                                    "commands to --command (LCP over UDP, or MAVLink SET_ATTITUDE_TARGET). Stale "
+                                    "(> --stale-ms) or malformed state, or a non-finite action, sends a level hover. "
+                                    "Stops on SIGINT/SIGTERM or after --duration.")
+    r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
+    r.add_argument("--state", required=True, help="where to receive LCP state: udp://BIND_HOST:PORT")
+    r.add_argument("--command", required=True,
+                   help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT (SET_ATTITUDE_TARGET)")
+    r.add_argument("--preset", default=None,
+                   help="task preset for the action mapping (default: the one stored in the ONNX file)")
+    r.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (default 50)")
+    r.add_argument("--stale-ms", type=float, default=50.0, help="failsafe state-age threshold in ms (default 50)")
+    r.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run until "
+                                                                "SIGINT/SIGTERM)")
+    r.add_argument("--telemetry", type=Path, default=None, help="per-cycle CSV log (default: none)")
+    r.add_argument("--max-thrust", type=float, default=None,
+                   help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed)")
+    r.set_defaults(_deploy=_run)
+
+    b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
+                        description="Timing benchmarks; results print as a table and optionally as JSON.")
+    b.add_argument("what", choices=("onnx", "transport", "loop"),
+                   help="onnx: inference latency at batch 1; transport: LCP/UDP vs JSON/TCP one-way latency and "
+                        "staleness seen by a 50 Hz loop; loop: runtime period jitter with a fake vehicle")
+    b.add_argument("--policy", type=Path, default=None,
+                   help="policy.onnx (default: export the shipped policy to a temporary file)")
+    b.add_argument("--seconds", type=float, default=60.0, help="duration of transport/loop runs in s (default 60)")
+    b.add_argument("--rate", type=float, default=200.0, help="state rate in Hz (default 200)")
+    b.add_argument("--iters", type=int, default=20000, help="onnx: inference calls (default 20000)")
+    b.add_argument("--plot", type=Path, default=None, help="transport: write the Fig. 5-style PNG here")
+    b.add_argument("--json", type=Path, default=None, help="write the numbers as JSON here")
+    b.set_defaults(_deploy=_bench)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    return args._deploy(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import logging
+    import signal
+
+    import torch
+
+    from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.mavlink_sink import MavlinkSink, MavlinkSinkConfig
+    from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
+    from jugglerl.deploy.transport import LcpUdpReceiver, parse_endpoint
+    from jugglerl.task.config import TaskConfig
+
+    torch.set_num_threads(1)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    cfg = RuntimeConfig(rate_hz=args.rate, stale_after=args.stale_ms / 1000.0, duration=args.duration)
+    state_ep = parse_endpoint(args.state, ("udp",))
+    cmd_ep = parse_endpoint(args.command, ("udp", "mavlink"))
+    policy = OnnxPolicy(args.policy)
+    task = TaskConfig.preset(args.preset or policy.preset)
+    if cmd_ep.scheme == "mavlink":
+        inner = parse_endpoint(cmd_ep.raw.removeprefix("mavlink://").replace("udp:", "udp://", 1), ("udp",))
+        mcfg = MavlinkSinkConfig() if args.max_thrust is None else MavlinkSinkConfig(max_thrust=args.max_thrust)
+        sink = MavlinkSink(inner.host, inner.port, mcfg)
+    else:
+        sink = LcpCommandSink(cmd_ep.host, cmd_ep.port)
+    source = LcpUdpReceiver(state_ep.host, state_ep.port)
+    try:
+        runtime = Runtime(policy, source, sink, task, cfg, telemetry=args.telemetry)
+    except Exception:
+        sink.close()
+        source.close()
+        raise
+
+    def on_signal(signum, _frame):
+        logging.getLogger("jugglerl.deploy").info("signal %d: stopping", signum)
+        runtime.stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    print(f"deploy: policy {args.policy} (preset {task.name}), state {args.state}, command {args.command}, "
+          f"{args.rate:g} Hz", flush=True)
+    try:
+        summary = runtime.run()
+    finally:
+        runtime.close()
+    print("deploy: stopped, sockets closed:", json.dumps(summary), flush=True)
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import tempfile
+
+    import torch
+
+    from jugglerl.deploy import bench
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        policy = args.policy
+        if policy is None and args.what in ("onnx", "loop"):
+            from jugglerl.deploy.export import export_onnx
+
+            policy = Path(tmp) / "policy.onnx"
+            export_onnx("default", policy)
+        if args.what == "onnx":
+            result = bench.bench_onnx(policy, iters=args.iters)
+        elif args.what == "transport":
+            result = bench.bench_transport(seconds=args.seconds, rate_hz=args.rate, plot=args.plot)
+        else:
+            result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate)
+    print(bench.format_result(result))
+    if args.plot is not None and args.what == "transport":
+        print(f"wrote {args.plot}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,219 @@
+"""Deployment benchmarks (``jugglerl deploy bench onnx|transport|loop``). Library code: returns dicts.
+
+* ``bench_onnx``: onnxruntime latency of one batch-1 call, and of a whole control cycle's compute
+  (observation + inference + CTBR mapping).
+* ``bench_transport``: a fake vehicle in another process streams state at ``rate_hz`` over LCP/UDP,
+  then over the baseline JSON/TCP, for ``seconds`` each; this process runs a 50 Hz loop that drains
+  the socket as the runtime does and records the one-way latency of every message (receive time -
+  sender timestamp, one host, one clock) and the staleness of the newest state at each 50 Hz tick.
+* ``bench_loop``: the real runtime (ONNX policy, LCP sink) fed by a fake vehicle process; period
+  jitter |period - 1/50 s|, lateness after each deadline, state age, compute time.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import select
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jugglerl.deploy.fake_vehicle import FakeVehicle, FakeVehicleConfig
+from jugglerl.deploy.telemetry import percentiles
+
+
+def _us(stats: dict) -> dict:
+    return {k: (v * 1e6 if k != "n" else v) for k, v in stats.items()}
+
+
+def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
+    """Latency (µs) of one batch-1 onnxruntime call and of one control cycle's compute."""
+    import torch
+
+    from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.fake_vehicle import scripted_state
+    from jugglerl.deploy.runtime import state_observation
+    from jugglerl.task.config import TaskConfig
+    from jugglerl.task.env import action_to_ctbr
+
+    policy = OnnxPolicy(policy_path)
+    task = TaskConfig.preset(policy.preset)
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(size=(iters, 1, 24)).astype(np.float32)
+    for i in range(200):
+        policy(obs[i])
+    infer = np.empty(iters)
+    for i in range(iters):
+        t = time.perf_counter_ns()
+        policy(obs[i])
+        infer[i] = time.perf_counter_ns() - t
+    cfg = FakeVehicleConfig()
+    cycle = np.empty(min(iters, 5000))
+    for i in range(cycle.size):
+        msg = scripted_state(i * 0.02, cfg)
+        t = time.perf_counter_ns()
+        a = policy(state_observation(msg))
+        action_to_ctbr(torch.from_numpy(a), task)
+        cycle[i] = time.perf_counter_ns() - t
+    return {"bench": "onnx", "policy": str(policy_path), "iters": iters,
+            "inference_us": _us(percentiles(infer * 1e-9)), "cycle_compute_us": _us(percentiles(cycle * 1e-9))}
+
+
+def _sender_main(kind: str, port: int, seconds: float, rate_hz: float) -> None:
+    from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpSender
+
+    sender = LcpUdpSender("127.0.0.1", port) if kind == "lcp" else BaselineTcpSender("127.0.0.1", port)
+    try:
+        FakeVehicle(sender, FakeVehicleConfig(rate_hz=rate_hz), seconds=seconds).run()
+    finally:
+        sender.close()
+
+
+def _receive(kind: str, seconds: float, rate_hz: float, loop_hz: float = 50.0) -> dict:
+    from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver
+
+    rx = LcpUdpReceiver("127.0.0.1", 0) if kind == "lcp" else BaselineTcpReceiver("127.0.0.1", 0)
+    port = rx.address[1]
+    ctx = mp.get_context("spawn")
+    proc = ctx.Process(target=_sender_main, args=(kind, port, seconds, rate_hz), daemon=True)
+    proc.start()
+    if kind != "lcp":
+        rx.accept(timeout=30.0)
+    lat, sent_t, sent_v = [], [], []
+
+    def on_msg(dg, rx_ns):
+        lat.append(rx_ns - dg.stamp_ns)
+        sent_t.append(dg.stamp_ns)
+        sent_v.append(dg.msg.vel[0])
+
+    # wait for the first message, then run the 50 Hz loop for `seconds`
+    while not lat:
+        select.select([rx], [], [], 1.0)
+        rx.drain(on_msg)
+        if not proc.is_alive() and not lat:
+            raise RuntimeError(f"{kind} sender exited before sending")
+    period = 1.0 / loop_hz
+    t0 = time.monotonic()
+    ticks_t, ticks_v, stale = [], [], []
+    k = 1
+    while proc.is_alive() or k == 1:
+        deadline = t0 + k * period
+        while (timeout := deadline - time.monotonic()) > 0:
+            ready, _, _ = select.select([rx], [], [], timeout)
+            if ready:
+                rx.drain(on_msg)
+        rx.drain(on_msg)
+        now = time.time_ns()
+        dg = rx.latest
+        stale.append(now - dg.stamp_ns)
+        ticks_t.append(now)
+        ticks_v.append(dg.msg.vel[0])
+        k += 1
+        if deadline - t0 > seconds + 1.0:
+            break
+    proc.join(timeout=5.0)
+    rx.drain(on_msg)
+    rx.close()
+    stale_s = np.array(stale[:-25], dtype=float) * 1e-9  # drop the ticks after the sender stopped
+    return {"messages": len(lat), "latency_us": _us(percentiles(np.array(lat) * 1e-9, (50, 99, 99.9))),
+            "staleness_50hz_us": _us(percentiles(stale_s, (50, 99))),
+            "_trace": (np.array(sent_t), np.array(sent_v), np.array(ticks_t), np.array(ticks_v))}
+
+
+def bench_transport(seconds: float = 60.0, rate_hz: float = 200.0, plot: Path | None = None) -> dict:
+    """LCP/UDP vs the baseline JSON/TCP on loopback (see module docstring)."""
+    out = {"bench": "transport", "seconds": seconds, "rate_hz": rate_hz}
+    traces = {}
+    for kind in ("lcp", "baseline"):
+        res = _receive(kind, seconds, rate_hz)
+        traces[kind] = res.pop("_trace")
+        out[kind] = res
+    out["p99_ratio_baseline_over_lcp"] = out["baseline"]["latency_us"]["p99"] / out["lcp"]["latency_us"]["p99"]
+    if plot is not None:
+        plot_velocity_traces(traces, plot)
+    return out
+
+
+def plot_velocity_traces(traces: dict, path: Path, window_s: float = 2.0) -> None:
+    """Fig. 5-style plot: the drone x velocity as sent and as seen by the 50 Hz loop, per transport."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ax, (kind, label) in zip(axes, (("lcp", "LCP over UDP"), ("baseline", "baseline JSON over TCP")),
+                                 strict=True):
+        st, sv, tt, tv = traces[kind]
+        start = st[0] + 5_000_000_000 if st.size and (st[-1] - st[0]) > 8e9 else st[0]
+        sm = (st >= start) & (st <= start + window_s * 1e9)
+        tm = (tt >= start) & (tt <= start + window_s * 1e9)
+        ax.plot((st[sm] - start) * 1e-9, sv[sm], ".", ms=2.5, color="0.5", label="sent (200 Hz)")
+        ax.step((tt[tm] - start) * 1e-9, tv[tm], where="post", color="C0" if kind == "lcp" else "C3",
+                label="seen by the 50 Hz loop")
+        ax.set_ylabel("drone v_x (m/s)")
+        ax.set_title(label, fontsize=10)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def bench_loop(policy_path: Path, seconds: float = 60.0, rate_hz: float = 200.0) -> dict:
+    """Runtime loop timing with the ONNX policy, fed at ``rate_hz`` by a fake vehicle process."""
+    from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
+    from jugglerl.deploy.telemetry import read_telemetry
+    from jugglerl.deploy.transport import LcpUdpReceiver
+    from jugglerl.task.config import TaskConfig
+
+    policy = OnnxPolicy(policy_path)
+    source = LcpUdpReceiver("127.0.0.1", 0)
+    sink_rx = LcpUdpReceiver("127.0.0.1", 0)  # never read: the kernel drops what overflows
+    sink = LcpCommandSink("127.0.0.1", sink_rx.address[1])
+    ctx = mp.get_context("spawn")
+    proc = ctx.Process(target=_sender_main, args=("lcp", source.address[1], seconds + 3.0, rate_hz), daemon=True)
+    proc.start()
+    while source.latest is None:
+        select.select([source], [], [], 1.0)
+        source.drain()
+    with tempfile.TemporaryDirectory() as tmp:
+        tel = Path(tmp) / "telemetry.csv"
+        rt = Runtime(policy, source, sink, TaskConfig.preset(policy.preset), RuntimeConfig(duration=seconds),
+                     telemetry=tel)
+        try:
+            summary = rt.run()
+        finally:
+            rt.close()
+            sink_rx.close()
+        t = read_telemetry(tel)
+    proc.join(timeout=10.0)
+    nominal = 1.0 / 50.0
+    return {"bench": "loop", "seconds": seconds, "summary": summary,
+            "period_jitter_us": _us(percentiles(np.abs(t["period_s"] - nominal))),
+            "lateness_us": _us(percentiles(t["late_s"])), "state_age_us": _us(percentiles(t["state_age_s"])),
+            "compute_us": _us(percentiles(t["compute_s"])),
+            "drift_us": float((t["wake_s"][-1] - t["wake_s"][0] - (t["cycle"][-1] - t["cycle"][0]) * nominal) * 1e6)}
+
+
+def format_result(r: dict) -> str:
+    """Human-readable lines of a bench result (nested dicts flattened to dotted names)."""
+    lines = [f"deploy bench {r['bench']}"]
+
+    def walk(prefix: str, d: dict) -> None:
+        flat = []
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(f"{prefix}{k}.", v)
+            elif k != "bench":
+                flat.append(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}")
+        if flat:
+            lines.append(f"  {prefix.rstrip('.') or 'run'}: " + "  ".join(flat))
+
+    walk("", r)
+    return "\n".join(lines)

@@ -1,0 +1,106 @@
+"""MAVLink command sink: ``SET_ATTITUDE_TARGET`` with body rates and normalised thrust (PX4, ArduPilot).
+
+Messages are encoded with pymavlink's MAVLink 2 ``common`` dialect and sent over UDP to the flight
+controller or a router (``mavlink://udp:HOST:PORT``; MAVROS / mavlink-router bridge UDP to a serial
+link). A ``HEARTBEAT`` (onboard controller) goes out once a second, as PX4 offboard mode expects.
+
+Frames: jugglerl's world is z-up (x forward/north, y left) and its body frame FLU; MAVLink uses
+NED / FRD. The two are related by a rotation of pi about x, so body rates become (p, -q, -r) and a
+level attitude with jugglerl yaw psi becomes the NED quaternion (cos(-psi/2), 0, 0, sin(-psi/2)).
+
+* CTBR command: ``type_mask`` = ATTITUDE_IGNORE (128), body rates set, thrust = N / ``max_thrust``.
+* Hover (failsafe): ``type_mask`` = the three body-rate IGNORE bits (7), level attitude quaternion,
+  hover thrust.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from dataclasses import dataclass
+
+from jugglerl.deploy.lcp import MODE_HOVER, CommandMsg
+
+TYPE_MASK_CTBR = 128
+"""ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE: follow body rates and thrust."""
+TYPE_MASK_ATTITUDE = 1 | 2 | 4
+"""Body roll/pitch/yaw rate IGNORE bits: follow the attitude quaternion and thrust."""
+
+
+@dataclass(frozen=True)
+class MavlinkSinkConfig:
+    """MAVLink identities and the thrust normalisation."""
+
+    max_thrust: float = 4 * 5.39e-6 * 1356.6**2
+    """Collective thrust (N) that maps to MAVLink thrust 1.0 (default: 4 rotors at max speed, 39.7 N)."""
+    source_system: int = 1
+    """Our MAVLink system id (same vehicle as the flight controller)."""
+    source_component: int = 191
+    """Our component id (MAV_COMP_ID_ONBOARD_COMPUTER = 191)."""
+    target_system: int = 1
+    """Flight controller system id."""
+    target_component: int = 1
+    """Flight controller component id (autopilot = 1)."""
+    heartbeat_period: float = 1.0
+    """Seconds between HEARTBEATs."""
+
+    def __post_init__(self) -> None:
+        if not self.max_thrust > 0:
+            raise ValueError(f"MavlinkSinkConfig.max_thrust must be > 0 N (got {self.max_thrust})")
+        for name in ("source_system", "source_component", "target_system", "target_component"):
+            if not 0 <= getattr(self, name) <= 255:
+                raise ValueError(f"MavlinkSinkConfig.{name} must be in [0, 255]")
+
+
+def level_quat_ned(quat_wxyz: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """Level attitude (roll = pitch = 0) keeping the yaw of ``quat_wxyz`` (z-up world), as an NED quaternion."""
+    w, x, y, z = quat_wxyz
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return (math.cos(-yaw / 2.0), 0.0, 0.0, math.sin(-yaw / 2.0))
+
+
+class MavlinkSink:
+    """Sends each command as SET_ATTITUDE_TARGET to ``host:port`` over UDP."""
+
+    def __init__(self, host: str, port: int, cfg: MavlinkSinkConfig | None = None) -> None:
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        self.cfg = cfg or MavlinkSinkConfig()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.connect((host, port))
+        self._mav = mavlink2.MAVLink(None, srcSystem=self.cfg.source_system, srcComponent=self.cfg.source_component)
+        self._mavlink = mavlink2
+        self._t0 = time.monotonic()
+        self._last_heartbeat = -math.inf
+        self.sent = 0
+
+    def _send(self, msg) -> None:
+        try:
+            self.sock.send(msg.pack(self._mav))
+        except ConnectionRefusedError:  # nobody listening yet (ICMP); keep streaming
+            pass
+
+    def send(self, cmd: CommandMsg) -> None:
+        now = time.monotonic()
+        m = self._mavlink
+        if now - self._last_heartbeat >= self.cfg.heartbeat_period:
+            self._send(m.MAVLink_heartbeat_message(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                   m.MAV_STATE_ACTIVE, 3))
+            self._last_heartbeat = now
+        thrust = min(max(cmd.thrust / self.cfg.max_thrust, 0.0), 1.0)
+        boot_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
+        c = self.cfg
+        if cmd.mode == MODE_HOVER:
+            msg = m.MAVLink_set_attitude_target_message(boot_ms, c.target_system, c.target_component,
+                                                        TYPE_MASK_ATTITUDE, level_quat_ned(cmd.quat), 0.0, 0.0, 0.0,
+                                                        thrust)
+        else:
+            p, q, r = cmd.rates
+            msg = m.MAVLink_set_attitude_target_message(boot_ms, c.target_system, c.target_component,
+                                                        TYPE_MASK_CTBR, (1.0, 0.0, 0.0, 0.0), p, -q, -r, thrust)
+        self._send(msg)
+        self.sent += 1
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,233 @@
+"""The 50 Hz deployment loop: newest state -> 24-d observation -> ONNX policy -> CTBR -> command sink.
+
+Timing: cycle k runs at deadline ``t0 + k * period`` on the monotonic clock (no drift: deadlines
+never accumulate sleep error); between deadlines the loop waits in ``select`` on the state socket
+and drains it whenever datagrams arrive, so the newest state is at most one ``select`` wake-up old.
+Cycles whose deadline passed by more than a period are skipped (counted in ``overruns``).
+
+Observation and action use the training code itself: ``task.observations.policy_observation``
+and ``task.env.action_to_ctbr``.
+
+Failsafe: the cycle sends a level-attitude hover (mode ``MODE_HOVER``, hover thrust m g, zero rates,
+level attitude keeping the last yaw) and counts the reason when there is no state yet
+(``no_state``), the newest state is older than ``stale_after`` (``stale``), every datagram since the
+last cycle was malformed (``malformed``), or the policy output is non-finite (``non_finite_action``).
+Fresh valid state ends the failsafe on the next cycle. Transitions are logged (``logging``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from jugglerl.deploy.export import OnnxPolicy
+from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg, StateMsg
+from jugglerl.deploy.telemetry import TelemetryWriter
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.env import action_to_ctbr
+from jugglerl.task.observations import policy_observation
+
+log = logging.getLogger("jugglerl.deploy")
+
+FAILSAFE_REASONS = ("no_state", "stale", "malformed", "non_finite_action")
+"""Why a cycle sent the hover command."""
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """The control loop's timing and failsafe."""
+
+    rate_hz: float = 50.0
+    """Control rate, Hz (the policy was trained at 50 Hz)."""
+    stale_after: float = 0.05
+    """State older than this (s, now - sender timestamp) triggers the failsafe."""
+    duration: float | None = None
+    """Stop after this many seconds (None: run until stopped)."""
+    check_mapping: bool = True
+    """Refuse to start if the ONNX file's action mapping differs from the preset's."""
+
+    def __post_init__(self) -> None:
+        if not 0 < self.rate_hz <= 1000:
+            raise ValueError(f"RuntimeConfig.rate_hz must be in (0, 1000] (got {self.rate_hz})")
+        if not self.stale_after > 0:
+            raise ValueError(f"RuntimeConfig.stale_after must be > 0 s (got {self.stale_after})")
+        if self.duration is not None and not self.duration > 0:
+            raise ValueError(f"RuntimeConfig.duration must be > 0 s or None (got {self.duration})")
+
+
+def state_observation(msg: StateMsg) -> np.ndarray:
+    """A received state -> (1, 24) float32 observation, built by the training code."""
+    t = torch.tensor([msg.values()], dtype=torch.float32)
+    obs = policy_observation(t[:, 0:3], t[:, 3:7], t[:, 7:10], t[:, 13:16], t[:, 16:19])
+    return obs.numpy()
+
+
+def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
+    """ValueError if the ONNX file's stored action mapping differs from ``task``'s."""
+    import json
+
+    stored = json.loads(policy.meta.get("action_mapping", "{}"))
+    want = {"thrust_max_acc": task.thrust_max_acc, "mass": task.sim.quad.mass, "rate_max": task.rate_max}
+    for k, v in want.items():
+        if k not in stored or not math.isclose(float(stored[k]), v, rel_tol=1e-9):
+            raise ValueError(f"{policy.path}: action_mapping.{k} = {stored.get(k)} but preset "
+                             f"{task.name!r} uses {v}; export the policy for this preset")
+
+
+class Runtime:
+    """Runs ``policy`` on states from ``source`` and sends commands to ``sink``.
+
+    ``source``: an object with ``fileno()``, ``drain()``, ``latest`` (newest ``lcp.Datagram`` or None)
+    and a ``filter.rejected_total`` counter (``transport.LcpUdpReceiver``). ``sink``: an object with
+    ``send(CommandMsg)`` and ``close()`` (``LcpCommandSink``, ``MavlinkSink``).
+    """
+
+    def __init__(self, policy: OnnxPolicy, source, sink, task: TaskConfig, cfg: RuntimeConfig | None = None,
+                 telemetry: Path | None = None) -> None:
+        self.cfg = cfg or RuntimeConfig()
+        if self.cfg.check_mapping:
+            check_action_mapping(policy, task)
+        self.policy, self.source, self.sink, self.task = policy, source, sink, task
+        self.telemetry = TelemetryWriter(telemetry) if telemetry is not None else None
+        self.period = 1.0 / self.cfg.rate_hz
+        self.hover_thrust = task.sim.quad.mass * task.sim.quad.gravity
+        self.failsafe_counts = dict.fromkeys(FAILSAFE_REASONS, 0)
+        self.cycles = 0
+        self.overruns = 0
+        self.in_failsafe = False
+        self._stop = False
+        self._last_yaw_quat = (1.0, 0.0, 0.0, 0.0)
+        self._rejected_seen = 0
+        self._seq_seen: int | None = None
+        # warm up onnxruntime so the first cycle is not slow
+        self.policy(np.zeros((1, 24), dtype=np.float32))
+
+    def stop(self) -> None:
+        """Ask the loop to end after the current wait (safe from a signal handler)."""
+        self._stop = True
+
+    # ----------------------------------------------------------------------------------------------
+    def _hover(self) -> CommandMsg:
+        return CommandMsg(self.hover_thrust, (0.0, 0.0, 0.0), self._last_yaw_quat, MODE_HOVER)
+
+    def cycle(self, now_ns: int | None = None) -> tuple[CommandMsg, dict]:
+        """One control cycle on the newest state; returns the command sent and its telemetry fields."""
+        now_ns = time.time_ns() if now_ns is None else now_ns
+        dg = self.source.latest
+        counts = self.source.filter.rejected
+        rejected = sum(v for k, v in counts.items() if k not in ("stale_seq", "duplicate_seq"))
+        new_rejects = rejected - self._rejected_seen
+        self._rejected_seen = rejected
+        fresh_dg = dg is not None and dg.seq != self._seq_seen
+        self._seq_seen = dg.seq if dg is not None else None
+        age = (now_ns - dg.stamp_ns) * 1e-9 if dg is not None else None
+        reason = None
+        action = np.full(4, np.nan, dtype=np.float32)
+        if dg is None:
+            reason = "no_state"
+        elif new_rejects > 0 and not fresh_dg:
+            reason = "malformed"
+        elif age > self.cfg.stale_after:
+            reason = "stale"
+        else:
+            self._last_yaw_quat = dg.msg.quat
+            action = self.policy(state_observation(dg.msg))[0]
+            if not np.isfinite(action).all():
+                reason = "non_finite_action"
+        if reason is None:
+            ctbr = action_to_ctbr(torch.from_numpy(action[None, :].astype(np.float32)), self.task)[0].tolist()
+            cmd = CommandMsg(ctbr[0], (ctbr[1], ctbr[2], ctbr[3]), (1.0, 0.0, 0.0, 0.0), MODE_CTBR)
+        else:
+            cmd = self._hover()
+            self.failsafe_counts[reason] += 1
+        if (reason is not None) != self.in_failsafe:
+            if reason is not None:
+                log.warning("failsafe: %s (state age %s s); sending level hover", reason,
+                            "n/a" if age is None else f"{age:.3f}")
+            else:
+                log.warning("failsafe cleared: fresh state (age %.3f s)", age)
+            self.in_failsafe = reason is not None
+        self.sink.send(cmd)
+        row = {"state_age_s": age, "state_seq": None if dg is None else dg.seq, "failsafe": int(reason is not None),
+               "reason": reason or "", "a0": action[0], "a1": action[1], "a2": action[2], "a3": action[3],
+               "mode": cmd.mode, "thrust_n": cmd.thrust, "rate_x": cmd.rates[0], "rate_y": cmd.rates[1],
+               "rate_z": cmd.rates[2]}
+        return cmd, row
+
+    def _wait_until(self, deadline: float) -> None:
+        """Drain the state socket until the monotonic ``deadline``."""
+        while not self._stop:
+            timeout = deadline - time.monotonic()
+            if timeout <= 0:
+                return
+            ready, _, _ = select.select([self.source], [], [], timeout)
+            if ready:
+                self.source.drain()
+
+    def run(self) -> dict:
+        """Run until ``stop()``, a signal handler calling it, or ``cfg.duration``; returns the summary."""
+        t0 = time.monotonic() + self.period
+        end = t0 + self.cfg.duration if self.cfg.duration is not None else math.inf
+        k, last_wake = 0, None
+        while not self._stop:
+            deadline = t0 + k * self.period
+            if deadline >= end:
+                break
+            self._wait_until(deadline)
+            if self._stop:
+                break
+            wake = time.monotonic()
+            self.source.drain()
+            _, row = self.cycle()
+            done = time.monotonic()
+            if self.telemetry is not None:
+                row.update(cycle=k, deadline_s=deadline, wake_s=wake, late_s=wake - deadline,
+                           period_s=None if last_wake is None else wake - last_wake, compute_s=done - wake)
+                self.telemetry.write(row)
+            self.cycles += 1
+            last_wake = wake
+            k += 1
+            behind = int((time.monotonic() - (t0 + k * self.period)) // self.period)
+            if behind > 0:  # missed whole periods: skip them, stay on the grid
+                self.overruns += behind
+                k += behind
+        return self.summary()
+
+    def summary(self) -> dict:
+        src = self.source.filter
+        return {"cycles": self.cycles, "overruns": self.overruns, "failsafe": dict(self.failsafe_counts),
+                "states_accepted": src.accepted, "states_rejected": dict((k, v) for k, v in src.rejected.items() if v)}
+
+    def close(self) -> None:
+        """Close the telemetry file, the sink and the state socket."""
+        if self.telemetry is not None:
+            self.telemetry.close()
+        self.sink.close()
+        self.source.close()
+
+
+class LcpCommandSink:
+    """Sends commands as LCP COMMAND datagrams over UDP (for the twin / a bridge)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        from jugglerl.deploy.transport import LcpUdpSender
+
+        self._tx = LcpUdpSender(host, port)
+        self.sent = 0
+
+    def send(self, cmd: CommandMsg) -> None:
+        try:
+            self._tx.send(cmd)
+        except ConnectionRefusedError:  # nobody listening yet (ICMP); keep streaming
+            pass
+        self.sent += 1
+
+    def close(self) -> None:
+        self._tx.close()
