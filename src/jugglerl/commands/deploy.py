@@ -20,7 +20,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
     r.add_argument("--state", required=True, help="where to receive LCP state: udp://BIND_HOST:PORT")
     r.add_argument("--command", required=True,
-                   help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT (SET_ATTITUDE_TARGET)")
+                   help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT "
+                        "(SET_ATTITUDE_TARGET)")
     r.add_argument("--preset", default=None,
                    help="task preset for the action mapping (default: the one stored in the ONNX file)")
     r.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (default 50)")

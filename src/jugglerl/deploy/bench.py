@@ -64,7 +64,10 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
 def _sender_main(kind: str, port: int, seconds: float, rate_hz: float) -> None:
     from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpSender
 
-    sender = LcpUdpSender("127.0.0.1", port) if kind == "lcp" else BaselineTcpSender("127.0.0.1", port)
+    if kind == "lcp":
+        sender = LcpUdpSender("127.0.0.1", port)
+    else:
+        sender = BaselineTcpSender("127.0.0.1", port, nodelay=kind == "baseline_nodelay")
     try:
         FakeVehicle(sender, FakeVehicleConfig(rate_hz=rate_hz), seconds=seconds).run()
     finally:
@@ -126,11 +129,13 @@ def bench_transport(seconds: float = 60.0, rate_hz: float = 200.0, plot: Path | 
     """LCP/UDP vs the baseline JSON/TCP on loopback (see module docstring)."""
     out = {"bench": "transport", "seconds": seconds, "rate_hz": rate_hz}
     traces = {}
-    for kind in ("lcp", "baseline"):
+    for kind in ("lcp", "baseline", "baseline_nodelay"):
         res = _receive(kind, seconds, rate_hz)
         traces[kind] = res.pop("_trace")
         out[kind] = res
-    out["p99_ratio_baseline_over_lcp"] = out["baseline"]["latency_us"]["p99"] / out["lcp"]["latency_us"]["p99"]
+    lcp_p99 = out["lcp"]["latency_us"]["p99"]
+    out["p99_ratio_baseline_over_lcp"] = out["baseline"]["latency_us"]["p99"] / lcp_p99
+    out["p99_ratio_nodelay_over_lcp"] = out["baseline_nodelay"]["latency_us"]["p99"] / lcp_p99
     if plot is not None:
         plot_velocity_traces(traces, plot)
     return out

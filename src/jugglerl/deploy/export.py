@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,7 +97,9 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
     out.parent.mkdir(parents=True, exist_ok=True)
     dummy = torch.zeros(1, POLICY_OBS_DIM)
     dyn = {INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}} if cfg.dynamic_batch else None
-    with torch.no_grad():
+    # the TorchScript exporter (dynamo=False): deterministic and fast for an MLP; its deprecation notice is muted
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(module, (dummy,), str(out), input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
                           opset_version=cfg.opset, dynamic_axes=dyn, dynamo=False)
     meta = {

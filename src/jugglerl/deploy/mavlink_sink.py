@@ -15,6 +15,7 @@ level attitude with jugglerl yaw psi becomes the NED quaternion (cos(-psi/2), 0,
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
 import time
@@ -76,10 +77,8 @@ class MavlinkSink:
         self.sent = 0
 
     def _send(self, msg) -> None:
-        try:
+        with contextlib.suppress(ConnectionRefusedError):  # nobody listening yet (ICMP); keep streaming
             self.sock.send(msg.pack(self._mav))
-        except ConnectionRefusedError:  # nobody listening yet (ICMP); keep streaming
-            pass
 
     def send(self, cmd: CommandMsg) -> None:
         now = time.monotonic()

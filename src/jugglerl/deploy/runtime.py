@@ -17,6 +17,7 @@ Fresh valid state ends the failsafe on the next cycle. Transitions are logged (`
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import select
@@ -223,10 +224,8 @@ class LcpCommandSink:
         self.sent = 0
 
     def send(self, cmd: CommandMsg) -> None:
-        try:
+        with contextlib.suppress(ConnectionRefusedError):  # nobody listening yet (ICMP); keep streaming
             self._tx.send(cmd)
-        except ConnectionRefusedError:  # nobody listening yet (ICMP); keep streaming
-            pass
         self.sent += 1
 
     def close(self) -> None:

@@ -172,8 +172,10 @@ def state_from_json(line: bytes) -> tuple[StateMsg, int, int]:
 class BaselineTcpSender:
     """Connects to a :class:`BaselineTcpReceiver` and writes one JSON line per state."""
 
-    def __init__(self, host: str, port: int, timeout: float = 5.0) -> None:
+    def __init__(self, host: str, port: int, timeout: float = 5.0, nodelay: bool = False) -> None:
         self.sock = socket.create_connection((host, port), timeout=timeout)
+        if nodelay:  # not the default: a tuned variant, measured for comparison
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.seq = 0
 
     def send(self, msg: StateMsg, stamp_ns: int | None = None) -> None:

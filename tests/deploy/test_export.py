@@ -1,0 +1,83 @@
+"""`jugglerl export`: onnxruntime matches torch, normaliser baked in, metadata, start-up checks."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from jugglerl.cli import main
+from jugglerl.deploy.export import EXPORT_FORMAT, OnnxPolicy, config_hash
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.env import JuggleEnv
+from jugglerl.task.observations import OBS_NAMES
+from jugglerl.training.checkpoints import load_policy
+
+
+def _observations(n: int = 256) -> torch.Tensor:
+    """Random observations and observations from the env (the distribution the policy sees)."""
+    gen = torch.Generator().manual_seed(1)
+    env = JuggleEnv(TaskConfig.preset("real"), num_envs=n // 2, seed=3)
+    env_obs = env.observations()[0]
+    return torch.cat((torch.randn(n - n // 2, 24, generator=gen), env_obs), dim=0)
+
+
+def test_onnxruntime_matches_torch_within_1e5(onnx_path):
+    torch.set_num_threads(1)
+    policy = load_policy("default", preset="real")
+    obs = _observations()
+    ref = policy.act(obs).numpy()
+    got = OnnxPolicy(onnx_path)(obs.numpy())
+    assert got.shape == (obs.shape[0], 4)
+    assert np.abs(got - ref).max() <= 1e-5
+    # batch 1 (the runtime's shape) too
+    assert np.abs(OnnxPolicy(onnx_path)(obs[:1].numpy()) - ref[:1]).max() <= 1e-5
+    # not a trivially saturated output: some actions are strictly inside (-1, 1)
+    assert (np.abs(ref) < 0.99).mean() > 0.3
+
+
+def test_normaliser_is_baked_in(onnx_path):
+    policy = load_policy("default", preset="real")
+    norm = policy.actor.obs_normalizer
+    assert not torch.allclose(norm.mean, torch.zeros_like(norm.mean))  # the shipped policy has statistics
+    obs = _observations(64)
+    raw_mlp = policy.actor.mlp(obs).clamp(-1, 1).detach().numpy()  # the MLP without normalisation
+    got = OnnxPolicy(onnx_path)(obs.numpy())
+    assert np.abs(got - raw_mlp).max() > 1e-2
+
+
+def test_metadata_names_and_opset(onnx_path):
+    model = onnx.load(str(onnx_path))
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert meta["jugglerl_format"] == EXPORT_FORMAT
+    assert json.loads(meta["obs_layout"]) == list(OBS_NAMES)
+    mapping = json.loads(meta["action_mapping"])
+    assert mapping["thrust_max_acc"] == 15.0 and mapping["mass"] == 1.09
+    assert abs(mapping["rate_max"] - np.pi) < 1e-12
+    policy = load_policy("default", preset="real")
+    assert meta["train_config_hash"] == config_hash(policy.meta)
+    assert len(meta["train_config_hash"]) == 64
+    assert [o.version for o in model.opset_import if o.domain in ("", "ai.onnx")] == [18]
+    assert [i.name for i in model.graph.input] == ["obs"]
+    assert [o.name for o in model.graph.output] == ["action"]
+
+
+def test_cli_export_checks_against_torch(tmp_path, capsys):
+    out = tmp_path / "p.onnx"
+    assert main(["export", "--out", str(out), "--check", "200"]) == 0
+    assert "max |diff|" in capsys.readouterr().out
+    assert out.exists()
+
+
+def test_missing_and_mismatched_onnx_fail_with_a_clear_message(tmp_path, wrong_width_onnx):
+    with pytest.raises(FileNotFoundError, match="not found"):
+        OnnxPolicy(tmp_path / "nope.onnx")
+    with pytest.raises(ValueError, match="width 23"):
+        OnnxPolicy(wrong_width_onnx)
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not an onnx file")
+    with pytest.raises(ValueError, match="not a loadable ONNX model"):
+        OnnxPolicy(junk)
