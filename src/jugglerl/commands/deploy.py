@@ -19,7 +19,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                     "Stops on SIGINT/SIGTERM or after --duration.")
     r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
     r.add_argument("--state", required=True, help="where to receive LCP state: udp://BIND_HOST:PORT")
-    r.add_argument("--command", required=True,
+    r.add_argument("--command", dest="command_url", required=True,
                    help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT "
                         "(SET_ATTITUDE_TARGET)")
     r.add_argument("--preset", default=None,
@@ -69,13 +69,12 @@ def _run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = RuntimeConfig(rate_hz=args.rate, stale_after=args.stale_ms / 1000.0, duration=args.duration)
     state_ep = parse_endpoint(args.state, ("udp",))
-    cmd_ep = parse_endpoint(args.command, ("udp", "mavlink"))
+    cmd_ep = parse_endpoint(args.command_url, ("udp", "mavlink"))
     policy = OnnxPolicy(args.policy)
     task = TaskConfig.preset(args.preset or policy.preset)
     if cmd_ep.scheme == "mavlink":
-        inner = parse_endpoint(cmd_ep.raw.removeprefix("mavlink://").replace("udp:", "udp://", 1), ("udp",))
         mcfg = MavlinkSinkConfig() if args.max_thrust is None else MavlinkSinkConfig(max_thrust=args.max_thrust)
-        sink = MavlinkSink(inner.host, inner.port, mcfg)
+        sink = MavlinkSink(cmd_ep.host, cmd_ep.port, mcfg)
     else:
         sink = LcpCommandSink(cmd_ep.host, cmd_ep.port)
     source = LcpUdpReceiver(state_ep.host, state_ep.port)
@@ -92,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    print(f"deploy: policy {args.policy} (preset {task.name}), state {args.state}, command {args.command}, "
+    print(f"deploy: policy {args.policy} (preset {task.name}), state {args.state}, command {args.command_url}, "
           f"{args.rate:g} Hz", flush=True)
     try:
         summary = runtime.run()

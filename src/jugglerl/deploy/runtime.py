@@ -153,7 +153,7 @@ class Runtime:
                 log.warning("failsafe: %s (state age %s s); sending level hover", reason,
                             "n/a" if age is None else f"{age:.3f}")
             else:
-                log.warning("failsafe cleared: fresh state (age %.3f s)", age)
+                log.info("failsafe cleared: fresh state (age %.3f s)", age)
             self.in_failsafe = reason is not None
         self.sink.send(cmd)
         row = {"state_age_s": age, "state_seq": None if dg is None else dg.seq, "failsafe": int(reason is not None),

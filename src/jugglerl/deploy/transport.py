@@ -41,8 +41,9 @@ def parse_endpoint(url: str, schemes: tuple[str, ...]) -> Endpoint:
     u = urlparse(url)
     if u.scheme not in schemes:
         raise ValueError(f"endpoint {url!r}: scheme must be one of {', '.join(s + '://' for s in schemes)}")
-    if u.scheme == "mavlink":
-        return Endpoint("mavlink", u.hostname or "", u.port or 0, url)
+    if u.scheme == "mavlink":  # mavlink://udp:HOST:PORT -> the inner udp endpoint
+        inner = parse_endpoint("udp://" + url.removeprefix("mavlink://").removeprefix("udp:"), ("udp",))
+        return Endpoint("mavlink", inner.host, inner.port, url)
     try:
         port = u.port
     except ValueError:

@@ -1,0 +1,142 @@
+"""Runtime cycle: shared observation/action code, failsafe reasons and recovery, telemetry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from jugglerl.deploy.export import OnnxPolicy
+from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, MSG_STATE, NewestFilter, StateMsg, pack
+from jugglerl.deploy.runtime import Runtime, RuntimeConfig, state_observation
+from jugglerl.deploy.telemetry import read_telemetry
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.env import JuggleEnv, action_to_ctbr
+
+TASK = TaskConfig.preset("real")
+STATE = StateMsg((0.0, 0.0, 1.0), (0.9961947, 0.0, 0.0, 0.0871557), (0.2, 0.0, 0.0), (0.0, 0.0, 0.0),
+                 (0.0, 0.0, 1.6), (0.0, 0.0, -2.0))
+
+
+class FakeSource:
+    """Stands in for LcpUdpReceiver: offer() datagrams by hand."""
+
+    def __init__(self) -> None:
+        self.filter = NewestFilter(MSG_STATE)
+
+    @property
+    def latest(self):
+        return self.filter.latest
+
+    def offer(self, data: bytes) -> None:
+        self.filter.offer(data)
+
+    def drain(self) -> int:
+        return 0
+
+    def fileno(self) -> int:  # pragma: no cover - cycle() tests never select
+        raise OSError
+
+    def close(self) -> None:
+        pass
+
+
+class ListSink:
+    def __init__(self) -> None:
+        self.sent = []
+
+    def send(self, cmd) -> None:
+        self.sent.append(cmd)
+
+    def close(self) -> None:
+        pass
+
+
+class NanPolicy:
+    meta = {}
+
+    def __call__(self, obs):
+        return np.full((obs.shape[0], 4), np.nan, dtype=np.float32)
+
+
+def test_observation_is_the_training_observation():
+    env = JuggleEnv(TASK, num_envs=4, seed=0)
+    env.step(torch.zeros(4, 4))
+    s = env.state
+    want = env.observations()[0]
+    for i in range(4):
+        msg = StateMsg(tuple(s.pos[i].tolist()), tuple(s.quat[i].tolist()), tuple(s.vel[i].tolist()),
+                       tuple(s.omega[i].tolist()), tuple(s.ball_pos[i].tolist()), tuple(s.ball_vel[i].tolist()))
+        np.testing.assert_allclose(state_observation(msg)[0], want[i].numpy(), atol=1e-6)
+
+
+def test_fresh_state_gives_the_policys_ctbr_and_failsafe_covers_every_reason(onnx_path, tmp_path):
+    policy = OnnxPolicy(onnx_path)
+    src, sink = FakeSource(), ListSink()
+    rt = Runtime(policy, src, sink, TASK, RuntimeConfig(stale_after=0.05))
+    t = 10**15
+    cmd, row = rt.cycle(now_ns=t)  # nothing received yet
+    assert cmd.mode == MODE_HOVER and row["reason"] == "no_state"
+    assert cmd.thrust == pytest.approx(TASK.sim.quad.mass * 9.81) and cmd.rates == (0.0, 0.0, 0.0)
+
+    src.offer(pack(STATE, 1, stamp_ns=t))
+    cmd, row = rt.cycle(now_ns=t + 5_000_000)  # 5 ms old: fresh
+    assert cmd.mode == MODE_CTBR and row["failsafe"] == 0
+    action = policy(state_observation(STATE))
+    want = action_to_ctbr(torch.from_numpy(action), TASK)[0].numpy()
+    np.testing.assert_allclose([cmd.thrust, *cmd.rates], want, rtol=1e-6)
+    assert row["state_age_s"] == pytest.approx(0.005)
+
+    cmd, row = rt.cycle(now_ns=t + 60_000_000)  # 60 ms old: stale
+    assert cmd.mode == MODE_HOVER and row["reason"] == "stale"
+    # level hover keeps the yaw of the last good state (10 deg about z)
+    assert cmd.quat == pytest.approx(STATE.quat, abs=1e-6)
+
+    src.offer(pack(STATE, 2, stamp_ns=t + 70_000_000))  # fresh again: recovers
+    assert rt.cycle(now_ns=t + 71_000_000)[0].mode == MODE_CTBR and not rt.in_failsafe
+
+    src.offer(b"garbage")  # only malformed data since the last cycle
+    cmd, row = rt.cycle(now_ns=t + 72_000_000)
+    assert cmd.mode == MODE_HOVER and row["reason"] == "malformed"
+    src.offer(pack(STATE, 2, stamp_ns=t + 70_000_000))  # a duplicate is not "malformed"
+    src.offer(pack(STATE, 3, stamp_ns=t + 73_000_000))
+    assert rt.cycle(now_ns=t + 74_000_000)[0].mode == MODE_CTBR
+
+    assert rt.failsafe_counts == {"no_state": 1, "stale": 1, "malformed": 1, "non_finite_action": 0}
+    assert len(sink.sent) == 6
+
+
+def test_non_finite_policy_output_sends_hover():
+    src, sink = FakeSource(), ListSink()
+    rt = Runtime(NanPolicy(), src, sink, TASK, RuntimeConfig(check_mapping=False))
+    src.offer(pack(STATE, 1, stamp_ns=10**15))
+    cmd, row = rt.cycle(now_ns=10**15 + 1000)
+    assert cmd.mode == MODE_HOVER and row["reason"] == "non_finite_action"
+    assert rt.failsafe_counts["non_finite_action"] == 1
+
+
+def test_action_mapping_mismatch_fails_at_start_up(onnx_path):
+    other = TASK.with_overrides(rate_max=2.0)
+    with pytest.raises(ValueError, match="rate_max"):
+        Runtime(OnnxPolicy(onnx_path), FakeSource(), ListSink(), other)
+
+
+def test_run_keeps_the_grid_and_writes_telemetry(onnx_path, tmp_path):
+    import socket
+
+    from jugglerl.deploy.transport import LcpUdpReceiver
+
+    src = LcpUdpReceiver("127.0.0.1", 0)
+    sink = ListSink()
+    tel = tmp_path / "t.csv"
+    rt = Runtime(OnnxPolicy(onnx_path), src, sink, TASK, RuntimeConfig(rate_hz=50.0, duration=0.3), telemetry=tel)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.sendto(pack(STATE, 1), src.address)
+    summary = rt.run()
+    rt.close()
+    s.close()
+    t = read_telemetry(tel)
+    assert summary["cycles"] + summary["overruns"] == 15 == len(t["cycle"]) + summary["overruns"]
+    np.testing.assert_allclose(np.diff(t["deadline_s"]), 0.02 * np.diff(t["cycle"]), atol=1e-9)  # no drift
+    assert (t["late_s"] >= 0).all()
+    assert t["failsafe"][0] == 0 and t["failsafe"][-1] == 1  # the single state went stale
