@@ -35,9 +35,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
                         description="Timing benchmarks; results print as a table and optionally as JSON.")
-    b.add_argument("what", choices=("onnx", "transport", "loop"),
+    b.add_argument("what", choices=("onnx", "transport", "loop", "estimation"),
                    help="onnx: inference latency at batch 1; transport: LCP/UDP vs JSON/TCP one-way latency and "
-                        "staleness seen by a 50 Hz loop; loop: runtime period jitter with a fake vehicle")
+                        "staleness seen by a 50 Hz loop; loop: runtime period jitter with a fake vehicle; "
+                        "estimation: drone and ball filter velocity RMSE and lag on simulated sensor streams")
     b.add_argument("--policy", type=Path, default=None,
                    help="policy.onnx (default: export the shipped policy to a temporary file)")
     b.add_argument("--seconds", type=float, default=60.0, help="duration of transport/loop runs in s (default 60)")
@@ -120,8 +121,13 @@ def _bench(args: argparse.Namespace) -> int:
             result = bench.bench_onnx(policy, iters=args.iters)
         elif args.what == "transport":
             result = bench.bench_transport(seconds=args.seconds, rate_hz=args.rate, plot=args.plot)
-        else:
+        elif args.what == "loop":
             result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate)
+        else:
+            from jugglerl.estimation.sensor_sim import evaluate_ball_tracker, evaluate_drone_filter
+
+            result = {"bench": "estimation", "drone": evaluate_drone_filter(args.seconds),
+                      "ball": evaluate_ball_tracker(args.seconds)}
     print(bench.format_result(result))
     if args.plot is not None and args.what == "transport":
         print(f"wrote {args.plot}")
