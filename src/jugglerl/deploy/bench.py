@@ -216,7 +216,7 @@ def format_result(r: dict) -> str:
             if isinstance(v, dict):
                 walk(f"{prefix}{k}.", v)
             elif k != "bench":
-                flat.append(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}")
+                flat.append(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}")
         if flat:
             lines.append(f"  {prefix.rstrip('.') or 'run'}: " + "  ".join(flat))
 

@@ -7,7 +7,8 @@ q_true = q (x) Exp(dtheta).
 
 * IMU (``imu(t, acc, gyro)``, ~200 Hz): the accelerometer measures specific force in the body frame,
   f = R^T (a - g); the nominal state is integrated over each IMU interval with the mean of its two
-  samples (and with the last sample held when a mocap sample falls inside the interval), and the error covariance with the linearised transition
+  samples (and with the last sample held when a mocap sample falls inside the interval), and the
+  error covariance with the linearised transition
   F = [[I, I dt, 0, 0, 0], [0, I, -R [f - b_a]x dt, -R dt, 0], [0, 0, Exp(-(w - b_g) dt), 0, -I dt],
   [0, 0, 0, I, 0], [0, 0, 0, 0, I]] and white-noise/random-walk process noise.
 * Mocap (``mocap(t, pos, quat)``, ~120 Hz): the state is first propagated to ``t`` with the last
