@@ -1,0 +1,51 @@
+"""The sender side of LCP: drone filter (mocap + IMU) and ball tracker (mocap marker) -> ``StateMsg``.
+
+Runs where the sensors arrive (the companion computer or the mocap PC): feed it samples as they come
+(``imu``, ``drone_pose``, ``ball_marker``, each with its measurement time in s) and publish
+``state(t)`` at the IMU rate (200 Hz) with ``LcpUdpSender``. Positions world (z up), m; attitude
+(w, x, y, z) body->world.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jugglerl.deploy.lcp import StateMsg
+from jugglerl.estimation.ball_tracker import BallTracker, BallTrackerConfig
+from jugglerl.estimation.drone_filter import DroneFilterConfig, DroneKalmanFilter
+
+
+class StateEstimator:
+    """Both estimators behind one interface (see module docstring)."""
+
+    def __init__(self, drone_cfg: DroneFilterConfig | None = None, ball_cfg: BallTrackerConfig | None = None) -> None:
+        self.drone = DroneKalmanFilter(drone_cfg)
+        self.ball = BallTracker(ball_cfg)
+
+    def imu(self, t: float, acc: np.ndarray, gyro: np.ndarray) -> None:
+        """IMU sample: specific force (3, m/s^2, body) and body rate (3, rad/s)."""
+        self.drone.imu(t, acc, gyro)
+
+    def drone_pose(self, t: float, pos: np.ndarray, quat: np.ndarray) -> None:
+        """Mocap pose of the drone: position (3, m), attitude (4, w x y z)."""
+        self.drone.mocap(t, pos, quat)
+
+    def ball_marker(self, t: float, pos: np.ndarray) -> None:
+        """Mocap marker position of the ball (3, m)."""
+        self.ball.marker(t, pos)
+
+    @property
+    def ready(self) -> bool:
+        return self.drone.initialised and self.ball.t is not None
+
+    def state(self, t: float) -> StateMsg | None:
+        """The estimated state at time ``t`` (ball extrapolated to ``t``), or None before both have data."""
+        if not self.ready:
+            return None
+        bp, bv = self.ball.estimate(t)
+
+        def tup(a):
+            return tuple(float(x) for x in a)
+
+        return StateMsg(tup(self.drone.pos), tup(self.drone.quat), tup(self.drone.vel), tup(self.drone.omega),
+                        tup(bp), tup(bv))
