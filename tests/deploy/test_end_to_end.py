@@ -156,3 +156,21 @@ def test_bad_policy_file_fails_at_start_up(tmp_path, wrong_width_onnx, capsys):
     assert main(["deploy", "run", "--policy", str(wrong_width_onnx), "--state", "tcp://x:1",
                  "--command", "udp://127.0.0.1:9"]) == 2
     assert "scheme" in capsys.readouterr().err
+
+
+def test_policy_juggles_the_twin_through_the_whole_stack(onnx_path):
+    """Twin (simulator behind LCP) <-> `deploy run` over loopback: the exported policy keeps juggling."""
+    from jugglerl.deploy.twin import Twin, TwinConfig
+
+    state_port, cmd_port = _free_udp_port(), _free_udp_port()
+    twin = Twin(TwinConfig(seconds=3.0), ("127.0.0.1", state_port), ("127.0.0.1", cmd_port))
+    proc = _start_runtime(onnx_path, state_port, f"udp://127.0.0.1:{cmd_port}", "--duration", "40")
+    try:
+        result = twin.run()
+    finally:
+        twin.close()
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=15)
+    assert result["end"] == "time_out", result  # ball neither dropped nor lost for 3 s
+    assert result["hits"] >= 2 and result["wrong_hits"] == 0
+    assert proc.returncode == 0

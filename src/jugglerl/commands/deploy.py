@@ -33,6 +33,18 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed)")
     r.set_defaults(_deploy=_run)
 
+    t = dsub.add_parser("twin", help="real-time simulated vehicle behind LCP (for `deploy run` on loopback)",
+                        description="Steps the simulator once per 5 ms sub-step in real time with the newest LCP "
+                                    "command and sends the true state as LCP; counts hits like `jugglerl eval`.")
+    t.add_argument("--state", required=True, help="where to send LCP state: udp://HOST:PORT (the runtime's --state)")
+    t.add_argument("--command", dest="command_url", required=True,
+                   help="where to receive LCP commands: udp://BIND_HOST:PORT (the runtime's --command)")
+    t.add_argument("--preset", default="real", help="task preset (default real)")
+    t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
+    t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
+    t.add_argument("--json", type=Path, default=None, help="write the counts as JSON here")
+    t.set_defaults(_deploy=_twin)
+
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
                         description="Timing benchmarks; results print as a table and optionally as JSON.")
     b.add_argument("what", choices=("onnx", "transport", "loop", "estimation"),
@@ -99,6 +111,28 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         runtime.close()
     print("deploy: stopped, sockets closed:", json.dumps(summary), flush=True)
+    return 0
+
+
+def _twin(args: argparse.Namespace) -> int:
+    import torch
+
+    from jugglerl.deploy.transport import parse_endpoint
+    from jugglerl.deploy.twin import Twin, TwinConfig
+
+    torch.set_num_threads(1)
+    st, cm = parse_endpoint(args.state, ("udp",)), parse_endpoint(args.command_url, ("udp",))
+    twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
+                (st.host, st.port), (cm.host, cm.port))
+    print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
+    try:
+        result = twin.run()
+    finally:
+        twin.close()
+    print("twin:", json.dumps(result), flush=True)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
     return 0
 
 

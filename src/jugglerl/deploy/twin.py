@@ -1,0 +1,142 @@
+"""A real-time software twin of the vehicle: the batched simulator (one env) behind LCP.
+
+Every physics sub-step (``1 / state_rate`` s, wall-clock paced on the monotonic clock) the twin
+takes the newest LCP COMMAND, steps the physics by one sub-step with it and sends the true state as
+LCP STATE. Before the first command arrives the world is frozen (ball held at its release point), so
+the runtime can start first or second. A ``MODE_HOVER`` command is flown as the flight controller
+would: body rates from the attitude error (``hover_gain`` * Log(q^-1 q_target)) at the commanded
+thrust. Hits and successful hits are counted with the task's own event logic; the run ends at
+``seconds``, or when the ball drops or the drone leaves the workspace.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from jugglerl.deploy.lcp import MODE_HOVER, MSG_COMMAND, StateMsg
+from jugglerl.deploy.transport import LcpUdpReceiver, LcpUdpSender
+from jugglerl.estimation.drone_filter import quat_conj, quat_log, quat_mul
+from jugglerl.physics import make_step, reset
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.events import HitTracker, update_events
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """The twin's task, timing and length."""
+
+    preset: str = "real"
+    """Task preset (physics, windows)."""
+    seconds: float = 20.0
+    """Simulated (= wall-clock) seconds to run after the first command."""
+    release_height: float | None = None
+    """Ball release height, m (None: the preset's nominal height)."""
+    hover_gain: float = 4.0
+    """Attitude error -> body rate gain in hover mode, 1/s."""
+    start_timeout: float = 30.0
+    """Give up if no command arrives within this many seconds."""
+
+    def __post_init__(self) -> None:
+        if not self.seconds > 0:
+            raise ValueError(f"TwinConfig.seconds must be > 0 (got {self.seconds})")
+        if not self.hover_gain > 0:
+            raise ValueError(f"TwinConfig.hover_gain must be > 0 (got {self.hover_gain})")
+
+
+def _task_for_substeps(preset: str) -> TaskConfig:
+    """The preset with its control period set to one physics sub-step (the twin steps per sub-step)."""
+    task = TaskConfig.preset(preset)
+    return replace(task, sim=replace(task.sim, control_dt=task.sim.dt))
+
+
+class Twin:
+    """Simulated vehicle: receives commands on ``command_bind``, sends state to ``state_to`` (host, port)."""
+
+    def __init__(self, cfg: TwinConfig, state_to: tuple[str, int], command_bind: tuple[str, int]) -> None:
+        self.cfg = cfg
+        self.task = _task_for_substeps(cfg.preset)
+        self.base_task = TaskConfig.preset(cfg.preset)
+        self.tx = LcpUdpSender(*state_to)
+        self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
+        self._physics = make_step(self.task.sim)
+        z = cfg.release_height if cfg.release_height is not None else self.task.release_height
+        self.state = reset(self.task.sim, torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[0.0, 0.0, z]]))
+        self.tracker = HitTracker.initial(1, torch.device("cpu"))
+        self.counts = {"contacts": 0, "hits": 0, "successful_hits": 0, "wrong_hits": 0, "hover_steps": 0,
+                       "steps": 0, "late_steps": 0}
+        self.end_reason = "time_out"
+
+    def _state_msg(self) -> StateMsg:
+        s = self.state
+
+        def tup(x: torch.Tensor) -> tuple[float, ...]:
+            return tuple(float(v) for v in x[0])
+
+        return StateMsg(tup(s.pos), tup(s.quat), tup(s.vel), tup(s.omega), tup(s.ball_pos), tup(s.ball_vel))
+
+    def _command_tensor(self) -> torch.Tensor:
+        cmd = self.rx.latest.msg
+        rates = np.array(cmd.rates, dtype=float)
+        if cmd.mode == MODE_HOVER:
+            q = self.state.quat[0].double().numpy()
+            rates = self.cfg.hover_gain * quat_log(quat_mul(quat_conj(q), np.array(cmd.quat, dtype=float)))
+            rates = np.clip(rates, -self.base_task.rate_max, self.base_task.rate_max)
+            self.counts["hover_steps"] += 1
+        return torch.tensor([[cmd.thrust, *rates]], dtype=torch.float32)
+
+    def _ended(self) -> str | None:
+        s, t = self.state, self.base_task
+        bz, qz = float(s.ball_pos[0, 2]), float(s.pos[0, 2])
+        if bz < t.ball_z_bounds[0]:
+            return "ball_dropped"
+        if bz > t.ball_z_bounds[1] or float(s.ball_pos[0, :2].abs().max()) > t.ball_xy_bound:
+            return "ball_out"
+        if not t.quad_z_bounds[0] <= qz <= t.quad_z_bounds[1] or float(s.pos[0, :2].abs().max()) > t.quad_xy_bound:
+            return "drone_out"
+        return None
+
+    def run(self) -> dict:
+        """Run the twin (see module docstring); returns the counts and why it ended."""
+        dt = self.task.sim.dt
+        give_up = time.monotonic() + self.cfg.start_timeout
+        while self.rx.latest is None:  # frozen world: publish the initial state until commanded
+            self.tx.send(self._state_msg())
+            select.select([self.rx], [], [], dt)
+            self.rx.drain()
+            if time.monotonic() > give_up:
+                raise ValueError(f"twin: no command within {self.cfg.start_timeout} s")
+        steps = int(round(self.cfg.seconds / dt))
+        t0 = time.monotonic()
+        for k in range(1, steps + 1):
+            prev = self.state
+            self.state, contacts = self._physics(prev, self._command_tensor())
+            self.tracker, ev = update_events(self.tracker, contacts, prev.ball_pos, prev.ball_vel,
+                                             self.state.ball_vel, self.task)
+            self.counts["contacts"] += int(ev.contact[0])
+            self.counts["hits"] += int(ev.hit[0])
+            self.counts["successful_hits"] += int(ev.success[0])
+            self.counts["wrong_hits"] += int(ev.wrong_hit[0])
+            self.counts["steps"] = k
+            self.tx.send(self._state_msg())
+            reason = self._ended()
+            if reason is not None:
+                self.end_reason = reason
+                break
+            deadline = t0 + k * dt
+            if time.monotonic() > deadline + dt:
+                self.counts["late_steps"] += 1
+            while (timeout := deadline - time.monotonic()) > 0:
+                if select.select([self.rx], [], [], timeout)[0]:
+                    self.rx.drain()
+            self.rx.drain()
+        return {**self.counts, "seconds": self.counts["steps"] * dt, "end": self.end_reason,
+                "commands_rejected": self.rx.filter.rejected_total}
+
+    def close(self) -> None:
+        self.tx.close()
+        self.rx.close()
