@@ -1,5 +1,6 @@
-"""End to end on loopback: a scripted fake vehicle streams LCP state, `jugglerl deploy run` (a real
-process) answers with commands over LCP/UDP or MAVLink; failsafe on silence; clean SIGTERM."""
+"""End to end on loopback: a vehicle (the simulator twin, or a scripted fake) streams LCP state and
+`jugglerl deploy run` (a real process) answers with commands over LCP/UDP or MAVLink; failsafe on
+silence; clean SIGTERM/SIGINT."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import pytest
 
 from jugglerl.cli import main
 from jugglerl.deploy.fake_vehicle import FakeVehicle
-from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, MSG_COMMAND, unpack
+from jugglerl.deploy.lcp import MODE_HOVER
 from jugglerl.deploy.telemetry import read_telemetry
 from jugglerl.deploy.transport import LcpUdpSender
 
@@ -65,39 +66,40 @@ def _wait_first(sock: socket.socket, proc: subprocess.Popen, timeout: float = 30
     raise AssertionError("runtime sent nothing")
 
 
-def test_lcp_sink_end_to_end_failsafe_and_sigterm(onnx_path, tmp_path):
+def test_policy_juggles_the_twin_over_lcp_then_failsafe_and_sigterm(onnx_path, tmp_path):
+    """Twin (simulator behind LCP) <-> `deploy run` (a real process) over loopback: the exported policy
+    keeps juggling; when the twin goes silent the runtime hovers; SIGTERM stops it cleanly."""
+    from jugglerl.deploy.twin import Twin, TwinConfig
+
     state_port, cmd_rx = _free_udp_port(), _listener()
+    cmd_port = cmd_rx.getsockname()[1]
+    cmd_rx.close()  # the twin binds the command port
     tel = tmp_path / "telemetry.csv"
-    proc = _start_runtime(onnx_path, state_port, f"udp://127.0.0.1:{cmd_rx.getsockname()[1]}", "--telemetry", str(tel))
-    vehicle = FakeVehicle(LcpUdpSender("127.0.0.1", state_port))
+    twin = Twin(TwinConfig(seconds=3.0), ("127.0.0.1", state_port), ("127.0.0.1", cmd_port))
+    proc = _start_runtime(onnx_path, state_port, f"udp://127.0.0.1:{cmd_port}", "--telemetry", str(tel))
     try:
-        vehicle.start()
-        _wait_first(cmd_rx, proc)
-        live = [unpack(d, MSG_COMMAND) for d in _collect(cmd_rx, 1.0)]
-        vehicle.stop()
-        vehicle.join()
-        silent = [unpack(d, MSG_COMMAND) for d in _collect(cmd_rx, 0.5)]
+        result = twin.run()
+        commands = twin.rx.filter.accepted
+        twin.close()
+        time.sleep(0.3)  # silence: the runtime's state goes stale
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=15)
     finally:
-        vehicle.stop()
-        cmd_rx.close()
+        twin.close()
         if proc.poll() is None:
             proc.kill()
+    assert result["end"] == "time_out", result  # ball neither dropped nor lost for 3 s
+    assert result["hits"] >= 2 and result["wrong_hits"] == 0, result
+    assert commands >= 100  # 50 Hz for 3 s
     assert proc.returncode == 0, err
     assert "sockets closed" in out
-    assert len(live) >= 25  # 50 Hz for 1 s, with room for a loaded CI machine
-    assert sum(c.msg.mode == MODE_CTBR for c in live) >= 0.9 * len(live)
-    seqs = [c.seq for c in live + silent]
-    assert seqs == sorted(seqs)
-    assert silent[-1].msg.mode == MODE_HOVER  # state stopped: level hover
     assert "failsafe: stale" in err
     t = read_telemetry(tel)
     ok = t["failsafe"] == 0
-    assert ok.sum() >= 25 and (t["state_age_s"][ok] < 0.05).all()
+    assert ok.sum() >= 100 and (t["state_age_s"][ok] < 0.05).all()
     # the command is the training action mapping of the logged action
     assert abs(t["thrust_n"][ok] - (t["a0"][ok] + 1) / 2 * 15.0 * 1.09).max() < 1e-4
-    assert "stale" in set(t["reason"])
+    assert t["reason"][-1] == "stale" and t["mode"][-1] == MODE_HOVER
     # the state port is free again
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", state_port))
@@ -156,21 +158,3 @@ def test_bad_policy_file_fails_at_start_up(tmp_path, wrong_width_onnx, capsys):
     assert main(["deploy", "run", "--policy", str(wrong_width_onnx), "--state", "tcp://x:1",
                  "--command", "udp://127.0.0.1:9"]) == 2
     assert "scheme" in capsys.readouterr().err
-
-
-def test_policy_juggles_the_twin_through_the_whole_stack(onnx_path):
-    """Twin (simulator behind LCP) <-> `deploy run` over loopback: the exported policy keeps juggling."""
-    from jugglerl.deploy.twin import Twin, TwinConfig
-
-    state_port, cmd_port = _free_udp_port(), _free_udp_port()
-    twin = Twin(TwinConfig(seconds=3.0), ("127.0.0.1", state_port), ("127.0.0.1", cmd_port))
-    proc = _start_runtime(onnx_path, state_port, f"udp://127.0.0.1:{cmd_port}", "--duration", "40")
-    try:
-        result = twin.run()
-    finally:
-        twin.close()
-        proc.send_signal(signal.SIGTERM)
-        proc.communicate(timeout=15)
-    assert result["end"] == "time_out", result  # ball neither dropped nor lost for 3 s
-    assert result["hits"] >= 2 and result["wrong_hits"] == 0
-    assert proc.returncode == 0

@@ -60,13 +60,18 @@ class LcpUdpSender:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.connect((host, port))
         self.seq = 0
+        self.refused = 0
 
     def send(self, msg, stamp_ns: int | None = None) -> None:
-        self.sock.send(pack(msg, self.seq, stamp_ns))
+        """Send ``msg`` (StateMsg or CommandMsg); a receiver that is not up yet is counted in ``refused``."""
+        self.send_raw(pack(msg, self.seq, stamp_ns))
         self.seq = (self.seq + 1) % SEQ_MOD
 
     def send_raw(self, data: bytes) -> None:
-        self.sock.send(data)
+        try:
+            self.sock.send(data)
+        except ConnectionRefusedError:  # ICMP port unreachable from an earlier datagram: nobody listening
+            self.refused += 1
 
     def close(self) -> None:
         self.sock.close()
