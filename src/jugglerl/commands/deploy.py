@@ -18,7 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                     "(> --stale-ms) or malformed state, or a non-finite action, sends a level hover. "
                                     "Stops on SIGINT/SIGTERM or after --duration.")
     r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
-    r.add_argument("--state", required=True, help="where to receive LCP state: udp://BIND_HOST:PORT")
+    r.add_argument("--state", required=True,
+                   help="where to receive state: udp://BIND_HOST:PORT (LCP), or tcp://BIND_HOST:PORT (the baseline "
+                        "JSON transport, for comparisons only)")
     r.add_argument("--command", dest="command_url", required=True,
                    help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT "
                         "(SET_ATTITUDE_TARGET)")
@@ -36,7 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t = dsub.add_parser("twin", help="real-time simulated vehicle behind LCP (for `deploy run` on loopback)",
                         description="Steps the simulator once per 5 ms sub-step in real time with the newest LCP "
                                     "command and sends the true state as LCP; counts hits like `jugglerl eval`.")
-    t.add_argument("--state", required=True, help="where to send LCP state: udp://HOST:PORT (the runtime's --state)")
+    t.add_argument("--state", required=True,
+                   help="where to send state: udp://HOST:PORT (LCP) or tcp://HOST:PORT (baseline JSON); the "
+                        "runtime's --state")
     t.add_argument("--command", dest="command_url", required=True,
                    help="where to receive LCP commands: udp://BIND_HOST:PORT (the runtime's --command)")
     t.add_argument("--preset", default="real", help="task preset (default real)")
@@ -75,13 +79,13 @@ def _run(args: argparse.Namespace) -> int:
     from jugglerl.deploy.export import OnnxPolicy
     from jugglerl.deploy.mavlink_sink import MavlinkSink, MavlinkSinkConfig
     from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
-    from jugglerl.deploy.transport import LcpUdpReceiver, parse_endpoint
+    from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver, parse_endpoint
     from jugglerl.task.config import TaskConfig
 
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = RuntimeConfig(rate_hz=args.rate, stale_after=args.stale_ms / 1000.0, duration=args.duration)
-    state_ep = parse_endpoint(args.state, ("udp",))
+    state_ep = parse_endpoint(args.state, ("udp", "tcp"))
     cmd_ep = parse_endpoint(args.command_url, ("udp", "mavlink"))
     policy = OnnxPolicy(args.policy)
     task = TaskConfig.preset(args.preset or policy.preset)
@@ -90,7 +94,7 @@ def _run(args: argparse.Namespace) -> int:
         sink = MavlinkSink(cmd_ep.host, cmd_ep.port, mcfg)
     else:
         sink = LcpCommandSink(cmd_ep.host, cmd_ep.port)
-    source = LcpUdpReceiver(state_ep.host, state_ep.port)
+    source = (LcpUdpReceiver if state_ep.scheme == "udp" else BaselineTcpReceiver)(state_ep.host, state_ep.port)
     try:
         runtime = Runtime(policy, source, sink, task, cfg, telemetry=args.telemetry)
     except Exception:
@@ -121,9 +125,9 @@ def _twin(args: argparse.Namespace) -> int:
     from jugglerl.deploy.twin import Twin, TwinConfig
 
     torch.set_num_threads(1)
-    st, cm = parse_endpoint(args.state, ("udp",)), parse_endpoint(args.command_url, ("udp",))
+    st, cm = parse_endpoint(args.state, ("udp", "tcp")), parse_endpoint(args.command_url, ("udp",))
     twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
-                (st.host, st.port), (cm.host, cm.port))
+                (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
     print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
     try:
         result = twin.run()

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import select
 import socket
 import time
 from dataclasses import dataclass
@@ -179,7 +180,15 @@ class BaselineTcpSender:
     """Connects to a :class:`BaselineTcpReceiver` and writes one JSON line per state."""
 
     def __init__(self, host: str, port: int, timeout: float = 5.0, nodelay: bool = False) -> None:
-        self.sock = socket.create_connection((host, port), timeout=timeout)
+        give_up = time.monotonic() + timeout
+        while True:  # the receiver may not be listening yet
+            try:
+                self.sock = socket.create_connection((host, port), timeout=timeout)
+                break
+            except ConnectionRefusedError:
+                if time.monotonic() > give_up:
+                    raise
+                time.sleep(0.05)
         if nodelay:  # not the default: a tuned variant, measured for comparison
             self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.seq = 0
@@ -193,8 +202,24 @@ class BaselineTcpSender:
         self.sock.close()
 
 
+class _Counts:
+    """Accepted/rejected counters with the interface of ``lcp.NewestFilter`` (for the runtime)."""
+
+    def __init__(self) -> None:
+        self.accepted = 0
+        self.rejected = {"malformed": 0, "stale_seq": 0}
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+
 class BaselineTcpReceiver:
-    """Listens on ``host:port``, accepts one sender, keeps the newest state by sequence number."""
+    """Listens on ``host:port``, accepts one sender, keeps the newest state by sequence number.
+
+    Same receive interface as :class:`LcpUdpReceiver` (``fileno``, ``drain``, ``latest``, ``filter``),
+    so the runtime can run on it (``jugglerl deploy run --state tcp://...``).
+    """
 
     def __init__(self, host: str, port: int) -> None:
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -204,9 +229,12 @@ class BaselineTcpReceiver:
         self.conn: socket.socket | None = None
         self._pending = b""
         self.latest: Datagram | None = None
-        self.accepted = 0
-        self.rejected = 0
+        self.filter = _Counts()
         self.last_rx_ns = 0
+
+    @property
+    def accepted(self) -> int:
+        return self.filter.accepted
 
     @property
     def address(self) -> tuple[str, int]:
@@ -221,13 +249,18 @@ class BaselineTcpReceiver:
         return self.conn.fileno() if self.conn is not None else self.server.fileno()
 
     def drain(self, on_message=None) -> int:
+        """Read everything waiting (accepting the sender first if it is connecting); never blocks."""
         if self.conn is None:
+            if not select.select([self.server], [], [], 0)[0]:
+                return 0
             self.accept()
         new = 0
         while True:
             try:
                 chunk = self.conn.recv(65536)
             except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
                 break
             if not chunk:
                 break
@@ -238,13 +271,13 @@ class BaselineTcpReceiver:
             try:
                 msg, seq, stamp = state_from_json(line)
             except ValueError:
-                self.rejected += 1
+                self.filter.rejected["malformed"] += 1
                 continue
             if self.latest is not None and seq <= self.latest.seq:
-                self.rejected += 1
+                self.filter.rejected["stale_seq"] += 1
                 continue
             self.latest = Datagram(MSG_STATE, seq, stamp, msg)
-            self.accepted += 1
+            self.filter.accepted += 1
             self.last_rx_ns = rx_ns
             new += 1
             if on_message is not None:

@@ -1,12 +1,13 @@
 """A real-time software twin of the vehicle: the batched simulator (one env) behind LCP.
 
-Every physics sub-step (``1 / state_rate`` s, wall-clock paced on the monotonic clock) the twin
-takes the newest LCP COMMAND, steps the physics by one sub-step with it and sends the true state as
-LCP STATE. Before the first command arrives the world is frozen (ball held at its release point), so
-the runtime can start first or second. A ``MODE_HOVER`` command is flown as the flight controller
-would: body rates from the attitude error (``hover_gain`` * Log(q^-1 q_target)) at the commanded
-thrust. Hits and successful hits are counted with the task's own event logic; the run ends at
-``seconds``, or when the ball drops or the drone leaves the workspace.
+Every physics sub-step (5 ms, wall-clock paced on the monotonic clock) the twin takes the newest
+LCP COMMAND, steps the physics by one sub-step with it and sends the true state as LCP STATE (or,
+for the transport comparison, as baseline JSON over TCP). Before the first command arrives the
+world is frozen (ball held at its release point), so the runtime can start first or second. A
+``MODE_HOVER`` command is flown as the flight controller would: body rates from the attitude error
+(``hover_gain`` * Log(q^-1 q_target)) at the commanded thrust. Hits and successful hits are counted
+with the task's own event logic; the run ends at ``seconds``, or when the ball drops or the drone
+leaves the workspace.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 import torch
 
 from jugglerl.deploy.lcp import MODE_HOVER, MSG_COMMAND, StateMsg
-from jugglerl.deploy.transport import LcpUdpReceiver, LcpUdpSender
+from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpReceiver, LcpUdpSender
 from jugglerl.estimation.drone_filter import quat_conj, quat_log, quat_mul
 from jugglerl.physics import make_step, reset
 from jugglerl.task.config import TaskConfig
@@ -57,11 +58,13 @@ def _task_for_substeps(preset: str) -> TaskConfig:
 class Twin:
     """Simulated vehicle: receives commands on ``command_bind``, sends state to ``state_to`` (host, port)."""
 
-    def __init__(self, cfg: TwinConfig, state_to: tuple[str, int], command_bind: tuple[str, int]) -> None:
+    def __init__(self, cfg: TwinConfig, state_to: tuple[str, int], command_bind: tuple[str, int],
+                 baseline_state: bool = False) -> None:
         self.cfg = cfg
         self.task = _task_for_substeps(cfg.preset)
         self.base_task = TaskConfig.preset(cfg.preset)
-        self.tx = LcpUdpSender(*state_to)
+        # the state goes out over LCP/UDP, or over the baseline JSON/TCP for the transport comparison
+        self.tx = BaselineTcpSender(*state_to, timeout=cfg.start_timeout) if baseline_state else LcpUdpSender(*state_to)
         self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
         self._physics = make_step(self.task.sim)
         z = cfg.release_height if cfg.release_height is not None else self.task.release_height
