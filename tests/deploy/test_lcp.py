@@ -172,3 +172,24 @@ def test_endpoint_parsing():
         parse_endpoint("tcp://x:1", ("udp",))
     with pytest.raises(ValueError, match="HOST:PORT"):
         parse_endpoint("udp://nohost", ("udp",))
+
+
+def test_baseline_tcp_receiver_is_non_blocking_and_keeps_the_newest():
+    from jugglerl.deploy.transport import BaselineTcpReceiver, BaselineTcpSender
+
+    rx = BaselineTcpReceiver("127.0.0.1", 0)
+    try:
+        assert rx.drain() == 0 and rx.latest is None  # nobody connected: returns at once
+        tx = BaselineTcpSender("127.0.0.1", rx.address[1])
+        tx.send(STATE)
+        tx.send(STATE)
+        tx.sock.sendall(b"not json\n")
+        tx.sock.sendall(state_to_json(STATE, 0, 1))  # an old sequence number
+        deadline = time.monotonic() + 3.0
+        while rx.filter.accepted + rx.filter.rejected_total < 4 and time.monotonic() < deadline:
+            rx.drain()
+        assert rx.latest.seq == 1 and rx.filter.accepted == 2
+        assert rx.filter.rejected == {"malformed": 1, "stale_seq": 1}
+        tx.close()
+    finally:
+        rx.close()

@@ -51,14 +51,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
                         description="Timing benchmarks; results print as a table and optionally as JSON.")
-    b.add_argument("what", choices=("onnx", "transport", "loop", "estimation"),
+    b.add_argument("what", choices=("onnx", "transport", "loop", "estimation", "closed-loop"),
                    help="onnx: inference latency at batch 1; transport: LCP/UDP vs JSON/TCP one-way latency and "
                         "staleness seen by a 50 Hz loop; loop: runtime period jitter with a fake vehicle; "
-                        "estimation: drone and ball filter velocity RMSE and lag on simulated sensor streams")
+                        "estimation: drone and ball filter velocity RMSE and lag on simulated sensor streams; "
+                        "closed-loop: the policy juggling the twin with state over LCP vs the baseline")
     b.add_argument("--policy", type=Path, default=None,
                    help="policy.onnx (default: export the shipped policy to a temporary file)")
     b.add_argument("--seconds", type=float, default=60.0, help="duration of transport/loop runs in s (default 60)")
     b.add_argument("--rate", type=float, default=200.0, help="state rate in Hz (default 200)")
+    b.add_argument("--repeats", type=int, default=1, help="closed-loop: runs per transport (default 1)")
     b.add_argument("--iters", type=int, default=20000, help="onnx: inference calls (default 20000)")
     b.add_argument("--plot", type=Path, default=None, help="transport: write the Fig. 5-style PNG here")
     b.add_argument("--json", type=Path, default=None, help="write the numbers as JSON here")
@@ -150,7 +152,7 @@ def _bench(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
         policy = args.policy
-        if policy is None and args.what in ("onnx", "loop"):
+        if policy is None and args.what in ("onnx", "loop", "closed-loop"):
             from jugglerl.deploy.export import export_onnx
 
             policy = Path(tmp) / "policy.onnx"
@@ -159,6 +161,8 @@ def _bench(args: argparse.Namespace) -> int:
             result = bench.bench_onnx(policy, iters=args.iters)
         elif args.what == "transport":
             result = bench.bench_transport(seconds=args.seconds, rate_hz=args.rate, plot=args.plot)
+        elif args.what == "closed-loop":
+            result = bench.bench_closed_loop(policy, seconds=args.seconds, repeats=args.repeats)
         elif args.what == "loop":
             result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate)
         else:

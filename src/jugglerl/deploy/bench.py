@@ -222,3 +222,57 @@ def format_result(r: dict) -> str:
 
     walk("", r)
     return "\n".join(lines)
+
+
+def _free_port(kind: int) -> int:
+    import socket
+
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def bench_closed_loop(policy_path: Path, seconds: float = 60.0, repeats: int = 1) -> dict:
+    """The twin in this process, ``jugglerl deploy run`` in a child process, state over LCP/UDP and then
+    over the baseline JSON/TCP; successful hits per run and the state age the runtime saw."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+
+    from jugglerl.deploy.telemetry import read_telemetry
+    from jugglerl.deploy.twin import Twin, TwinConfig
+
+    out: dict = {"bench": "closed_loop", "seconds": seconds, "repeats": repeats}
+    for kind in ("lcp", "baseline"):
+        runs = []
+        for _ in range(repeats):
+            sport = _free_port(socket.SOCK_DGRAM if kind == "lcp" else socket.SOCK_STREAM)
+            cport = _free_port(socket.SOCK_DGRAM)
+            scheme = "udp" if kind == "lcp" else "tcp"
+            with tempfile.TemporaryDirectory() as tmp:
+                tel = Path(tmp) / "t.csv"
+                cmd = [sys.executable, "-m", "jugglerl.cli", "deploy", "run", "--policy", str(policy_path),
+                       "--state", f"{scheme}://127.0.0.1:{sport}", "--command", f"udp://127.0.0.1:{cport}",
+                       "--telemetry", str(tel)]
+                proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                        env=dict(os.environ, OMP_NUM_THREADS="1"))
+                twin = Twin(TwinConfig(seconds=seconds), ("127.0.0.1", sport), ("127.0.0.1", cport),
+                            baseline_state=kind == "baseline")
+                try:
+                    res = twin.run()
+                finally:
+                    twin.close()
+                    proc.send_signal(signal.SIGTERM)
+                    proc.wait(timeout=30)
+                t = read_telemetry(tel)
+            live = t["failsafe"] == 0
+            runs.append({"successful_hits": res["successful_hits"], "hits": res["hits"], "end": res["end"],
+                         "seconds": res["seconds"], "twin_late_steps": res["late_steps"],
+                         "state_age_us": _us(percentiles(t["state_age_s"][live]))})
+        hits = np.array([r["successful_hits"] for r in runs], dtype=float)
+        out[kind] = {"mean_successful_hits": float(hits.mean()), "runs": runs}
+    return out
