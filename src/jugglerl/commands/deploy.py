@@ -33,6 +33,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.add_argument("--telemetry", type=Path, default=None, help="per-cycle CSV log (default: none)")
     r.add_argument("--max-thrust", type=float, default=None,
                    help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed)")
+    r.add_argument("--realtime", type=int, default=0, metavar="PRIO",
+                   help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     r.set_defaults(_deploy=_run)
 
     t = dsub.add_parser("twin", help="real-time simulated vehicle behind LCP (for `deploy run` on loopback)",
@@ -47,6 +49,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
     t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
     t.add_argument("--json", type=Path, default=None, help="write the counts as JSON here")
+    t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
+                   help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     t.set_defaults(_deploy=_twin)
 
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
@@ -64,6 +68,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     b.add_argument("--iters", type=int, default=20000, help="onnx: inference calls (default 20000)")
     b.add_argument("--plot", type=Path, default=None, help="transport: write the Fig. 5-style PNG here")
     b.add_argument("--json", type=Path, default=None, help="write the numbers as JSON here")
+    b.add_argument("--realtime", type=int, default=0, metavar="PRIO",
+                   help="run the benchmark's processes (receiver, sender, runtime) under SCHED_FIFO at this "
+                        "priority (default 0: off)")
     b.set_defaults(_deploy=_bench)
     return p
 
@@ -80,11 +87,13 @@ def _run(args: argparse.Namespace) -> int:
 
     from jugglerl.deploy.export import OnnxPolicy
     from jugglerl.deploy.mavlink_sink import MavlinkSink, MavlinkSinkConfig
+    from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
     from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver, parse_endpoint
     from jugglerl.task.config import TaskConfig
 
     torch.set_num_threads(1)
+    set_realtime(args.realtime)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = RuntimeConfig(rate_hz=args.rate, stale_after=args.stale_ms / 1000.0, duration=args.duration)
     state_ep = parse_endpoint(args.state, ("udp", "tcp"))
@@ -123,10 +132,12 @@ def _run(args: argparse.Namespace) -> int:
 def _twin(args: argparse.Namespace) -> int:
     import torch
 
+    from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.transport import parse_endpoint
     from jugglerl.deploy.twin import Twin, TwinConfig
 
     torch.set_num_threads(1)
+    set_realtime(args.realtime)
     st, cm = parse_endpoint(args.state, ("udp", "tcp")), parse_endpoint(args.command_url, ("udp",))
     twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
                 (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
@@ -148,8 +159,10 @@ def _bench(args: argparse.Namespace) -> int:
     import torch
 
     from jugglerl.deploy import bench
+    from jugglerl.deploy.realtime import set_realtime
 
     torch.set_num_threads(1)
+    set_realtime(args.realtime)  # children (senders, runtimes) inherit or set it themselves
     with tempfile.TemporaryDirectory() as tmp:
         policy = args.policy
         if policy is None and args.what in ("onnx", "loop", "closed-loop"):
@@ -160,11 +173,12 @@ def _bench(args: argparse.Namespace) -> int:
         if args.what == "onnx":
             result = bench.bench_onnx(policy, iters=args.iters)
         elif args.what == "transport":
-            result = bench.bench_transport(seconds=args.seconds, rate_hz=args.rate, plot=args.plot)
+            result = bench.bench_transport(seconds=args.seconds, rate_hz=args.rate, plot=args.plot,
+                                           realtime=args.realtime)
         elif args.what == "closed-loop":
             result = bench.bench_closed_loop(policy, seconds=args.seconds, repeats=args.repeats)
         elif args.what == "loop":
-            result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate)
+            result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate, realtime=args.realtime)
         else:
             from jugglerl.estimation.sensor_sim import evaluate_ball_tracker, evaluate_drone_filter
 

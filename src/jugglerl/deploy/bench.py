@@ -61,8 +61,11 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
             "inference_us": _us(percentiles(infer * 1e-9)), "cycle_compute_us": _us(percentiles(cycle * 1e-9))}
 
 
-def _sender_main(kind: str, port: int, seconds: float, rate_hz: float) -> None:
+def _sender_main(kind: str, port: int, seconds: float, rate_hz: float, realtime: int = 0) -> None:
+    from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpSender
+
+    set_realtime(realtime)
 
     if kind == "lcp":
         sender = LcpUdpSender("127.0.0.1", port)
@@ -74,13 +77,13 @@ def _sender_main(kind: str, port: int, seconds: float, rate_hz: float) -> None:
         sender.close()
 
 
-def _receive(kind: str, seconds: float, rate_hz: float, loop_hz: float = 50.0) -> dict:
+def _receive(kind: str, seconds: float, rate_hz: float, loop_hz: float = 50.0, realtime: int = 0) -> dict:
     from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver
 
     rx = LcpUdpReceiver("127.0.0.1", 0) if kind == "lcp" else BaselineTcpReceiver("127.0.0.1", 0)
     port = rx.address[1]
     ctx = mp.get_context("spawn")
-    proc = ctx.Process(target=_sender_main, args=(kind, port, seconds, rate_hz), daemon=True)
+    proc = ctx.Process(target=_sender_main, args=(kind, port, seconds, rate_hz, realtime), daemon=True)
     proc.start()
     if kind != "lcp":
         rx.accept(timeout=30.0)
@@ -125,12 +128,16 @@ def _receive(kind: str, seconds: float, rate_hz: float, loop_hz: float = 50.0) -
             "_trace": (np.array(sent_t), np.array(sent_v), np.array(ticks_t), np.array(ticks_v))}
 
 
-def bench_transport(seconds: float = 60.0, rate_hz: float = 200.0, plot: Path | None = None) -> dict:
-    """LCP/UDP vs the baseline JSON/TCP on loopback (see module docstring)."""
-    out = {"bench": "transport", "seconds": seconds, "rate_hz": rate_hz}
+def bench_transport(seconds: float = 60.0, rate_hz: float = 200.0, plot: Path | None = None,
+                    realtime: int = 0) -> dict:
+    """LCP/UDP vs the baseline JSON/TCP on loopback (see module docstring); ``realtime``: SCHED_FIFO
+    priority of the sender processes (set the receiver's with ``realtime.set_realtime``)."""
+    from jugglerl.deploy.realtime import scheduler_name
+
+    out = {"bench": "transport", "seconds": seconds, "rate_hz": rate_hz, "scheduler": scheduler_name()}
     traces = {}
     for kind in ("lcp", "baseline", "baseline_nodelay"):
-        res = _receive(kind, seconds, rate_hz)
+        res = _receive(kind, seconds, rate_hz, realtime=realtime)
         traces[kind] = res.pop("_trace")
         out[kind] = res
     lcp_p99 = out["lcp"]["latency_us"]["p99"]
@@ -169,9 +176,11 @@ def plot_velocity_traces(traces: dict, path: Path, window_s: float = 2.0) -> Non
     plt.close(fig)
 
 
-def bench_loop(policy_path: Path, seconds: float = 60.0, rate_hz: float = 200.0) -> dict:
-    """Runtime loop timing with the ONNX policy, fed at ``rate_hz`` by a fake vehicle process."""
+def bench_loop(policy_path: Path, seconds: float = 60.0, rate_hz: float = 200.0, realtime: int = 0) -> dict:
+    """Runtime loop timing with the ONNX policy, fed at ``rate_hz`` by a fake vehicle process
+    (``realtime``: its SCHED_FIFO priority; the runtime runs in the calling process)."""
     from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.realtime import scheduler_name
     from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
     from jugglerl.deploy.telemetry import read_telemetry
     from jugglerl.deploy.transport import LcpUdpReceiver
@@ -182,7 +191,8 @@ def bench_loop(policy_path: Path, seconds: float = 60.0, rate_hz: float = 200.0)
     sink_rx = LcpUdpReceiver("127.0.0.1", 0)  # never read: the kernel drops what overflows
     sink = LcpCommandSink("127.0.0.1", sink_rx.address[1])
     ctx = mp.get_context("spawn")
-    proc = ctx.Process(target=_sender_main, args=("lcp", source.address[1], seconds + 3.0, rate_hz), daemon=True)
+    proc = ctx.Process(target=_sender_main, args=("lcp", source.address[1], seconds + 3.0, rate_hz, realtime),
+                       daemon=True)
     proc.start()
     while source.latest is None:
         select.select([source], [], [], 1.0)
@@ -199,7 +209,7 @@ def bench_loop(policy_path: Path, seconds: float = 60.0, rate_hz: float = 200.0)
         t = read_telemetry(tel)
     proc.join(timeout=10.0)
     nominal = 1.0 / 50.0
-    return {"bench": "loop", "seconds": seconds, "summary": summary,
+    return {"bench": "loop", "seconds": seconds, "scheduler": scheduler_name(), "summary": summary,
             "period_jitter_us": _us(percentiles(np.abs(t["period_s"] - nominal))),
             "lateness_us": _us(percentiles(t["late_s"])), "state_age_us": _us(percentiles(t["state_age_s"])),
             "compute_us": _us(percentiles(t["compute_s"])),
