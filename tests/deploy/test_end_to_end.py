@@ -155,6 +155,6 @@ def test_bad_policy_file_fails_at_start_up(tmp_path, wrong_width_onnx, capsys):
     assert "policy file not found" in capsys.readouterr().err
     assert main([*base, "--policy", str(wrong_width_onnx)]) == 2
     assert "width 23" in capsys.readouterr().err
-    assert main(["deploy", "run", "--policy", str(wrong_width_onnx), "--state", "tcp://x:1",
+    assert main(["deploy", "run", "--policy", str(wrong_width_onnx), "--state", "http://x:1",
                  "--command", "udp://127.0.0.1:9"]) == 2
     assert "scheme" in capsys.readouterr().err

@@ -140,3 +140,24 @@ def test_run_keeps_the_grid_and_writes_telemetry(onnx_path, tmp_path):
     np.testing.assert_allclose(np.diff(t["deadline_s"]), 0.02 * np.diff(t["cycle"]), atol=1e-9)  # no drift
     assert (t["late_s"] >= 0).all()
     assert t["failsafe"][0] == 0 and t["failsafe"][-1] == 1  # the single state went stale
+
+
+def test_realtime_priority_is_validated():
+    from jugglerl.deploy.realtime import scheduler_name, set_realtime
+
+    set_realtime(0)  # off: nothing changes
+    assert scheduler_name() in ("SCHED_OTHER", "unknown") or scheduler_name().startswith("SCHED_FIFO")
+    with pytest.raises(ValueError, match="1..99"):
+        set_realtime(100)
+
+
+def test_mavlink_level_attitude_keeps_yaw_in_ned():
+    import math
+
+    from jugglerl.deploy.mavlink_sink import level_quat_ned
+
+    yaw = 0.4  # z-up world, counter-clockwise seen from above
+    q = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+    w, x, y, z = level_quat_ned(q)
+    assert (x, y) == (0.0, 0.0)
+    assert 2 * math.atan2(z, w) == pytest.approx(-yaw)  # NED yaw is clockwise: the sign flips
