@@ -140,6 +140,10 @@ def test_run_keeps_the_grid_and_writes_telemetry(onnx_path, tmp_path):
     np.testing.assert_allclose(np.diff(t["deadline_s"]), 0.02 * np.diff(t["cycle"]), atol=1e-9)  # no drift
     assert (t["late_s"] >= 0).all()
     assert t["failsafe"][0] == 0 and t["failsafe"][-1] == 1  # the single state went stale
+    from jugglerl.cli import main
+
+    assert main(["deploy", "plot", str(tel), "--out", str(tmp_path / "t.png")]) == 0
+    assert (tmp_path / "t.png").stat().st_size > 10_000
 
 
 def test_realtime_priority_is_validated():

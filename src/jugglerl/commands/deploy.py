@@ -53,6 +53,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     t.set_defaults(_deploy=_twin)
 
+    pl = dsub.add_parser("plot", help="plot a runtime telemetry CSV (timing, state age, actions, commands)",
+                         description="Four-panel PNG from `deploy run --telemetry` output.")
+    pl.add_argument("telemetry", type=Path, help="telemetry CSV written by `jugglerl deploy run --telemetry`")
+    pl.add_argument("--out", type=Path, required=True, help="output PNG")
+    pl.set_defaults(_deploy=_plot)
+
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
                         description="Timing benchmarks; results print as a table and optionally as JSON.")
     b.add_argument("what", choices=("onnx", "transport", "loop", "estimation", "closed-loop"),
@@ -150,6 +156,15 @@ def _twin(args: argparse.Namespace) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from jugglerl.deploy.telemetry import plot_telemetry
+
+    if not args.telemetry.exists():
+        raise FileNotFoundError(f"telemetry file not found: {args.telemetry}")
+    print(f"wrote {plot_telemetry(args.telemetry, args.out)}")
     return 0
 
 

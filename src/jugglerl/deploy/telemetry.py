@@ -62,3 +62,41 @@ def percentiles(x: np.ndarray, qs: tuple[float, ...] = (50, 99)) -> dict[str, fl
     if x.size == 0:
         return {**{f"p{q:g}": float("nan") for q in qs}, "max": float("nan"), "n": 0}
     return {**{f"p{q:g}": float(np.percentile(x, q)) for q in qs}, "max": float(x.max()), "n": int(x.size)}
+
+
+def plot_telemetry(path: Path, out: Path, nominal_period: float = 0.02) -> Path:
+    """Four panels from a telemetry CSV: period deviation and lateness, state age with the failsafe
+    cycles marked, the actions, and the command (thrust, body rates). Writes a PNG to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = read_telemetry(path)
+    time_s = t["wake_s"] - t["wake_s"][0]
+    fig, ax = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
+    ax[0].plot(time_s, (t["period_s"] - nominal_period) * 1e3, lw=0.8, label="period - nominal")
+    ax[0].plot(time_s, t["late_s"] * 1e3, lw=0.8, label="lateness")
+    ax[0].set_ylabel("ms")
+    ax[0].legend(fontsize=8, loc="upper right")
+    ax[1].plot(time_s, t["state_age_s"] * 1e3, lw=0.8, color="C2", label="state age")
+    fs = t["failsafe"] > 0
+    if fs.any():
+        ax[1].plot(time_s[fs], np.zeros(fs.sum()), "|", color="C3", ms=8, label="failsafe")
+    ax[1].set_ylabel("ms")
+    ax[1].legend(fontsize=8, loc="upper right")
+    for i in range(4):
+        ax[2].plot(time_s, t[f"a{i}"], lw=0.8, label=f"a{i}")
+    ax[2].set_ylabel("action")
+    ax[2].legend(fontsize=8, ncol=4, loc="upper right")
+    ax[3].plot(time_s, t["thrust_n"], lw=0.8, color="k", label="thrust (N)")
+    for i, name in enumerate(("rate_x", "rate_y", "rate_z")):
+        ax[3].plot(time_s, t[name], lw=0.8, color=f"C{i}", label=f"{name} (rad/s)")
+    ax[3].legend(fontsize=8, ncol=4, loc="upper right")
+    ax[3].set_xlabel("time (s)")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
