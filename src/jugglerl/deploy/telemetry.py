@@ -1,0 +1,102 @@
+"""Per-cycle runtime telemetry: one CSV row per control cycle (readable by pandas, numpy, the plots).
+
+Columns (``COLUMNS``): cycle index; deadline and wake-up time (monotonic, s); period since the last
+cycle and lateness after the deadline (s); state age (s, now - sender timestamp; empty when no
+state yet) and its sequence number; failsafe flag and reason; the four actions in [-1, 1]; the
+command sent (mode, thrust N, body rates rad/s); compute time of the cycle (s).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("cycle", "deadline_s", "wake_s", "period_s", "late_s", "state_age_s", "state_seq", "failsafe",
+           "reason", "a0", "a1", "a2", "a3", "mode", "thrust_n", "rate_x", "rate_y", "rate_z", "compute_s")
+"""Telemetry CSV columns, in order."""
+
+
+class TelemetryWriter:
+    """Appends rows to ``path`` (created with its header); flushes every ``flush_every`` rows."""
+
+    def __init__(self, path: Path, flush_every: int = 50) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = self.path.open("w", newline="")
+        self._csv = csv.writer(self._file)
+        self._csv.writerow(COLUMNS)
+        self._flush_every = flush_every
+        self._n = 0
+
+    def write(self, row: dict) -> None:
+        self._csv.writerow(["" if row.get(c) is None else row[c] for c in COLUMNS])
+        self._n += 1
+        if self._n % self._flush_every == 0:
+            self._file.flush()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+
+def read_telemetry(path: Path) -> dict[str, np.ndarray]:
+    """Telemetry CSV -> column name -> array (float, NaN for empty cells; ``reason`` as strings)."""
+    with Path(path).open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    out: dict[str, np.ndarray] = {}
+    for c in COLUMNS:
+        vals = [r[c] for r in rows]
+        if c == "reason":
+            out[c] = np.array(vals, dtype=object)
+        else:
+            out[c] = np.array([float(v) if v != "" else np.nan for v in vals], dtype=float)
+    return out
+
+
+def percentiles(x: np.ndarray, qs: tuple[float, ...] = (50, 99)) -> dict[str, float]:
+    """{'p50': ..., 'p99': ..., 'max': ...} of the finite values of ``x``."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {**{f"p{q:g}": float("nan") for q in qs}, "max": float("nan"), "n": 0}
+    return {**{f"p{q:g}": float(np.percentile(x, q)) for q in qs}, "max": float(x.max()), "n": int(x.size)}
+
+
+def plot_telemetry(path: Path, out: Path, nominal_period: float = 0.02) -> Path:
+    """Four panels from a telemetry CSV: period deviation and lateness, state age with the failsafe
+    cycles marked, the actions, and the command (thrust, body rates). Writes a PNG to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = read_telemetry(path)
+    time_s = t["wake_s"] - t["wake_s"][0]
+    fig, ax = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
+    ax[0].plot(time_s, (t["period_s"] - nominal_period) * 1e3, lw=0.8, label="period - nominal")
+    ax[0].plot(time_s, t["late_s"] * 1e3, lw=0.8, label="lateness")
+    ax[0].set_ylabel("ms")
+    ax[0].legend(fontsize=8, loc="upper right")
+    ax[1].plot(time_s, t["state_age_s"] * 1e3, lw=0.8, color="C2", label="state age")
+    fs = t["failsafe"] > 0
+    if fs.any():
+        ax[1].plot(time_s[fs], np.zeros(fs.sum()), "|", color="C3", ms=8, label="failsafe")
+    ax[1].set_ylabel("ms")
+    ax[1].legend(fontsize=8, loc="upper right")
+    for i in range(4):
+        ax[2].plot(time_s, t[f"a{i}"], lw=0.8, label=f"a{i}")
+    ax[2].set_ylabel("action")
+    ax[2].legend(fontsize=8, ncol=4, loc="upper right")
+    ax[3].plot(time_s, t["thrust_n"], lw=0.8, color="k", label="thrust (N)")
+    for i, name in enumerate(("rate_x", "rate_y", "rate_z")):
+        ax[3].plot(time_s, t[name], lw=0.8, color=f"C{i}", label=f"{name} (rad/s)")
+    ax[3].legend(fontsize=8, ncol=4, loc="upper right")
+    ax[3].set_xlabel("time (s)")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
