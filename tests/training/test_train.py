@@ -113,8 +113,8 @@ def test_set_overrides_parse_and_reject():
 
 
 def test_task_overrides_dotted_typed_and_validated():
-    from jugglerl.commands.train import apply_task_overrides
     from jugglerl.task.config import TaskConfig
+    from jugglerl.task.overrides import apply_task_overrides
 
     base = TaskConfig.preset("real")
     t = apply_task_overrides(base, ["rewards.xy=0", "dr.ball_xy=-0.1,0.1", "episode_length=250",
@@ -138,4 +138,12 @@ def test_train_cli_saves_task_overrides(tmp_path):
                  str(out), "--task", "episode_length=7", "--task", "rewards.spin=0"]) == 0
     meta = yaml.safe_load((out / "config.yaml").read_text())
     assert meta["task"]["episode_length"] == 7 and meta["task"]["rewards"]["spin"] == 0.0
+    # the training default (wider release x, y) comes first, --task after it
+    assert meta["train"]["task_overrides"] == ["dr.ball_xy=-0.12,0.12", "episode_length=7", "rewards.spin=0"]
+    assert meta["task"]["dr"]["ball_xy"] == [-0.12, 0.12]
+    out2 = tmp_path / "plain"
+    assert main(["train", "--iterations", "1", "--envs", "16", "--threads", "1", "--no-progress", "--out",
+                 str(out2), "--set", "task_overrides="]) == 0
+    meta = yaml.safe_load((out2 / "config.yaml").read_text())
+    assert meta["task"]["dr"]["ball_xy"] == [-0.07, 0.07] and meta["train"]["task_overrides"] == []
     assert main(["train", "--iterations", "1", "--out", str(tmp_path / "bad"), "--task", "nope=1"]) == 2

@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from dataclasses import fields, is_dataclass, replace
 from pathlib import Path
 
 from jugglerl.commands import add_params_arg, task_from_args
-from jugglerl.task.config import PRESETS, TaskConfig
+from jugglerl.task.config import PRESETS
 from jugglerl.training.config import PROFILES
 
 
@@ -35,9 +34,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="override a TrainConfig field, e.g. --set entropy_coef=0.01 --set hidden_dims=128,128 "
                         "(repeatable; see jugglerl/training/config.py)")
     p.add_argument("--task", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a task field of the preset, dotted for nested ones, e.g. --task rewards.xy=0 "
-                        "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; see "
-                        "jugglerl/task/config.py; saved in config.yaml; pass the same ones again with --resume)")
+                   help="override a task field for training, dotted for nested ones, e.g. --task rewards.xy=0 "
+                        "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; applied "
+                        "after TrainConfig.task_overrides, whose default widens dr.ball_xy to +-0.12 m; "
+                        "'--set task_overrides=' removes that; saved in config.yaml; pass the same ones "
+                        "again with --resume)")
     return p
 
 
@@ -55,7 +56,9 @@ def parse_overrides(items: list[str]) -> dict:
             raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(sorted(types))}")
         kind = types[key]
         try:
-            if kind is tuple:
+            if key == "task_overrides":  # ';'-separated FIELD=VALUE items; empty: none
+                out[key] = tuple(x for x in text.split(";") if x)
+            elif kind is tuple:
                 out[key] = tuple(int(x) for x in text.split(",") if x)
             elif kind is bool:
                 out[key] = text.lower() in ("1", "true", "yes", "on")
@@ -66,59 +69,9 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
-def _parse_value(text: str, current: object, item: str) -> object:
-    """Parse ``text`` as the type of ``current`` (bool, tuple of floats, int, float/None, str)."""
-    try:
-        if isinstance(current, bool):
-            if text.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
-                raise ValueError
-            return text.lower() in ("1", "true", "yes", "on")
-        if isinstance(current, tuple):
-            return tuple(float(x) for x in text.split(",") if x)
-        if isinstance(current, int):
-            return int(text)
-        if isinstance(current, float) or current is None:
-            return None if text.lower() == "none" else float(text)
-        if isinstance(current, str):
-            return text
-    except ValueError:
-        raise ValueError(f"--task {item!r}: {text!r} is not a valid {type(current).__name__}") from None
-    raise ValueError(f"--task {item!r}: this field cannot be set from the command line")
-
-
-def apply_task_overrides(task: TaskConfig, items: list[str]) -> TaskConfig:
-    """``["rewards.xy=0", "dr.ball_xy=-0.1,0.1", "episode_length=250"]`` -> a new TaskConfig.
-
-    Dotted paths reach nested config dataclasses (``rewards``, ``dr``, ``sim.racket`` ...); a value takes
-    the type of the current value; an empty value (``dr.ball_mass=``) gives an empty range. The
-    TaskConfig's own validation runs on the result.
-    """
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--task {item!r}: expected FIELD=VALUE, e.g. rewards.xy=0")
-
-        def set_path(obj: object, names: list[str], prefix: str, item: str = item, text: str = text) -> object:
-            valid = [f.name for f in fields(obj)]
-            if names[0] not in valid:
-                raise ValueError(f"--task {item!r}: {prefix or 'TaskConfig.'}{names[0]} is not a field; "
-                                 f"valid: {', '.join(valid)}")
-            current = getattr(obj, names[0])
-            if len(names) == 1:
-                if is_dataclass(current):
-                    raise ValueError(f"--task {item!r}: {prefix}{names[0]} is a group; set one of its fields "
-                                     f"({', '.join(f.name for f in fields(current))})")
-                return replace(obj, **{names[0]: _parse_value(text, current, item)})
-            if not is_dataclass(current):
-                raise ValueError(f"--task {item!r}: {prefix}{names[0]} has no sub-fields")
-            return replace(obj, **{names[0]: set_path(current, names[1:], f"{prefix}{names[0]}.")})
-
-        task = set_path(task, key.split("."), "")
-    return task
-
-
 def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
+    from jugglerl.task.overrides import apply_task_overrides
     from jugglerl.training.config import TrainConfig
     from jugglerl.training.runner import TrainingDiverged
     from jugglerl.training.train import train
@@ -130,9 +83,14 @@ def run(args: argparse.Namespace) -> int:
     if args.threads is not None:
         overrides["threads"] = args.threads
     overrides.update(parse_overrides(args.set))
+    if args.task:
+        base = overrides.get("task_overrides", TrainConfig.from_profile(args.profile).task_overrides)
+        overrides["task_overrides"] = (*base, *args.task)
     cfg = TrainConfig.from_profile(args.profile, **overrides)
-    # preset, then the parameter file, then --task overrides; saved in the run's config.yaml and policy.pt
-    task = apply_task_overrides(task_from_args(args.preset, args.params), args.task)
+    # preset, then the parameter file; train() then applies cfg.task_overrides (the training defaults,
+    # then --task); the result is saved in the run's config.yaml and policy.pt
+    task = task_from_args(args.preset, args.params)
+    apply_task_overrides(task, cfg.task_overrides)  # fail fast on a bad --task
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0

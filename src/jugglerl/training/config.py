@@ -54,6 +54,11 @@ class TrainConfig:
     """Multiplier on the task reward fed to PPO (logged episode terms stay unscaled)."""
     init_thrust_at_hover: bool = True
     """Initialise the actor's thrust output bias to the hover action."""
+    task_overrides: tuple[str, ...] = ("dr.ball_xy=-0.12,0.12",)
+    """Task fields changed for training only, as ``FIELD=VALUE`` (``train --task`` appends to these;
+    evaluation uses the preset as is). Default: ball release x, y U[-0.12, 0.12] m instead of the
+    paper's U[-0.07, 0.07] m, which makes the hard first catches (low, far off-centre releases) common
+    enough to learn (docs/training.md). ``()`` trains on the preset's own randomisation."""
     seed: int = 0
     """Seed for torch, the env generator and PPO."""
     threads: int = 2

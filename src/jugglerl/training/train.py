@@ -26,6 +26,7 @@ from jugglerl.adapters.rsl_rl import RslRlVecEnv
 from jugglerl.params import to_dict
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
+from jugglerl.task.overrides import apply_task_overrides
 from jugglerl.training.checkpoints import save_policy
 from jugglerl.training.config import TrainConfig
 from jugglerl.training.runner import CsvCurve, JuggleRunner
@@ -64,6 +65,7 @@ def train(
 ) -> dict:
     """Train a juggling policy; returns the last iteration's metrics (see JuggleRunner.learn_for).
 
+    ``task`` (default: the ``cfg.preset`` preset) is changed by ``cfg.task_overrides`` for training.
     Raises FileExistsError if ``out`` holds a run and neither ``resume`` nor ``force`` is set.
     """
     out = Path(out)
@@ -81,7 +83,7 @@ def train(
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
-    task = task or TaskConfig.preset(cfg.preset)
+    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
     env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank)
     vec = RslRlVecEnv(env)
     log_dir = str(out) if rank == 0 else None
