@@ -86,18 +86,19 @@ def time_to_height(pos: torch.Tensor, vel: torch.Tensor, height: torch.Tensor, d
     return torch.where(drop >= 0, t_apex + s, torch.full_like(s, float("inf")))
 
 
-def outgoing_velocity(contact_pos: torch.Tensor, apex: float, land_xy: torch.Tensor, land_z: float,
+def outgoing_velocity(contact_pos: torch.Tensor, apex: float | torch.Tensor, land_xy: torch.Tensor, land_z: float,
                       drag_k: float, gravity: float, return_gain: float = 1.0, vxy_max: float = 1.0
                       ) -> torch.Tensor:
-    """Outgoing ball velocity (..., 3) from (..., 3) ``contact_pos`` that peaks at ``apex`` m and comes
+    """Outgoing ball velocity (..., 3) from (..., 3) ``contact_pos`` that peaks at ``apex`` m (float or
+    (...,)) and comes
     back down to height ``land_z`` at (2,) or (..., 2) ``land_xy`` (times ``return_gain``; horizontal
     speed capped at ``vxy_max`` m/s)."""
     k, c, vt = _consts(drag_k, gravity)
     rise = (apex - contact_pos[..., 2]).clamp_min(1e-3)
     vz = vt * torch.sqrt(torch.expm1(2 * k * rise))
     t_up = torch.atan(vz / vt) / c
-    drop = max(apex - land_z, 1e-3)
-    t_down = float(torch.acosh(torch.exp(torch.tensor(k * drop, dtype=torch.float64))) / c)
+    drop = torch.as_tensor(apex - land_z, dtype=contact_pos.dtype, device=contact_pos.device).clamp_min(1e-3)
+    t_down = torch.acosh(torch.exp(k * drop)) / c
     path = rise + drop
     flight = (t_up + t_down) * torch.exp(-0.5 * k * path)
     vxy = return_gain * (land_xy - contact_pos[..., :2]) / flight.unsqueeze(-1)

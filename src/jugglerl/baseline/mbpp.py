@@ -1,6 +1,6 @@
 """MBPP: the model-based predictive planner baseline as a :class:`~jugglerl.controllers.Controller`.
 
-Every 50 Hz step, per env (all batched, on the observation's device, planning in float64):
+Every 50 Hz step, per env (all batched, on the observation's device; float32 unless ``float64``):
 
 1. Sense: drone position, attitude and velocity from the observation; the ball position from the
    observation plus simulated mocap noise (``mocap_sigma``, own seeded generator) -- the ball
@@ -66,6 +66,10 @@ class MBPPConfig:
     """Time after a bounce at which the outgoing velocity is read from the filter, s."""
     contact_heights: tuple[float, ...] = (0.9, 0.97, 1.04, 1.11)
     """Candidate heights of the contact point, m (inside the task's contact window)."""
+    rescue_apexes: tuple[float, ...] = (2.6,)
+    """Lower apexes tried when no target-apex hit is feasible (too little time or speed), m."""
+    rescue_slack: float = 8.0
+    """A target-apex candidate whose feasibility violation is at most this still beats a rescue hit."""
     hover_contact_height: float = 1.0
     """Racket-centre height while waiting for the ball, m."""
     plan_horizon: float = 1.2
@@ -96,6 +100,8 @@ class MBPPConfig:
     """Velocity prior std at a (re)start of the ball filter, m/s."""
     seed: int = 0
     """Seed of the mocap-noise generator."""
+    float64: bool = False
+    """Estimate and plan in float64 (default float32: about 2x faster on CPU, same results to < 1 mm)."""
     limits: FeasibilityLimits = field(default_factory=FeasibilityLimits)
     """Input feasibility limits of the primitives."""
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
@@ -138,9 +144,13 @@ class MBPPController:
         self.offset = task.sim.racket.offset
         self.apex = cfg.target_apex if cfg.target_apex is not None else 0.5 * sum(task.apex_window)
         self.g0 = bounce_gain(cfg.restitution, self.mass, cfg.ball_mass)
-        dt64 = torch.float64
+        self.dtype = dt64 = torch.float64 if cfg.float64 else torch.float32
         kw = {"device": self.device, "dtype": dt64}
-        self.heights = torch.tensor(cfg.contact_heights, **kw) + self.ball_r  # ball-centre heights
+        # candidates: every contact height for the target apex, then for each rescue apex
+        apexes = (self.apex, *cfg.rescue_apexes)
+        self.heights = torch.tensor([h for _ in apexes for h in cfg.contact_heights], **kw) + self.ball_r
+        self.cand_apex = torch.tensor([a for a in apexes for _ in cfg.contact_heights], **kw)
+        self.cand_rescue = self.cand_apex != self.apex
         self.ez = torch.tensor([0.0, 0.0, 1.0], **kw)
         self.kf = BallKalmanFilter(
             BallFilterConfig(meas_sigma=max(cfg.mocap_sigma, 1e-4), accel_sigma=cfg.filter_accel_sigma,
@@ -181,12 +191,12 @@ class MBPPController:
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         """(N, 24) observations -> (N, 4) actions in [-1, 1]."""
         cfg, dt = self.cfg, self.dt
-        o = obs.to(self.device, torch.float64)
+        o = obs.to(self.device, self.dtype)
         pos, rot, vel = o[:, 0:3], o[:, 3:12].reshape(-1, 3, 3), o[:, 12:15]
         meas = o[:, 15:18]
         if cfg.mocap_sigma > 0:
             noise = torch.randn(meas.shape, generator=self.gen, device=self.device, dtype=torch.float32)
-            meas = meas + cfg.mocap_sigma * noise.to(torch.float64)
+            meas = meas + cfg.mocap_sigma * noise.to(self.dtype)
         b_z = rot[:, :, 2]
 
         # --- estimate ---------------------------------------------------------------------------
@@ -253,7 +263,7 @@ class MBPPController:
     def _plan(self, pos: torch.Tensor, vel: torch.Tensor, a0: torch.Tensor) -> dict[str, torch.Tensor]:
         """Impact candidates and the return-to-hover plan; returns the chosen plan per row."""
         cfg, g, n = self.cfg, self.g, self.n
-        k = len(cfg.contact_heights)
+        k = self.heights.numel()
         bp, bv = self.kf.pos, self.kf.vel
         bp_k, bv_k = bp.unsqueeze(1).expand(n, k, 3), bv.unsqueeze(1).expand(n, k, 3)
         t_hit = time_to_height(bp_k, bv_k, self.heights.expand(n, k), cfg.drag_k, g)  # (N, K)
@@ -261,7 +271,7 @@ class MBPPController:
         t_safe = torch.where(valid, t_hit, torch.ones_like(t_hit))
         p_c, v_in = ball_state_at(bp_k, bv_k, t_safe, cfg.drag_k, g)
         land_z = cfg.hover_contact_height + self.ball_r
-        v_out = outgoing_velocity(p_c, self.apex, torch.zeros(2, dtype=p_c.dtype, device=self.device), land_z,
+        v_out = outgoing_velocity(p_c, self.cand_apex, torch.zeros(2, dtype=p_c.dtype, device=self.device), land_z,
                                   cfg.drag_k, g, cfg.return_gain, cfg.vxy_max)
         normal, v_rn = racket_for_bounce(v_in, v_out, self.gain.unsqueeze(-1))
         nz = normal[..., 2].clamp_min(0.3)
@@ -278,14 +288,17 @@ class MBPPController:
         traj = min_jerk(ex(pos), ex(vel), ex(a0), t_safe - hold, p_h, v_h, a_end)
         ok, violation = feasible(traj, cfg.limits)
         cost = traj.cost()
-        score = torch.where(ok, cost, 1e9 * (1.0 + violation))
+        # feasible target-apex candidates first (cheapest), then feasible rescue hits (a lower apex
+        # that keeps the ball in play), then the least infeasible
+        usable = ok | (~self.cand_rescue & (violation <= cfg.rescue_slack))
+        score = torch.where(usable, cost + 1e6 * self.cand_rescue, 1e9 * (1.0 + violation))
         score = torch.where(valid, score, torch.full_like(score, float("inf")))
         best = score.argmin(dim=1)
         pick = (lambda x: x.gather(1, best.view(-1, 1)).squeeze(1))  # noqa: E731
         pick3 = (lambda x: x.gather(1, best.view(-1, 1, 1).expand(-1, 1, 3)).squeeze(1))  # noqa: E731
         impact_traj = traj.select(best)
         t_best = pick(t_safe)
-        impact = pick(valid.to(torch.float64)) > 0
+        impact = pick(valid.to(self.dtype)) > 0
         impact &= t_best <= cfg.plan_horizon
 
         # return-to-hover: under the predicted landing point
@@ -306,9 +319,9 @@ class MBPPController:
         plan["hold"] = torch.where(impact, pick(hold), 0.0)
         plan["v_in"], plan["v_out"], plan["normal"] = pick3(v_in), pick3(v_out), pick3(normal)
         plan["v_rn"] = pick(v_rn)
-        self.diagnostics = {"impact_mode": impact, "feasible": pick(ok.to(torch.float64)) > 0,
+        self.diagnostics = {"impact_mode": impact, "feasible": pick(ok.to(self.dtype)) > 0,
                             "t_impact": torch.where(impact, t_best, torch.nan), "gain": self.gain.clone(),
-                            "candidates_feasible": ok.sum(1)}
+                            "candidates_feasible": ok.sum(1), "rescue": pick(self.cand_rescue.expand(n, k).to(self.dtype)) > 0}
         return plan
 
     def _adopt(self, plan: dict[str, torch.Tensor], rows: torch.Tensor) -> None:

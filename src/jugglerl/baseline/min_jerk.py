@@ -151,7 +151,7 @@ class FeasibilityLimits:
     """Highest allowed collective thrust acceleration, m/s^2 (the CTBR cap is 15)."""
     rate_max: float = 3.0
     """Highest allowed roll/pitch body-rate magnitude, rad/s (the CTBR cap is pi)."""
-    samples: int = 8
+    samples: int = 6
     """Sample times per primitive (evenly spaced over [0, T], ends included)."""
     gravity: float = 9.81
     """Gravity magnitude, m/s^2."""
@@ -166,21 +166,30 @@ class FeasibilityLimits:
 
 
 def input_profile(traj: MinJerkTrajectory, samples: int, gravity: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Thrust acceleration f (B, S) in m/s^2 and roll/pitch rate magnitude (B, S) in rad/s at S samples."""
-    frac = torch.linspace(0.0, 1.0, samples, dtype=traj.p0.dtype, device=traj.p0.device)
-    t = (traj.duration.unsqueeze(-1) * frac).unsqueeze(-1)  # (B, S, 1)
+    """Thrust acceleration f (B, S) in m/s^2 and roll/pitch rate magnitude (B, S) in rad/s at S samples.
 
-    def expand(x: torch.Tensor) -> torch.Tensor:
-        return x.unsqueeze(-2)
-
-    acc = ((expand(traj.alpha) * t / 6 + expand(traj.beta) / 2) * t + expand(traj.gamma)) * t + expand(traj.a0)
-    jerk = (expand(traj.alpha) * t / 2 + expand(traj.beta)) * t + expand(traj.gamma)
-    acc = acc.clone()
-    acc[..., 2] += gravity
-    f = acc.norm(dim=-1)
-    z = acc / f.clamp_min(1e-6).unsqueeze(-1)
-    j_perp = jerk - (jerk * z).sum(-1, keepdim=True) * z
-    rate = j_perp.norm(dim=-1) / f.clamp_min(1e-6)
+    With the sample times t = T s_i, s_i evenly spaced in [0, 1], acceleration and jerk are the
+    time-scaled coefficients times a fixed basis: a = [a0, gamma T, beta T^2, alpha T^3] @ [1, s, s^2/2,
+    s^3/6] and j = [gamma, beta T, alpha T^2] @ [1, s, s^2/2] (one small matmul each).
+    """
+    dtype, device = traj.p0.dtype, traj.p0.device
+    s = torch.linspace(0.0, 1.0, samples, dtype=dtype, device=device)
+    basis_a = torch.stack((torch.ones_like(s), s, s * s / 2, s**3 / 6))  # (4, S)
+    t = traj.duration.unsqueeze(-1)
+    a0 = traj.a0.clone()
+    a0[..., 2] += gravity
+    coef_a = torch.stack((a0, traj.gamma * t, traj.beta * t * t, traj.alpha * t**3), -1)  # (B, 3, 4)
+    coef_j = torch.stack((traj.gamma, traj.beta * t, traj.alpha * t * t), -1)  # (B, 3, 3)
+    acc = coef_a @ basis_a  # (B, 3, S), thrust vector per mass
+    jerk = coef_j @ basis_a[:3]
+    ax, ay, az = acc.unbind(-2)  # explicit sums: reductions over a size-3 dim are slow on CPU
+    jx, jy, jz = jerk.unbind(-2)
+    f2 = ax * ax + ay * ay + az * az
+    j2 = jx * jx + jy * jy + jz * jz
+    ja = jx * ax + jy * ay + jz * az
+    f = f2.sqrt()
+    f2c = f2.clamp_min(1e-6)
+    rate = (j2 - ja * ja / f2c).clamp_min(0.0).sqrt() / f2c.sqrt()
     return f, rate
 
 

@@ -4,9 +4,9 @@ State per env: x = (p, v), p (3,) world position in m, v (3,) world velocity in 
 P (6, 6). Motion model: gravity plus quadratic drag, a = (0, 0, -g) - k |v| v (the simulator's ball
 model, ``jugglerl.physics.ball``). ``predict(dt)`` integrates the mean with the same update
 p += v dt + a dt^2 / 2, v += a dt, split into sub-steps of at most ``max_substep`` s, and propagates
-the covariance with the linearised transition F = I + A dt (A = d(p', v')/d(p, v)):
+the covariance with the transition linearised at the start of the interval, using
 
-    d a / d v = -k (|v| I + v v^T / |v|)
+    d a / d v = -k (|v| I + v v^T / |v|)   (its diagonal; see BallKalmanFilter)
 
 Process noise: white acceleration noise of spectral density ``accel_sigma^2`` per axis
 (discrete Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] per axis), which also absorbs the drag and
@@ -73,6 +73,12 @@ def ball_flight(pos: torch.Tensor, vel: torch.Tensor, dt: float, drag_k: float, 
 class BallKalmanFilter:
     """Batched ball EKF (see module docstring).
 
+    The covariance is kept per axis as 2x2 blocks (position, velocity of x, y and z): the only
+    cross-axis coupling of the model is the drag Jacobian's v v^T / |v| term, of size k |v| ~ 0.05 /s
+    here, which the filter drops (it linearises each axis with the diagonal of d a / d v). That makes
+    every operation element-wise on (N, 3) tensors, fast enough for 4096 envs in a 50 Hz loop; ``cov``
+    assembles the (N, 6, 6) matrix on demand.
+
     Args:
         cfg: noise and model parameters.
         num_envs: batch size N.
@@ -87,36 +93,41 @@ class BallKalmanFilter:
         self.num_envs = num_envs
         self.device = torch.device(device)
         self.dtype = dtype
-        self._x = torch.zeros(num_envs, 6, device=self.device, dtype=dtype)
-        self._p = torch.zeros(num_envs, 6, 6, device=self.device, dtype=dtype)
-        self._eye6 = torch.eye(6, device=self.device, dtype=dtype)
-        self._p0 = torch.diag(torch.tensor([cfg.meas_sigma**2] * 3 + [cfg.init_vel_sigma**2] * 3,
-                                           device=self.device, dtype=dtype))
-        self._x[:] = 0.0
-        self._p[:] = self._p0
+        kw = {"device": self.device, "dtype": dtype}
+        self._pos = torch.zeros(num_envs, 3, **kw)
+        self._vel = torch.zeros(num_envs, 3, **kw)
+        self._ppp = torch.full((num_envs, 3), cfg.meas_sigma**2, **kw)  # var(p) per axis
+        self._ppv = torch.zeros(num_envs, 3, **kw)  # cov(p, v) per axis
+        self._pvv = torch.full((num_envs, 3), cfg.init_vel_sigma**2, **kw)  # var(v) per axis
 
     # ----------------------------------------------------------------------------------------------
     @property
     def pos(self) -> torch.Tensor:
         """(N, 3) estimated ball position, world, m."""
-        return self._x[:, :3]
+        return self._pos
 
     @property
     def vel(self) -> torch.Tensor:
         """(N, 3) estimated ball velocity, world, m/s."""
-        return self._x[:, 3:]
+        return self._vel
 
     @property
     def cov(self) -> torch.Tensor:
-        """(N, 6, 6) state covariance (p, v order), m^2, m^2/s, m^2/s^2."""
-        return self._p
+        """(N, 6, 6) state covariance (p, v order), m^2, m^2/s, m^2/s^2 (block-diagonal per axis)."""
+        out = torch.zeros(self.num_envs, 6, 6, device=self.device, dtype=self.dtype)
+        i = torch.arange(3, device=self.device)
+        out[:, i, i] = self._ppp
+        out[:, i, i + 3] = self._ppv
+        out[:, i + 3, i] = self._ppv
+        out[:, i + 3, i + 3] = self._pvv
+        return out
 
-    def _mask(self, mask: torch.Tensor | None) -> torch.Tensor:
+    def _mask(self, mask: torch.Tensor | None) -> torch.Tensor | None:
         if mask is None:
-            return torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+            return None
         if mask.shape != (self.num_envs,):
             raise ValueError(f"mask must have shape ({self.num_envs},) (got {tuple(mask.shape)})")
-        return mask.to(device=self.device, dtype=torch.bool)
+        return mask.to(device=self.device, dtype=torch.bool).unsqueeze(-1)
 
     def _check_pos(self, pos: torch.Tensor, name: str) -> torch.Tensor:
         if pos.shape != (self.num_envs, 3):
@@ -133,49 +144,49 @@ class BallKalmanFilter:
         m = self._mask(mask)
         pos = self._check_pos(pos, "pos")
         v0 = torch.zeros_like(pos) if vel is None else self._check_pos(vel, "vel")
-        x0 = torch.cat((pos, v0), dim=-1)
-        self._x = torch.where(m[:, None], x0, self._x)
-        self._p = torch.where(m[:, None, None], self._p0, self._p)
+        cfg = self.cfg
+        new = (pos, v0, torch.full_like(pos, cfg.meas_sigma**2), torch.zeros_like(pos),
+               torch.full_like(pos, cfg.init_vel_sigma**2))
+        if m is None:
+            self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
+            return
+        old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
+        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old))
 
     def predict(self, dt: float) -> None:
-        """Propagate every row by ``dt`` s (mean: gravity + drag; covariance: linearised)."""
+        """Propagate every row by ``dt`` s (mean: gravity + drag in sub-steps; covariance: linearised
+        per axis at the start of the interval, F = [[1, dt + dt^2 d/2], [0, 1 + dt d]] with
+        d = -k (|v| + v_i^2 / |v|))."""
         if dt <= 0:
             raise ValueError(f"dt must be > 0 (got {dt})")
         cfg = self.cfg
-        n_sub = max(1, int(-(-dt // cfg.max_substep)))
-        h = dt / n_sub
+        vel = self._vel
+        speed = vel.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+        d = -cfg.drag_k * (speed + vel * vel / speed)
+        f_pv = dt + 0.5 * dt * dt * d
+        f_vv = 1.0 + dt * d
         q = cfg.accel_sigma**2
-        qb = torch.tensor([[h**3 / 3.0, h**2 / 2.0], [h**2 / 2.0, h]], device=self.device, dtype=self.dtype)
-        eye3 = self._eye6[:3, :3]
-        big_q = torch.kron(qb, eye3) * q  # (6, 6)
-        x, p = self._x, self._p
-        for _ in range(n_sub):
-            vel = x[:, 3:]
-            speed = vel.norm(dim=-1).clamp_min(1e-9)
-            # d a / d v = -k (|v| I + v v^T / |v|)
-            dadv = -cfg.drag_k * (speed[:, None, None] * eye3 + vel[:, :, None] * vel[:, None, :]
-                                  / speed[:, None, None])
-            f = self._eye6.expand(self.num_envs, 6, 6).clone()
-            f[:, :3, 3:] += h * eye3 + 0.5 * h * h * dadv
-            f[:, 3:, 3:] += h * dadv
-            pos, vel = ball_flight(x[:, :3], vel, h, cfg.drag_k, cfg.gravity, max_substep=h)
-            x = torch.cat((pos, vel), dim=-1)
-            p = f @ p @ f.transpose(1, 2) + big_q
-        self._x, self._p = x, 0.5 * (p + p.transpose(1, 2))
+        ppp, ppv, pvv = self._ppp, self._ppv, self._pvv
+        # P' = F P F^T + Q, per axis
+        new_ppp = ppp + 2.0 * f_pv * ppv + f_pv * f_pv * pvv + q * dt**3 / 3.0
+        new_ppv = f_vv * ppv + f_pv * f_vv * pvv + q * dt * dt / 2.0
+        new_pvv = f_vv * f_vv * pvv + q * dt
+        self._ppp, self._ppv, self._pvv = new_ppp, new_ppv, new_pvv
+        self._pos, self._vel = ball_flight(self._pos, vel, dt, cfg.drag_k, cfg.gravity, cfg.max_substep)
 
     def update(self, pos_meas: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Fuse (N, 3) position measurements into the rows in ``mask`` (default all)."""
         m = self._mask(mask)
         z = self._check_pos(pos_meas, "pos_meas")
         r = self.cfg.meas_sigma**2
-        p = self._p
-        s = p[:, :3, :3] + r * self._eye6[:3, :3]  # innovation covariance (N, 3, 3)
-        gain = torch.linalg.solve(s, p[:, :3, :]).transpose(1, 2)  # K = P H^T S^-1, (N, 6, 3)
-        innov = z - self._x[:, :3]
-        x_new = self._x + (gain @ innov[:, :, None]).squeeze(-1)
-        # Joseph form keeps P symmetric positive definite in float32
-        ikh = self._eye6 - torch.cat((gain, torch.zeros_like(gain)), dim=-1)
-        p_new = ikh @ p @ ikh.transpose(1, 2) + r * gain @ gain.transpose(1, 2)
-        p_new = 0.5 * (p_new + p_new.transpose(1, 2))
-        self._x = torch.where(m[:, None], x_new, self._x)
-        self._p = torch.where(m[:, None, None], p_new, self._p)
+        ppp, ppv, pvv = self._ppp, self._ppv, self._pvv
+        s = ppp + r
+        k_p, k_v = ppp / s, ppv / s
+        innov = z - self._pos
+        new = (self._pos + k_p * innov, self._vel + k_v * innov,
+               (1.0 - k_p) * ppp, (1.0 - k_p) * ppv, pvv - k_v * ppv)
+        if m is None:
+            self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
+            return
+        old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
+        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old))
