@@ -321,7 +321,8 @@ class MBPPController:
         plan["v_rn"] = pick(v_rn)
         self.diagnostics = {"impact_mode": impact, "feasible": pick(ok.to(self.dtype)) > 0,
                             "t_impact": torch.where(impact, t_best, torch.nan), "gain": self.gain.clone(),
-                            "candidates_feasible": ok.sum(1), "rescue": pick(self.cand_rescue.expand(n, k).to(self.dtype)) > 0}
+                            "candidates_feasible": ok.sum(1),
+                            "rescue": pick(self.cand_rescue.expand(n, k).to(self.dtype)) > 0}
         return plan
 
     def _adopt(self, plan: dict[str, torch.Tensor], rows: torch.Tensor) -> None:

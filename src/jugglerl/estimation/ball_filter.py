@@ -151,7 +151,7 @@ class BallKalmanFilter:
             self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
             return
         old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
-        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old))
+        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old, strict=True))
 
     def predict(self, dt: float) -> None:
         """Propagate every row by ``dt`` s (mean: gravity + drag in sub-steps; covariance: linearised
@@ -189,4 +189,4 @@ class BallKalmanFilter:
             self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
             return
         old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
-        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old))
+        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old, strict=True))
