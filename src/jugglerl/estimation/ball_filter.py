@@ -134,6 +134,13 @@ class BallKalmanFilter:
             raise ValueError(f"{name} must have shape ({self.num_envs}, 3) (got {tuple(pos.shape)})")
         return pos.to(device=self.device, dtype=self.dtype)
 
+    def _assign(self, new: tuple[torch.Tensor, ...], m: torch.Tensor | None) -> None:
+        """Store (pos, vel, var p, cov pv, var v), in the (N, 1) mask's rows only (all if None)."""
+        if m is not None:
+            old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
+            new = tuple(torch.where(m, a, b) for a, b in zip(new, old, strict=True))
+        self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
+
     # ----------------------------------------------------------------------------------------------
     def reset(self, pos: torch.Tensor, mask: torch.Tensor | None = None,
               vel: torch.Tensor | None = None) -> None:
@@ -147,11 +154,7 @@ class BallKalmanFilter:
         cfg = self.cfg
         new = (pos, v0, torch.full_like(pos, cfg.meas_sigma**2), torch.zeros_like(pos),
                torch.full_like(pos, cfg.init_vel_sigma**2))
-        if m is None:
-            self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
-            return
-        old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
-        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old, strict=True))
+        self._assign(new, m)
 
     def predict(self, dt: float) -> None:
         """Propagate every row by ``dt`` s (mean: gravity + drag in sub-steps; covariance: linearised
@@ -185,8 +188,4 @@ class BallKalmanFilter:
         innov = z - self._pos
         new = (self._pos + k_p * innov, self._vel + k_v * innov,
                (1.0 - k_p) * ppp, (1.0 - k_p) * ppv, pvv - k_v * ppv)
-        if m is None:
-            self._pos, self._vel, self._ppp, self._ppv, self._pvv = new
-            return
-        old = (self._pos, self._vel, self._ppp, self._ppv, self._pvv)
-        self._pos, self._vel, self._ppp, self._ppv, self._pvv = (torch.where(m, a, b) for a, b in zip(new, old, strict=True))
+        self._assign(new, m)
