@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("bench", "train", "eval", "play", "curves")
+COMMANDS = ("bench", "train", "eval", "compare", "play", "curves")
 """Sub-command modules under jugglerl.commands, in --help order."""
 
 

@@ -1,4 +1,7 @@
-"""``jugglerl eval``: the paper's metric for a policy (successful hits in 60 s episodes)."""
+"""``jugglerl eval``: the paper's metric for a controller (successful hits in 60 s episodes).
+
+``--controller policy`` (default) runs a trained policy; ``--controller mbpp`` the model-based
+baseline (``jugglerl.baseline``) through the same loop."""
 
 from __future__ import annotations
 
@@ -11,10 +14,11 @@ from jugglerl.commands import add_policy_args
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser("eval", help="evaluate a policy with the paper's metric",
+    p = sub.add_parser("eval", help="evaluate a policy or MBPP with the paper's metric",
                        description="Successful hits per episode (mean/std/min/max), survival, apex error, "
-                                   "contact radius; deterministic policy (mean action).")
+                                   "contact radius; deterministic policy (mean action) or the MBPP baseline.")
     add_policy_args(p)
+    add_controller_args(p)
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seconds", type=float, default=60.0, help="episode length in seconds (default 60)")
     p.add_argument("--release-height", type=float, default=None,
@@ -26,6 +30,33 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--json", type=Path, default=None, help="write the result as JSON here")
     return p
+
+
+def add_controller_args(p: argparse.ArgumentParser) -> None:
+    """--controller and the MBPP options (shared by eval and compare)."""
+    p.add_argument("--controller", default="policy", choices=("policy", "mbpp"),
+                   help="policy (trained, --checkpoint) or mbpp (model-based baseline); default policy")
+    p.add_argument("--mbpp-open-loop", action="store_true",
+                   help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
+    p.add_argument("--mocap-sigma", type=float, default=1e-3,
+                   help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
+
+
+def build_controller(args: argparse.Namespace, task, num_envs: int, device, preset: str | None = None):
+    """The controller named by ``args.controller`` for ``num_envs`` envs of ``task``.
+
+    Returns (controller, description) where description names the checkpoint or the MBPP variant.
+    """
+    if args.controller == "mbpp":
+        from jugglerl.baseline import MBPPConfig, MBPPController
+
+        cfg = MBPPConfig(replan=not args.mbpp_open_loop, mocap_sigma=args.mocap_sigma, seed=args.seed)
+        name = "mbpp (open loop)" if args.mbpp_open_loop else "mbpp"
+        return MBPPController(task, num_envs, cfg, device=device), name
+    from jugglerl.training.checkpoints import load_policy
+
+    policy = load_policy(args.checkpoint, preset=preset or args.preset, device=device)
+    return policy, policy.meta.get("path")
 
 
 def build_task(preset: str, release_height: float | None = None, restitution: float | None = None,
@@ -56,19 +87,20 @@ def run(args: argparse.Namespace) -> int:
 
     from jugglerl.devices import resolve_device
     from jugglerl.evaluation.evaluate import evaluate, format_result
-    from jugglerl.training.checkpoints import load_policy
 
     torch.set_num_threads(2)
     device = resolve_device(args.device)
     task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass)
-    policy = load_policy(args.checkpoint, preset=args.preset, device=device)
-    result = evaluate(policy, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
+    controller, name = build_controller(args, task, args.episodes, device)
+    result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
                       device=device, progress=True)
+    print(f"controller: {name}")
     print(format_result(result))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         out = result.to_dict()
-        out["checkpoint"] = policy.meta.get("path")
+        out["controller"] = args.controller
+        out["checkpoint"] = name if args.controller == "policy" else None
         args.json.write_text(json.dumps(out, indent=2))
         print(f"wrote {args.json}")
     return 0
