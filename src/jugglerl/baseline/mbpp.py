@@ -218,7 +218,7 @@ class MBPPController:
         a_meas = self.thrust_acc.unsqueeze(-1) * b_z - self.g * self.ez
         a0 = torch.where(self.plan_active.unsqueeze(-1) & cfg.plan_start_from_plan,
                          self.plan.acceleration(self.plan_t), a_meas)
-        new = self._plan(pos, vel, a0)
+        new = self.replan(pos, vel, a0)
         # rebuilding a primitive with little time left asks for huge corrections (they scale as
         # 1 / T^2): the impact plan is frozen once its primitive has less than ``freeze_time`` left
         t_left = self.plan.duration - self.plan_t
@@ -260,8 +260,11 @@ class MBPPController:
         self.gain = torch.where(ok, (1 - w) * self.gain + w * measured, self.gain)
         self.bounce_pending &= ~ready
 
-    def _plan(self, pos: torch.Tensor, vel: torch.Tensor, a0: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Impact candidates and the return-to-hover plan; returns the chosen plan per row."""
+    def replan(self, pos: torch.Tensor, vel: torch.Tensor, a0: torch.Tensor) -> dict[str, torch.Tensor]:
+        """One batched replan from the drone state (N, 3) pos, vel, a0 (world) and the ball estimate:
+        impact candidates, aim, primitives, feasibility, selection, and the return-to-hover plan.
+        Returns the chosen plan per row (primitive fields, ``impact``, ``hold``, ``v_in``, ``v_out``,
+        ``normal``, ``v_rn``); does not change the controller state except ``diagnostics``."""
         cfg, g, n = self.cfg, self.g, self.n
         k = self.heights.numel()
         bp, bv = self.kf.pos, self.kf.vel

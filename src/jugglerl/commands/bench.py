@@ -1,4 +1,5 @@
-"""``jugglerl bench``: simulator throughput (env-steps/s) and peak memory, eager and compiled.
+"""``jugglerl bench``: simulator throughput (env-steps/s) and peak memory, eager and compiled;
+``--mbpp``: the MBPP baseline's batched planning time.
 
 One env-step is one 50 Hz control step with all its physics sub-steps. Commands are random CTBR
 around hover (thrust m g (1 + 5 % noise), body rates 0.3 rad/s noise, drawn before timing); balls
@@ -7,6 +8,13 @@ like juggling); envs whose ball fell away or stopped bouncing (or whose drone ti
 are re-seeded between timed repeats. Each
 configuration gets one untimed warm-up repeat (which also compiles), then ``--repeats`` timed
 repeats of ``--steps`` steps; the median is reported.
+
+``--mbpp``: instead, the MBPP baseline's planning cost. N envs of the paper-sim task are driven by
+MBPP for ``--warmup-steps`` (so balls are in flight, hits are being planned); then, per timed repeat,
+one batched replan (``MBPPController.replan``: impact prediction, aim, candidate primitives, feasibility,
+selection) and one full controller step (``act``: filter + replan + tracking) are timed on the same
+observation, and the env advances one step with that action. Medians over ``--repeats`` (default 50
+with --mbpp).
 
 Peak memory: on CUDA ``torch.cuda.max_memory_allocated`` per configuration; on CPU the process's
 resident-set high-water mark (``resource.getrusage(RUSAGE_SELF).ru_maxrss``), which includes the
@@ -43,8 +51,48 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--dtype", default="float32", choices=("float32", "float64"), help="default float32")
     p.add_argument("--seed", type=int, default=0, help="seed of the commands and drops (default 0)")
     p.add_argument("--json", type=Path, default=None,
-                   help='write [{"envs", "mode", "env_steps_per_s", "peak_mem_mb"}, ...] here')
+                   help='write [{"envs", "mode", "env_steps_per_s", "peak_mem_mb"}, ...] here '
+                        '(with --mbpp: [{"envs", "plan_ms", "act_ms"}, ...])')
+    p.add_argument("--mbpp", action="store_true",
+                   help="benchmark MBPP planning time per batched call (median ms) instead of the simulator")
+    p.add_argument("--warmup-steps", type=int, default=60,
+                   help="--mbpp: control steps MBPP runs before timing (default 60)")
     return p
+
+
+def bench_mbpp(n: int, device, repeats: int, warmup: int, seed: int) -> dict:
+    """Median wall time of one batched MBPP replan and one full MBPP step for ``n`` envs."""
+    import torch
+
+    from jugglerl.baseline import MBPPController
+    from jugglerl.commands.eval import build_task
+    from jugglerl.task.env import JuggleEnv
+
+    task = build_task("paper-sim")
+    env = JuggleEnv(task, n, device=device, seed=seed)
+    ctrl = MBPPController(task, n, device=device)
+    obs, _ = env.observations()
+    for _ in range(warmup):
+        obs = env.step(ctrl.act(obs)).obs
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    plan_s, act_s, impact = [], [], 0.0
+    for _ in range(repeats):
+        o = obs.to(ctrl.dtype)
+        pos, rot, vel = o[:, 0:3], o[:, 3:12].reshape(-1, 3, 3), o[:, 12:15]
+        a0 = ctrl.thrust_acc.unsqueeze(-1) * rot[:, :, 2] - ctrl.g * ctrl.ez
+        sync()
+        t0 = time.perf_counter()
+        ctrl.replan(pos, vel, a0)
+        sync()
+        plan_s.append(time.perf_counter() - t0)
+        impact += float(ctrl.diagnostics["impact_mode"].float().mean())
+        t0 = time.perf_counter()
+        action = ctrl.act(obs)
+        sync()
+        act_s.append(time.perf_counter() - t0)
+        obs = env.step(action).obs
+    return {"envs": n, "plan_ms": 1000 * statistics.median(plan_s), "act_ms": 1000 * statistics.median(act_s),
+            "_impact_fraction": impact / repeats, "_plan_range": (1000 * min(plan_s), 1000 * max(plan_s))}
 
 
 def _peak_mem_mb(device) -> float:
@@ -180,6 +228,8 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     dtype = getattr(torch, args.dtype)
     torch.set_num_threads(args.threads)
+    if args.mbpp:
+        return _run_mbpp(args, device)
     params = SimParams()
     _log(f"jugglerl bench: device {device}, {args.dtype}, {torch.get_num_threads()} thread(s), "
          f"{params.substeps} sub-steps of {params.dt * 1000:g} ms per env-step, torch {torch.__version__}")
@@ -199,6 +249,31 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'mode':<9} {'envs':>7} {'M env-steps/s':>14} {'peak MB':>8}")
     for rec in records:
         print(f"{rec['mode']:<9} {rec['envs']:>7} {rec['env_steps_per_s'] / 1e6:>14.3f} {rec['peak_mem_mb']:>8.0f}")
+    if args.json is not None:
+        out = [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records]
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        _log(f"wrote {args.json}")
+    return 0
+
+
+def _run_mbpp(args: argparse.Namespace, device) -> int:
+    import torch
+
+    repeats = args.repeats if args.repeats != 5 else 50
+    _log(f"jugglerl bench --mbpp: device {device}, {torch.get_num_threads()} thread(s), {repeats} repeats, "
+         f"{args.warmup_steps} warm-up steps, torch {torch.__version__}")
+    records = []
+    with torch.no_grad():
+        for n in args.envs:
+            rec = bench_mbpp(n, device, repeats, args.warmup_steps, args.seed)
+            lo, hi = rec["_plan_range"]
+            _log(f"[mbpp {n}] plan median {rec['plan_ms']:.1f} ms (range {lo:.1f}-{hi:.1f}), full step "
+                 f"{rec['act_ms']:.1f} ms, {100 * rec['_impact_fraction']:.0f}% of envs planning a hit")
+            records.append(rec)
+    print(f"{'envs':>7} {'plan ms':>9} {'step ms':>9}")
+    for rec in records:
+        print(f"{rec['envs']:>7} {rec['plan_ms']:>9.2f} {rec['act_ms']:>9.2f}")
     if args.json is not None:
         out = [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records]
         args.json.parent.mkdir(parents=True, exist_ok=True)
