@@ -64,7 +64,7 @@ class MBPPConfig:
     """Weight of a new bounce-gain measurement in its running estimate."""
     gain_delay: float = 0.2
     """Time after a bounce at which the outgoing velocity is read from the filter, s."""
-    contact_heights: tuple[float, ...] = (0.9, 0.97, 1.04, 1.11)
+    contact_heights: tuple[float, ...] = (0.92, 1.02, 1.12)
     """Candidate heights of the contact point, m (inside the task's contact window)."""
     rescue_apexes: tuple[float, ...] = (2.6,)
     """Lower apexes tried when no target-apex hit is feasible (too little time or speed), m."""
@@ -268,7 +268,7 @@ class MBPPController:
         cfg, g, n = self.cfg, self.g, self.n
         k = self.heights.numel()
         bp, bv = self.kf.pos, self.kf.vel
-        bp_k, bv_k = bp.unsqueeze(1).expand(n, k, 3), bv.unsqueeze(1).expand(n, k, 3)
+        bp_k, bv_k = bp.unsqueeze(1), bv.unsqueeze(1)  # (N, 1, 3): the flight maths broadcasts over K
         t_hit = time_to_height(bp_k, bv_k, self.heights.expand(n, k), cfg.drag_k, g)  # (N, K)
         valid = torch.isfinite(t_hit) & (t_hit > 0.5 * self.dt)
         t_safe = torch.where(valid, t_hit, torch.ones_like(t_hit))

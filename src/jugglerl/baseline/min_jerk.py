@@ -151,7 +151,7 @@ class FeasibilityLimits:
     """Highest allowed collective thrust acceleration, m/s^2 (the CTBR cap is 15)."""
     rate_max: float = 3.0
     """Highest allowed roll/pitch body-rate magnitude, rad/s (the CTBR cap is pi)."""
-    samples: int = 6
+    samples: int = 5
     """Sample times per primitive (evenly spaced over [0, T], ends included)."""
     gravity: float = 9.81
     """Gravity magnitude, m/s^2."""
