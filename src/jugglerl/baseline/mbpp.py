@@ -19,8 +19,10 @@ Every 50 Hz step, per env (all batched, on the observation's device; float32 unl
    is kept (the least infeasible if none is feasible). Impacts further than ``plan_horizon`` away
    (the ball is still rising after a hit) get the return-to-hover primitive instead: to the hover
    height under the predicted landing point, ``hover_time`` ahead (receding). The plan is rebuilt
-   every step (``replan``; False gives the paper's open-loop variant: an impact plan, once made, is
-   followed to the end) and frozen for the last ``freeze_time`` s before the impact.
+   every step (``replan``; False gives the paper's open-loop variant: the hit is planned once and
+   followed to the end; ``plan_delay`` holds the first impact plan back while the filter converges)
+   and frozen once its primitive has less than ``freeze_time`` s left; the last ``hold_time`` s
+   before the impact are flown at the impact's thrust vector.
 4. Track: ``tracking.track`` turns the plan into collective thrust and body rates -> actions.
 """
 
@@ -84,6 +86,9 @@ class MBPPConfig:
     """Start each new primitive at the running plan's acceleration (True) or the measured one."""
     replan: bool = True
     """Rebuild the impact plan every step (False: open loop once planned, the paper's variant)."""
+    plan_delay: float | None = None
+    """No hit is planned before the filter has tracked the ball this long after a release/bounce, s
+    (None: 0 when replanning, 0.2 open loop, the best of 0 / 0.2 measured for each, docs/baseline.md)."""
     return_gain: float = 1.0
     """Fraction of the ball's offset from the workspace centre removed per bounce."""
     vxy_max: float = 0.5
@@ -171,6 +176,7 @@ class MBPPController:
         self.plan_v_rn = torch.zeros(n, **kw)
         self.thrust_acc = torch.full((n,), self.g, **kw)
         self.since_bounce = torch.full((n,), 1e3, **kw)
+        self.track_time = torch.zeros(n, **kw)
         self.bounce_v_in, self.bounce_n = z3.clone(), z3.clone()
         self.bounce_v_rn = torch.zeros(n, **kw)
         self.bounce_pending = torch.zeros(n, dtype=torch.bool, device=self.device)
@@ -208,6 +214,7 @@ class MBPPController:
         restart = self.need_init | bounce
         self.kf.reset(meas, restart, vel=prior - self.g * dt * 0.5 * self.ez)
         self.kf.update(meas, ~restart)
+        self.track_time = torch.where(restart, 0.0, self.track_time + dt)
         self.need_init = torch.zeros_like(self.need_init)
         # a bounce ends the impact plan
         self.plan_active &= ~bounce
@@ -303,6 +310,10 @@ class MBPPController:
         t_best = pick(t_safe)
         impact = pick(valid.to(self.dtype)) > 0
         impact &= t_best <= cfg.plan_horizon
+        # no hit is planned before the filter has tracked the ball for ``plan_delay`` (after a release or
+        # a bounce): early estimates would send the drone the wrong way (and, open loop, fix the plan)
+        delay = cfg.plan_delay if cfg.plan_delay is not None else (0.0 if cfg.replan else 0.2)
+        impact &= self.track_time >= delay
 
         # return-to-hover: under the predicted landing point
         t_land = time_to_height(bp, bv, torch.full((n,), land_z, dtype=bp.dtype, device=self.device),
