@@ -78,7 +78,7 @@ class MBPPConfig:
     """Impacts further ahead than this are not planned yet (return-to-hover instead), s."""
     hover_time: float = 0.8
     """Horizon of the receding return-to-hover primitive, s."""
-    freeze_time: float = 0.15
+    freeze_time: float = 0.4
     """The impact plan is no longer rebuilt once its primitive (before the hold) ends within this, s."""
     hold_time: float = 0.12
     """The last this-many seconds before an impact are flown at the impact's constant thrust vector, s."""
