@@ -1,0 +1,59 @@
+"""Release-height comparison: one evaluate call per (controller, height), table and plot."""
+
+import json
+
+import pytest
+
+from jugglerl.commands.eval import build_task
+from jugglerl.evaluation.compare import compare_heights, heights_table
+from jugglerl.evaluation.evaluate import EvalResult
+from jugglerl.viz.compare import plot_heights
+
+
+def _fake_result(mean: float) -> EvalResult:
+    return EvalResult(mean_successful_hits=mean, std_successful_hits=1.0, min_successful_hits=0,
+                      max_successful_hits=mean + 1, survival_rate=0.5, cycle_limited_max_hits=51.7,
+                      fraction_of_cycle_limit=mean / 51.7, mean_apex_error_m=0.05, mean_contact_radius_m=0.01,
+                      mean_hits=mean, mean_episode_s=30.0, episodes=3, seconds=60.0, preset="paper-sim", seed=0)
+
+
+def test_compare_heights_runs_every_cell_with_the_fixed_release_height(tmp_path):
+    calls = []
+
+    def make(name, task, n):
+        return (name, task.release_height), f"{name}-label"
+
+    def fake_eval(ctrl, task, episodes, seconds, seed):
+        calls.append((ctrl, task.dr.ball_z, episodes))
+        return _fake_result(10.0 * task.release_height + (1 if ctrl[0] == "mbpp" else 0))
+
+    cmp = compare_heights(make, ["policy", "mbpp"], lambda h: build_task("paper-sim", release_height=h),
+                          [2.0, 4.0], 3, 60.0, 0, fake_eval)
+    assert [c[0] for c in calls] == [("policy", 2.0), ("policy", 4.0), ("mbpp", 2.0), ("mbpp", 4.0)]
+    assert all(c[1] == () and c[2] == 3 for c in calls)  # release randomisation off, episodes passed on
+    table = heights_table(cmp)
+    assert "| 4 | 40.0 ± 1.0 | 50% | 41.0 ± 1.0 | 50% |" in table
+    data = json.loads(json.dumps(cmp.to_dict()))
+    assert data["cells"]["mbpp"][1]["mean_successful_hits"] == 41.0 and data["labels"]["policy"] == "policy-label"
+    png = plot_heights(cmp, tmp_path / "h.png")
+    assert png.stat().st_size > 1000
+
+
+def test_empty_heights_raise():
+    with pytest.raises(ValueError, match="heights"):
+        compare_heights(lambda *a: (None, ""), ["mbpp"], lambda h: build_task("paper-sim"), [], 1, 1.0, 0,
+                        lambda *a, **k: None)
+
+
+def test_cli_eval_mbpp_and_compare_write_their_outputs(tmp_path):
+    from jugglerl.cli import main
+
+    out = tmp_path / "e.json"
+    assert main(["eval", "--controller", "mbpp", "--preset", "paper-sim", "--release-height", "4.0",
+                 "--episodes", "2", "--seconds", "1", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["controller"] == "mbpp" and d["episodes"] == 2
+    folder = tmp_path / "cmp"
+    assert main(["compare", "heights", "--heights", "4.0", "--controllers", "mbpp", "--episodes", "2",
+                 "--seconds", "1", "--out", str(folder)]) == 0
+    assert {p.name for p in folder.iterdir()} == {"results.json", "table.md", "heights.png"}
