@@ -32,7 +32,7 @@ def test_compare_heights_runs_every_cell_with_the_fixed_release_height(tmp_path)
     assert [c[0] for c in calls] == [("policy", 2.0), ("policy", 4.0), ("mbpp", 2.0), ("mbpp", 4.0)]
     assert all(c[1] == () and c[2] == 3 for c in calls)  # release randomisation off, episodes passed on
     table = heights_table(cmp)
-    assert "| 4 | 40.0 ± 1.0 | 50% | 41.0 ± 1.0 | 50% |" in table
+    assert "| 4 | 40.0 ± 1.0 | 50% | nan | 41.0 ± 1.0 | 50% | nan |" in table
     data = json.loads(json.dumps(cmp.to_dict()))
     assert data["cells"]["mbpp"][1]["mean_successful_hits"] == 41.0 and data["labels"]["policy"] == "policy-label"
     png = plot_heights(cmp, tmp_path / "h.png")

@@ -63,16 +63,19 @@ def compare_heights(make_controller: Callable[[str, object, int], tuple[object, 
 
 
 def heights_table(cmp: HeightsComparison) -> str:
-    """Markdown table: one row per height, mean +- std successful hits (and survival) per controller."""
+    """Markdown table: one row per height; per controller mean +- std successful hits, survival and the
+    mean longest run of consecutive successful hits."""
     names = list(cmp.cells)
-    head = "| release height (m) | " + " | ".join(f"{n}: hits (mean ± std) | {n}: survival" for n in names) + " |"
-    sep = "|---|" + "---|---|" * len(names)
+    head = "| release height (m) | " + " | ".join(
+        f"{n}: hits (mean ± std) | {n}: survival | {n}: longest run" for n in names) + " |"
+    sep = "|---|" + "---|---|---|" * len(names)
     rows = [head, sep]
     for i, h in enumerate(cmp.heights):
         cells = []
         for n in names:
             r = cmp.cells[n][i]
-            cells += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%"]
+            cells += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%",
+                      f"{r.mean_longest_streak:.1f}"]
         rows.append(f"| {h:g} | " + " | ".join(cells) + " |")
     limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits if cmp.cells else float("nan")
     rows.append("")

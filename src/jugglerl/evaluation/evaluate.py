@@ -3,7 +3,9 @@
 ``evaluate`` runs ``episodes`` envs in parallel, each for one episode of ``seconds`` (the paper: 100
 episodes of 60 s), and reports successful hits per episode (mean/std/min/max), survival (episodes
 that reach the time limit), mean apex error (|apex - window centre| over apexes that follow a hit),
-mean contact radius of counted hits, termination causes, and the cycle-limited maximum.
+mean contact radius of counted hits, termination causes, the cycle-limited maximum, and the longest
+run of consecutive successful hits per episode (a counted hit whose apex misses the window ends a
+run; the mean over episodes is ``mean_longest_streak``).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ class EvalResult:
     termination_causes: dict[str, int] = field(default_factory=dict)
     successful_hits: list[float] = field(default_factory=list)
     wall_s: float = 0.0
+    mean_longest_streak: float = float("nan")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -73,10 +76,16 @@ def evaluate(
     finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
     stats: dict[str, torch.Tensor] = {}
     causes = {c: 0 for c in (*TERMINATION_CAUSES, "time_out")}
+    streak = torch.zeros(episodes, device=env.device)
+    longest = torch.zeros(episodes, device=env.device)
     t0 = time.time()
     for _ in tqdm(range(steps), disable=not progress, desc="eval", unit="step", leave=False):
         r = env.step(controller.act(obs))
         obs = r.obs
+        ev = r.events
+        streak = torch.where(ev.success, streak + 1, torch.where(ev.scored_apex, 0.0, streak))
+        longest = torch.where(finished, longest, torch.maximum(longest, streak))
+        streak = torch.where(r.done, 0.0, streak)
         new = r.done & ~finished
         if bool(new.any()):
             for k, v in r.episode.items():
@@ -110,6 +119,7 @@ def evaluate(
         termination_causes=causes,
         successful_hits=[float(x) for x in hits.tolist()],
         wall_s=time.time() - t0,
+        mean_longest_streak=float(longest.double().mean()),
     )
 
 
@@ -125,5 +135,6 @@ def format_result(r: EvalResult) -> str:
         f"({100 * r.fraction_of_cycle_limit:.0f}% of the cycle-limited max {r.cycle_limited_max_hits:.1f})\n"
         f"survival: {100 * r.survival_rate:.0f}%  mean episode {r.mean_episode_s:.1f} s  "
         f"apex error {apex}  contact radius {rad}\n"
+        f"longest run of consecutive successful hits: mean {r.mean_longest_streak:.1f}\n"
         f"episode ends: {causes}"
     )
