@@ -57,3 +57,11 @@ def test_cli_eval_mbpp_and_compare_write_their_outputs(tmp_path):
     assert main(["compare", "heights", "--heights", "4.0", "--controllers", "mbpp", "--episodes", "2",
                  "--seconds", "1", "--out", str(folder)]) == 0
     assert {p.name for p in folder.iterdir()} == {"results.json", "table.md", "heights.png"}
+
+
+def test_json_round_trip():
+    from jugglerl.evaluation.compare import HeightsComparison, load_comparison
+
+    cmp = HeightsComparison("paper-sim", [3.0], 3, 60.0, 0, {"mbpp": [_fake_result(5.0)]}, {"mbpp": "mbpp"})
+    back = load_comparison(json.loads(json.dumps(cmp.to_dict())))
+    assert back.to_dict() == cmp.to_dict()

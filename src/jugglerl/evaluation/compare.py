@@ -35,6 +35,13 @@ class HeightsComparison:
         return out
 
 
+def load_comparison(data: dict) -> HeightsComparison:
+    """Rebuild a :class:`HeightsComparison` from its ``to_dict()`` JSON."""
+    cells = {c: [EvalResult(**r) for r in rs] for c, rs in data["cells"].items()}
+    return HeightsComparison(preset=data["preset"], heights=list(data["heights"]), episodes=data["episodes"],
+                             seconds=data["seconds"], seed=data["seed"], cells=cells, labels=data.get("labels", {}))
+
+
 def compare_heights(make_controller: Callable[[str, object, int], tuple[object, str]], controllers: Sequence[str],
                     task_for_height: Callable[[float], object], heights: Sequence[float], episodes: int,
                     seconds: float, seed: int, evaluate_fn: Callable[..., EvalResult],

@@ -14,7 +14,8 @@ COLORS = {"policy": "#1f4e9c", "mbpp": "#e8731a"}
 
 
 def plot_heights(cmp: HeightsComparison, path: Path | str, dpi: int = 120) -> Path:
-    """Grouped bars (one group per release height, one bar per controller) with std error bars."""
+    """Grouped bars (one group per release height, one bar per controller) with std error bars
+    (clipped at 0 below)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8.0, 4.2), dpi=dpi)
@@ -27,7 +28,8 @@ def plot_heights(cmp: HeightsComparison, path: Path | str, dpi: int = 120) -> Pa
         mean = [r.mean_successful_hits for r in cmp.cells[name]]
         std = [r.std_successful_hits for r in cmp.cells[name]]
         label = "RL policy" if name == "policy" else ("MBPP" if name == "mbpp" else name)
-        ax.bar(x + (j - (len(names) - 1) / 2) * width, mean, width, yerr=std, capsize=3,
+        lower = [min(m, s) for m, s in zip(mean, std, strict=True)]  # hits cannot go below 0
+        ax.bar(x + (j - (len(names) - 1) / 2) * width, mean, width, yerr=[lower, std], capsize=3,
                color=COLORS.get(name), label=label)
     if cmp.cells:
         limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits
