@@ -64,4 +64,4 @@ def test_json_round_trip():
 
     cmp = HeightsComparison("paper-sim", [3.0], 3, 60.0, 0, {"mbpp": [_fake_result(5.0)]}, {"mbpp": "mbpp"})
     back = load_comparison(json.loads(json.dumps(cmp.to_dict())))
-    assert back.to_dict() == cmp.to_dict()
+    assert json.dumps(back.to_dict()) == json.dumps(cmp.to_dict())  # (NaN fields compare as text)
