@@ -42,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--mode", nargs="+", default=list(MODES), choices=MODES,
                    help="eager and/or compiled (default both)")
     p.add_argument("--repeats", type=int, default=5,
-                   help="timed repeats per configuration, median reported (default 5)")
+                   help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
     p.add_argument("--steps", type=int, default=0,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")

@@ -23,6 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="controllers to compare (default: policy mbpp)")
     add_policy_args(p)
     p.set_defaults(preset="paper-sim")
+    for action in p._actions:
+        if action.dest == "preset":
+            action.help = "task preset (default paper-sim)"
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell (default 100)")
     p.add_argument("--seconds", type=float, default=60.0, help="episode length in s (default 60)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
