@@ -27,7 +27,8 @@ def test_smoke_run_improves_episode_length(tmp_path):
     """Within 30 short iterations PPO keeps the ball up longer than the initial hovering policy."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    cfg = TrainConfig(num_envs=512, seed=3, threads=2, save_interval=10)
+    # the paper's own randomisation: the wider training default makes the first 30 iterations slower
+    cfg = TrainConfig(num_envs=512, seed=3, threads=2, save_interval=10, task_overrides=())
     train(cfg, tmp_path / "run", iterations=30, progress=False)
     ea = EventAccumulator(str(tmp_path / "run"))
     ea.Reload()
