@@ -29,6 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--json", type=Path, default=None, help="write the result as JSON here")
+    p.add_argument("--by-start", action="store_true",
+                   help="also print lost episodes by release condition (ball offset from the drone, drop height)")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     return p
 
 
@@ -87,9 +90,11 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from jugglerl.devices import resolve_device
-    from jugglerl.evaluation.evaluate import evaluate, format_result
+    from jugglerl.evaluation.evaluate import evaluate, format_result, losses_by_start
 
-    torch.set_num_threads(2)
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass, args.params)
     controller, name = build_controller(args, task, args.episodes, device)
@@ -97,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
                       device=device, progress=True)
     print(f"controller: {name}")
     print(format_result(result))
+    if args.by_start:
+        print("lost episodes by release condition (offset = ball-drone horizontal distance, drop = ball above drone):")
+        for off, drop, lost, n in losses_by_start(result):
+            print(f"  offset {off:>10}  drop {drop:>10}: lost {lost:3d} / {n:3d}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         out = result.to_dict()

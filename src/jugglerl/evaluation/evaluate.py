@@ -44,6 +44,12 @@ class EvalResult:
     termination_causes: dict[str, int] = field(default_factory=dict)
     successful_hits: list[float] = field(default_factory=list)
     wall_s: float = 0.0
+    survived: list[bool] = field(default_factory=list)
+    """Per episode: reached the time limit."""
+    start_offset_m: list[float] = field(default_factory=list)
+    """Per episode: horizontal distance of the released ball from the drone at t = 0, m."""
+    start_drop_height_m: list[float] = field(default_factory=list)
+    """Per episode: height of the released ball above the drone's CoG at t = 0, m."""
     mean_longest_streak: float = float("nan")
 
     def to_dict(self) -> dict:
@@ -73,6 +79,7 @@ def evaluate(
     task = replace(task, episode_length=steps)
     env = JuggleEnv(task, episodes, device=device, seed=seed)
     obs, _ = env.observations()
+    rel0 = obs[:, 15:18] - obs[:, 0:3]  # ball - drone at release (observation layout, task/observations.py)
     finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
     stats: dict[str, torch.Tensor] = {}
     causes = {c: 0 for c in (*TERMINATION_CAUSES, "time_out")}
@@ -120,7 +127,36 @@ def evaluate(
         successful_hits=[float(x) for x in hits.tolist()],
         wall_s=time.time() - t0,
         mean_longest_streak=float(longest.double().mean()),
+        survived=[bool(x) for x in (stats["survived"] > 0.5).tolist()],
+        start_offset_m=[float(x) for x in rel0[:, :2].norm(dim=1).tolist()],
+        start_drop_height_m=[float(x) for x in rel0[:, 2].tolist()],
     )
+
+
+OFFSET_BINS_M = (0.0, 0.05, 0.09, 0.12, 0.15, math.inf)
+DROP_BINS_M = (-math.inf, 0.65, 0.8, math.inf)
+
+
+def losses_by_start(r: EvalResult) -> list[tuple[str, str, int, int]]:
+    """Lost episodes by release condition: rows (offset bin, drop-height bin, lost, episodes), non-empty
+    bins only. Offset = horizontal ball-drone distance at release, drop height = ball above the drone."""
+    def label(bins: tuple[float, ...], i: int, unit: float, name: str) -> str:
+        lo, hi = bins[i], bins[i + 1]
+        if math.isinf(lo):
+            return f"< {hi * unit:g} {name}"
+        if math.isinf(hi):
+            return f">= {lo * unit:g} {name}"
+        return f"{lo * unit:g}-{hi * unit:g} {name}"
+
+    rows = []
+    for i in range(len(OFFSET_BINS_M) - 1):
+        for j in range(len(DROP_BINS_M) - 1):
+            idx = [k for k, (o, d) in enumerate(zip(r.start_offset_m, r.start_drop_height_m, strict=True))
+                   if OFFSET_BINS_M[i] <= o < OFFSET_BINS_M[i + 1] and DROP_BINS_M[j] <= d < DROP_BINS_M[j + 1]]
+            if idx:
+                lost = sum(not r.survived[k] for k in idx)
+                rows.append((label(OFFSET_BINS_M, i, 100, "cm"), label(DROP_BINS_M, j, 1, "m"), lost, len(idx)))
+    return rows
 
 
 def format_result(r: EvalResult) -> str:
