@@ -41,7 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="batch sizes (default 1024 4096 16384)")
     p.add_argument("--mode", nargs="+", default=list(MODES), choices=MODES,
                    help="eager and/or compiled (default both)")
-    p.add_argument("--repeats", type=int, default=5,
+    p.add_argument("--repeats", type=int, default=None,
                    help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
     p.add_argument("--steps", type=int, default=0,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
@@ -219,6 +219,8 @@ def run(args: argparse.Namespace) -> int:
 
     if any(n < 1 for n in args.envs):
         raise ValueError(f"--envs must be positive integers (got {args.envs})")
+    if args.repeats is None:
+        args.repeats = 50 if args.mbpp else 5
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
     if args.threads < 1:
@@ -249,18 +251,24 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'mode':<9} {'envs':>7} {'M env-steps/s':>14} {'peak MB':>8}")
     for rec in records:
         print(f"{rec['mode']:<9} {rec['envs']:>7} {rec['env_steps_per_s'] / 1e6:>14.3f} {rec['peak_mem_mb']:>8.0f}")
-    if args.json is not None:
-        out = [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records]
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
-        _log(f"wrote {args.json}")
+    _write_json(args.json, records)
     return 0
+
+
+def _write_json(path: Path | None, records: list[dict]) -> None:
+    """Write the records without their private ``_`` keys (no-op when ``path`` is None)."""
+    if path is None:
+        return
+    out = [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    _log(f"wrote {path}")
 
 
 def _run_mbpp(args: argparse.Namespace, device) -> int:
     import torch
 
-    repeats = args.repeats if args.repeats != 5 else 50
+    repeats = args.repeats
     _log(f"jugglerl bench --mbpp: device {device}, {torch.get_num_threads()} thread(s), {repeats} repeats, "
          f"{args.warmup_steps} warm-up steps, torch {torch.__version__}")
     records = []
@@ -274,9 +282,5 @@ def _run_mbpp(args: argparse.Namespace, device) -> int:
     print(f"{'envs':>7} {'plan ms':>9} {'step ms':>9}")
     for rec in records:
         print(f"{rec['envs']:>7} {rec['plan_ms']:>9.2f} {rec['act_ms']:>9.2f}")
-    if args.json is not None:
-        out = [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records]
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
-        _log(f"wrote {args.json}")
+    _write_json(args.json, records)
     return 0

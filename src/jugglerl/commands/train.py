@@ -71,7 +71,6 @@ def parse_overrides(items: list[str]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
-    from jugglerl.task.overrides import apply_task_overrides
     from jugglerl.training.config import TrainConfig
     from jugglerl.training.runner import TrainingDiverged
     from jugglerl.training.train import train
@@ -90,7 +89,6 @@ def run(args: argparse.Namespace) -> int:
     # preset, then the parameter file; train() then applies cfg.task_overrides (the training defaults,
     # then --task); the result is saved in the run's config.yaml and policy.pt
     task = task_from_args(args.preset, args.params)
-    apply_task_overrides(task, cfg.task_overrides)  # fail fast on a bad --task
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0

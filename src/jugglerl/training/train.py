@@ -71,6 +71,8 @@ def train(
     out = Path(out)
     latest = out / "model_latest.pt"
     rank = int(os.getenv("RANK", "0"))
+    # before the run folder is touched, so a bad override leaves nothing behind
+    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
     world = int(os.getenv("WORLD_SIZE", "1"))
     if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)
         if out.exists() and any(out.iterdir()) and not (resume or force):
@@ -83,7 +85,6 @@ def train(
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
-    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
     env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank)
     vec = RslRlVecEnv(env)
     log_dir = str(out) if rank == 0 else None
