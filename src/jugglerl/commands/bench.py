@@ -1,5 +1,13 @@
 """``jugglerl bench``: simulator throughput (env-steps/s) and peak memory, eager and compiled;
-``--mbpp``: the MBPP baseline's batched planning time.
+``--mbpp``: the MBPP baseline's batched planning time; ``--train``: end-to-end training throughput.
+
+``--train``: the real training loop (``JuggleRunner.learn_for``, the default recipe plus ``--set``
+overrides) for ``--iterations`` PPO iterations per round, ``--repeats`` rounds (default 3) after
+``--warmup-iterations`` untimed ones (which include torch.compile); printed and in ``--json``:
+env-steps/s and seconds per iteration in rollout and update, medians. ``--baseline`` also times the
+loop as it was before issue 12 (rsl_rl's PPO update, eager simulator), alternating with the default
+in one process, and reports the speed-up (median of per-round ratios); see
+:mod:`jugglerl.training.throughput`.
 
 One env-step is one 50 Hz control step with all its physics sub-steps. Commands are random CTBR
 around hover (thrust m g (1 + 5 % noise), body rates 0.3 rad/s noise, drawn before timing); balls
@@ -37,8 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="simulator throughput (env-steps/s) and peak memory",
                        description="Benchmark the batched simulator: env-steps/s (one env-step = one 50 Hz "
                                    "control step with its sub-steps), median of repeats, and peak memory.")
-    p.add_argument("--envs", type=int, nargs="+", default=[1024, 4096, 16384],
-                   help="batch sizes (default 1024 4096 16384)")
+    p.add_argument("--envs", type=int, nargs="+", default=None,
+                   help="batch sizes (default 1024 4096 16384; with --train one value, default the profile's 4096)")
     p.add_argument("--mode", nargs="+", default=list(MODES), choices=MODES,
                    help="eager and/or compiled (default both)")
     p.add_argument("--repeats", type=int, default=None,
@@ -46,8 +54,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=0,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: fastest for eager on 2 cores; try 2 for compiled)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (default 1: fastest for eager on 2 cores; try 2 for compiled; "
+                        "with --train the TrainConfig default, 2)")
     p.add_argument("--dtype", default="float32", choices=("float32", "float64"), help="default float32")
     p.add_argument("--seed", type=int, default=0, help="seed of the commands and drops (default 0)")
     p.add_argument("--json", type=Path, default=None,
@@ -57,6 +66,21 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="benchmark MBPP planning time per batched call (median ms) instead of the simulator")
     p.add_argument("--warmup-steps", type=int, default=60,
                    help="--mbpp: control steps MBPP runs before timing (default 60)")
+    t = p.add_argument_group("training throughput (--train)")
+    t.add_argument("--train", action="store_true",
+                   help="benchmark the end-to-end training loop (env-steps/s, rollout/update split) instead")
+    t.add_argument("--iterations", type=int, default=3, help="--train: PPO iterations per round (default 3)")
+    t.add_argument("--warmup-iterations", type=int, default=2,
+                   help="--train: untimed iterations first, incl. torch.compile (default 2)")
+    t.add_argument("--baseline", action="store_true",
+                   help="--train: also time the loop before issue 12 (rsl_rl PPO update, eager simulator), "
+                        "alternating, and report the speed-up")
+    t.add_argument("--variant", action="append", default=[], metavar="FIELD=VALUE[;FIELD=VALUE]",
+                   help="--train: also time the default with these TrainConfig overrides, e.g. "
+                        "--variant 'threads=1' --variant 'compile_update=0;parallel_update=0' (repeatable)")
+    t.add_argument("--profile", default="cpu", help="--train: TrainConfig profile (default cpu)")
+    t.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="--train: TrainConfig override for every variant, as in `jugglerl train --set` (repeatable)")
     return p
 
 
@@ -217,14 +241,22 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
     from jugglerl.params import SimParams
 
-    if any(n < 1 for n in args.envs):
+    if args.envs is not None and any(n < 1 for n in args.envs):
         raise ValueError(f"--envs must be positive integers (got {args.envs})")
+    if args.train and args.mbpp:
+        raise ValueError("--train and --mbpp are different benchmarks: give one")
     if args.repeats is None:
-        args.repeats = 50 if args.mbpp else 5
+        args.repeats = 50 if args.mbpp else 3 if args.train else 5
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
-    if args.threads < 1:
+    if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    if args.train:
+        return _run_train(args)
+    if args.envs is None:
+        args.envs = [1024, 4096, 16384]
+    if args.threads is None:
+        args.threads = 1
     if args.steps < 0:
         raise ValueError(f"--steps must be >= 0 (0: automatic) (got {args.steps})")
     device = resolve_device(args.device)
@@ -282,5 +314,45 @@ def _run_mbpp(args: argparse.Namespace, device) -> int:
     print(f"{'envs':>7} {'plan ms':>9} {'step ms':>9}")
     for rec in records:
         print(f"{rec['envs']:>7} {rec['plan_ms']:>9.2f} {rec['act_ms']:>9.2f}")
+    _write_json(args.json, records)
+    return 0
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    import torch
+
+    from jugglerl.commands.train import parse_overrides
+    from jugglerl.devices import resolve_device
+    from jugglerl.training.config import PROFILES, TrainConfig
+    from jugglerl.training.throughput import Variant, baseline_variant, measure_training
+
+    if args.profile not in PROFILES:
+        raise ValueError(f"--profile {args.profile!r}: valid profiles: {', '.join(PROFILES)}")
+    if args.envs is not None and len(args.envs) != 1:
+        raise ValueError(f"--train takes one --envs value (got {args.envs})")
+    overrides = parse_overrides(args.set)
+    if args.envs is not None:
+        overrides["num_envs"] = args.envs[0]
+    if args.threads is not None:
+        overrides["threads"] = args.threads
+    device = str(resolve_device(args.device))
+    cfg = TrainConfig.from_profile(args.profile, **overrides)
+    variants = ([baseline_variant(cfg)] if args.baseline else []) + [Variant("default", cfg)]
+    for spec in args.variant:
+        items = [x for x in spec.split(";") if x]
+        variants.append(Variant(";".join(items), replace(cfg, **parse_overrides(items))))
+    _log(f"jugglerl bench --train: device {device}, {cfg.num_envs} envs x {cfg.steps_per_env} steps, "
+         f"{cfg.threads} thread(s), {args.repeats} round(s) of {args.iterations} iteration(s) after "
+         f"{args.warmup_iterations} warm-up, torch {torch.__version__}")
+    records = measure_training(variants, iterations=args.iterations, repeats=args.repeats,
+                               warmup=args.warmup_iterations, device=device, log=_log)
+    width = max(9, *(len(r["name"]) for r in records))
+    print(f"{'variant':<{width}} {'k env-steps/s':>14} {'rollout ms':>11} {'update ms':>10} {'warm-up s':>10} "
+          f"{'speed-up':>9}")
+    for r in records:
+        print(f"{r['name']:<{width}} {r['env_steps_per_s'] / 1e3:>14.1f} {1000 * r['rollout_s']:>11.0f} "
+              f"{1000 * r['update_s']:>10.0f} {r['first_s']:>10.1f} {r['speedup']:>8.2f}x")
     _write_json(args.json, records)
     return 0

@@ -65,6 +65,18 @@ class TrainConfig:
     """torch.set_num_threads for the run (CPU)."""
     save_interval: int = 25
     """Iterations between checkpoints."""
+    fast_update: bool = True
+    """PPO update through :class:`~jugglerl.training.fast_ppo.FastPPO` (rsl_rl's PPO maths, gathered once
+    per update); False: rsl_rl's own ``PPO.update``."""
+    compile_update: bool = True
+    """``torch.compile`` the per-minibatch loss (forward + backward) of the fast update (compiles once
+    per run, ~20-60 s on a 2-core CPU the first time, seconds from Inductor's on-disk cache)."""
+    parallel_update: bool = True
+    """Fast update: the critic's loss and gradient on a second thread while the actor's run on the first
+    (two single-threaded streams instead of two-thread kernels; the same gradients)."""
+    compiled_physics: bool = True
+    """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
+    per num_envs, cached on disk)."""
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILES:
@@ -92,7 +104,9 @@ class TrainConfig:
             "logger": "tensorboard",
             "check_for_nan": False,  # jugglerl's runner does its own check that names the term
             "algorithm": {
-                "class_name": "PPO",
+                **({"class_name": "jugglerl.training.fast_ppo:FastPPO", "compile_update": self.compile_update,
+                    "parallel_actor_critic": self.parallel_update}
+                   if self.fast_update else {"class_name": "PPO"}),
                 "num_learning_epochs": self.num_epochs,
                 "num_mini_batches": self.num_minibatches,
                 "clip_param": self.clip_param,

@@ -141,6 +141,8 @@ class JuggleRunner(OnPolicyRunner):
                 "env_steps": (it + 1) * steps,
                 "wall_s": time.time() - t_start,
                 "env_steps_per_s": steps / (t2 - t0),
+                "rollout_s": t1 - t0,
+                "update_s": t2 - t1,
                 "mean_successful_hits": hits_window[-1] if hits_window else float("nan"),
                 "smoothed_successful_hits": sum(hits_window) / len(hits_window) if hits_window else float("nan"),
                 "action_std": float(self.alg.get_policy().output_std.detach().mean()),

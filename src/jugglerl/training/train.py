@@ -51,6 +51,24 @@ def _init_thrust_bias(runner: JuggleRunner, hover_action: float) -> None:
         linears[-1].bias[0] = hover_action
 
 
+def build_runner(cfg: TrainConfig, task: TaskConfig, device: str = "cpu", log_dir: str | None = None,
+                 rank: int = 0, init_policy: bool = True) -> tuple[JuggleEnv, JuggleRunner]:
+    """The env and the rsl_rl runner of a training run (``task`` already has the training overrides).
+
+    Sets the torch CPU threads and the global seed (``cfg.seed + rank``); ``init_policy`` applies
+    ``cfg.init_thrust_at_hover``. ``train`` and ``jugglerl bench --train`` build runs with this.
+    """
+    if torch.device(device).type == "cpu":
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed + rank)
+    env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank, compiled=cfg.compiled_physics)
+    runner = JuggleRunner(RslRlVecEnv(env), cfg.to_rsl_rl(), log_dir=log_dir, device=device,
+                          reward_scale=cfg.reward_scale)
+    if init_policy and cfg.init_thrust_at_hover:
+        _init_thrust_bias(runner, float(env.hover_action[0]))
+    return env, runner
+
+
 def train(
     cfg: TrainConfig,
     out: Path,
@@ -82,21 +100,14 @@ def train(
         out.mkdir(parents=True, exist_ok=True)
     if resume and not latest.exists():
         raise FileNotFoundError(f"--resume: no checkpoint {latest}")
-    if torch.device(device).type == "cpu":
-        torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed + rank)
-    env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank)
-    vec = RslRlVecEnv(env)
-    log_dir = str(out) if rank == 0 else None
-    runner = JuggleRunner(vec, cfg.to_rsl_rl(), log_dir=log_dir, device=device, reward_scale=cfg.reward_scale)
+    env, runner = build_runner(cfg, task, device, log_dir=str(out) if rank == 0 else None, rank=rank,
+                               init_policy=not resume)
     if resume:
         runner.load_checkpoint(latest)
         # every env restarts at once on resume: spread the time-outs so episode statistics (and the
         # batch) are not one synchronised wave
         env.episode_step = torch.randint(0, task.episode_length, (cfg.num_envs,), generator=env.generator,
                                          device=env.device)
-    elif cfg.init_thrust_at_hover:
-        _init_thrust_bias(runner, float(env.hover_action[0]))
 
     if rank == 0:
         meta = {

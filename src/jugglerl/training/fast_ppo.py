@@ -1,0 +1,211 @@
+"""``FastPPO``: rsl_rl's PPO with a faster ``update()`` that computes the same thing.
+
+rsl_rl stays the algorithm of record (its actor/critic models, storage, returns/GAE, adaptive-KL
+schedule, checkpoints and export are used unchanged); only the minibatch loop of
+:meth:`rsl_rl.algorithms.PPO.update` is rewritten, for feed-forward ``MLPModel`` actor/critic with a
+``GaussianDistribution`` (every other configuration -- recurrent models, RND, symmetry, other
+distributions, per-minibatch advantage normalisation, mixed precision -- falls back to rsl_rl's own
+``update``). Per PPO update, the same maths as rsl_rl 5.5:
+
+* one ``torch.randperm`` of the batch, shared by all epochs (as in rsl_rl); the rollout data are
+  gathered into that order **once** per update with ``index_select`` (rsl_rl gathers every field of
+  every minibatch of every epoch with advanced indexing, ~5x the bytes and ~4x slower per byte), so
+  each minibatch is a contiguous slice (a view);
+* per minibatch: normaliser -> MLP -> Gaussian log-prob/entropy (the closed forms of
+  ``torch.distributions.Normal``), KL(old || new) for the adaptive learning rate *before* the step,
+  clipped surrogate + clipped value loss - entropy bonus, backward, the two grad-norm clips, Adam;
+* the observation normalisers are updated afterwards from the whole rollout, as rsl_rl does.
+
+The per-minibatch loss (forward and, through AOTAutograd, backward) optionally runs through
+``torch.compile``, which fuses the elementwise work (normaliser, ELU and its gradient, log-prob,
+losses) into a few loops around the matrix products. Floating-point results differ from rsl_rl's
+only by rounding (``tests/training/test_fast_ppo.py`` compares one update against rsl_rl's on the
+same data). One deliberate difference: rsl_rl's update draws (and discards) an action sample per
+minibatch (``actor(..., stochastic_output=True)``); FastPPO does not, so the global random stream
+after the first update differs from an rsl_rl run with the same seed (the algorithm does not).
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel
+from rsl_rl.modules.distribution import GaussianDistribution
+from torch import nn
+
+_LOG_SQRT_2PI = math.log(math.sqrt(2.0 * math.pi))
+_ENTROPY_CONST = 0.5 + 0.5 * math.log(2.0 * math.pi)
+
+
+def _gaussian_std(dist: GaussianDistribution) -> torch.Tensor:
+    """(A,) standard deviation of rsl_rl's Gaussian head, as ``GaussianDistribution.update`` clamps it."""
+    if dist.std_type == "scalar":
+        return dist.std_param.clamp(dist.std_range[0], dist.std_range[1])
+    return torch.exp(dist.log_std_param.clamp(dist.log_std_range[0], dist.log_std_range[1]))
+
+
+class FastPPO(PPO):
+    """rsl_rl PPO with a gather-once, optionally compiled minibatch update (see module docstring).
+
+    Args (in addition to rsl_rl's ``PPO``):
+        compile_update: run the per-minibatch losses (forward + backward) through ``torch.compile``.
+        parallel_actor_critic: compute the critic's loss and gradient on a second thread while the
+            actor's run on the calling one (each single-threaded during the update).
+    """
+
+    def __init__(self, *args, compile_update: bool = False, parallel_actor_critic: bool = False,
+                 **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.compile_update = compile_update
+        self.parallel_actor_critic = parallel_actor_critic
+        self._loss_fns: tuple | None = None
+        self._pool: ThreadPoolExecutor | None = None
+
+    # ----------------------------------------------------------------------------------------------
+    def fast_path_supported(self) -> bool:
+        """Whether :meth:`update` can use the fast minibatch loop for this configuration."""
+        a, c = self._raw_actor, self._raw_critic
+        return (type(a) is MLPModel and type(c) is MLPModel and type(a.distribution) is GaussianDistribution
+                and c.distribution is None and self.rnd is None and self.symmetry is None
+                and not self.normalize_advantage_per_mini_batch and not self.use_mixed_precision)
+
+    def _actor_loss(self, obs_a: torch.Tensor, actions: torch.Tensor, advantages: torch.Tensor,
+                    old_log_prob: torch.Tensor, old_mean: torch.Tensor, old_std: torch.Tensor,
+                    ) -> tuple[torch.Tensor, ...]:
+        """Actor part of the PPO loss of one minibatch of B samples: surrogate - entropy bonus.
+
+        obs_a: (B, Da) actor input (observation groups concatenated, not normalised); actions,
+        old_mean, old_std: (B, A); advantages, old_log_prob: (B, 1). Returns (actor loss, surrogate
+        loss, mean entropy, mean KL(old || new)), scalars, all but the first detached.
+        """
+        actor = self._raw_actor
+        mean = actor.mlp(actor.obs_normalizer(obs_a))
+        std_a = _gaussian_std(actor.distribution)
+        std = std_a.expand_as(mean)
+        log_std = std.log()
+        log_prob = (-((actions - mean) ** 2) / (2.0 * std**2) - log_std - _LOG_SQRT_2PI).sum(-1)
+        # the std is state-independent, so every sample has the same entropy: the batch mean is that
+        # value (exactly; a float32 mean over B equal values is not)
+        entropy_mean = (_ENTROPY_CONST + std_a.log()).sum()
+        # KL(old || new) of the diagonal Gaussians (torch.distributions' closed form), no gradient
+        m, s = mean.detach(), std.detach()
+        var_ratio = (old_std / s) ** 2
+        kl_mean = (0.5 * (var_ratio + ((old_mean - m) / s) ** 2 - 1.0 - var_ratio.log())).sum(-1).mean()
+        ratio = torch.exp(log_prob - old_log_prob.squeeze(-1))
+        adv = advantages.squeeze(-1)
+        surrogate = -adv * ratio
+        surrogate_clipped = -adv * ratio.clamp(1.0 - self.clip_param, 1.0 + self.clip_param)
+        surrogate_loss = torch.max(surrogate, surrogate_clipped).mean()
+        loss = surrogate_loss - self.entropy_coef * entropy_mean
+        return loss, surrogate_loss.detach(), entropy_mean.detach(), kl_mean
+
+    def _critic_loss(self, obs_c: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor,
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Critic part of the PPO loss: ``value_loss_coef`` x (clipped) value loss.
+
+        obs_c: (B, Dc) critic input; old_values, returns: (B, 1). Returns (critic loss, value loss
+        (detached)). Actor and critic share no parameters, so the gradients of actor loss + critic
+        loss are exactly those of rsl_rl's single loss.
+        """
+        critic = self._raw_critic
+        values = critic.mlp(critic.obs_normalizer(obs_c))
+        if self.use_clipped_value_loss:
+            value_clipped = old_values + (values - old_values).clamp(-self.clip_param, self.clip_param)
+            value_loss = torch.max((values - returns) ** 2, (value_clipped - returns) ** 2).mean()
+        else:
+            value_loss = ((returns - values) ** 2).mean()
+        return self.value_loss_coef * value_loss, value_loss.detach()
+
+    def _losses(self) -> tuple:
+        if self._loss_fns is None:
+            fns = (self._actor_loss, self._critic_loss)
+            if self.compile_update:
+                fns = tuple(torch.compile(f, dynamic=False) for f in fns)
+            self._loss_fns = fns
+        return self._loss_fns
+
+    def _adapt_learning_rate(self, kl_mean: torch.Tensor) -> None:
+        """rsl_rl's adaptive-KL schedule (same thresholds, factors, bounds and multi-process sync)."""
+        if self.is_multi_gpu:
+            torch.distributed.all_reduce(kl_mean, op=torch.distributed.ReduceOp.SUM)
+            kl_mean /= self.gpu_world_size
+        if self.gpu_global_rank == 0:
+            kl = float(kl_mean)
+            if kl > self.desired_kl * 2.0:
+                self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+            elif self.desired_kl / 2.0 > kl > 0.0:
+                self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+        if self.is_multi_gpu:
+            lr_tensor = torch.tensor(self.learning_rate, device=self.device)
+            torch.distributed.broadcast(lr_tensor, src=0)
+            self.learning_rate = lr_tensor.item()
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    # ----------------------------------------------------------------------------------------------
+    def update(self) -> dict[str, float]:
+        """One PPO update over the stored rollout; returns the mean losses (rsl_rl's keys)."""
+        if not self.fast_path_supported():
+            return super().update()
+        st = self.storage
+        n_mb = self.num_mini_batches
+        mb = st.num_envs * st.num_transitions_per_env // n_mb
+        order = torch.randperm(n_mb * mb, requires_grad=False, device=self.device)
+        obs = st.observations.flatten(0, 1)
+        actor, critic = self._raw_actor, self._raw_critic
+
+        def gather(x: torch.Tensor) -> torch.Tensor:
+            return x.flatten(0, 1).index_select(0, order)
+
+        # (sample order fixed for the whole update, as rsl_rl's generator): gathered once, sliced per minibatch
+        actor_fields = (torch.cat([obs[g] for g in actor.obs_groups], -1).index_select(0, order),
+                        gather(st.actions), gather(st.advantages), gather(st.actions_log_prob),
+                        gather(st.distribution_params[0]), gather(st.distribution_params[1]))
+        critic_fields = (torch.cat([obs[g] for g in critic.obs_groups], -1).index_select(0, order),
+                         gather(st.values), gather(st.returns))
+        actor_loss_fn, critic_loss_fn = self._losses()
+        adaptive = self.desired_kl is not None and self.schedule == "adaptive"
+        parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu"
+        threads = torch.get_num_threads()
+        if parallel:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(1,))
+            torch.set_num_threads(1)
+
+        def critic_step(batch: list[torch.Tensor]) -> torch.Tensor:
+            loss, value_loss = critic_loss_fn(*batch)
+            loss.backward()
+            return value_loss
+
+        sums = torch.zeros(3, device=self.device)
+        try:
+            for epoch in range(self.num_learning_epochs):
+                for i in range(n_mb):
+                    a_batch = [f[i * mb:(i + 1) * mb] for f in actor_fields]
+                    c_batch = [f[i * mb:(i + 1) * mb] for f in critic_fields]
+                    self.optimizer.zero_grad()
+                    # the very first call compiles: keep it on the calling thread
+                    pool = self._pool if parallel and (epoch or i) else None
+                    future = pool.submit(critic_step, c_batch) if pool is not None else None
+                    loss, surrogate_loss, entropy, kl_mean = actor_loss_fn(*a_batch)
+                    loss.backward()
+                    value_loss = future.result() if future is not None else critic_step(c_batch)
+                    if adaptive:
+                        self._adapt_learning_rate(kl_mean)
+                    if self.is_multi_gpu:
+                        self.reduce_parameters()
+                    nn.utils.clip_grad_norm_(actor.parameters(), self.max_grad_norm)
+                    nn.utils.clip_grad_norm_(critic.parameters(), self.max_grad_norm)
+                    self.optimizer.step()
+                    sums += torch.stack((value_loss, surrogate_loss, entropy))
+        finally:
+            if parallel:
+                torch.set_num_threads(threads)
+        actor.update_normalization(obs)
+        critic.update_normalization(obs)
+        value, surrogate, entropy = (sums / (self.num_learning_epochs * n_mb)).tolist()
+        st.clear()
+        return {"value": value, "surrogate": surrogate, "entropy": entropy}
