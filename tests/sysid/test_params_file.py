@@ -74,6 +74,7 @@ def test_params_replace_the_presets_physics_in_every_command(tmp_path):
     assert t.sim.quad.mass == 1.2 and t.sim.racket.e_sweet == 0.75
 
 
+@pytest.mark.usefixtures("eager_training")
 def test_train_saves_the_params_file_in_the_resolved_config(tmp_path):
     from jugglerl.cli import main
 

@@ -1,0 +1,26 @@
+"""Shared fixtures."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+
+def _identity_compile(fn=None, **_options):
+    return fn if fn is not None else (lambda f: f)
+
+
+@pytest.fixture
+def eager_training(monkeypatch):
+    """Training without torch.compile: tests train a few iterations of tiny batches, where compiling
+    (20-60 s per graph) does not pay. ``torch.compile`` returns the function unchanged (FastPPO's losses
+    run eagerly) and training rolls out on the eager simulator (the rows implementation; the fused
+    one is slow uncompiled)."""
+    import jugglerl.training.train as train_module
+    from jugglerl.task.env import JuggleEnv
+
+    def eager_env(*args, compiled: bool = False, **kwargs) -> JuggleEnv:
+        return JuggleEnv(*args, **kwargs)
+
+    monkeypatch.setattr(torch, "compile", _identity_compile)
+    monkeypatch.setattr(train_module, "JuggleEnv", eager_env)

@@ -1,0 +1,95 @@
+"""FastPPO's update computes what rsl_rl's PPO.update computes (same data, same seed)."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import shutil
+
+import pytest
+import torch
+from rsl_rl.algorithms import PPO
+
+from jugglerl.task.config import TaskConfig
+from jugglerl.training.config import TrainConfig
+from jugglerl.training.fast_ppo import FastPPO
+from jugglerl.training.train import build_runner
+
+
+def _rollout_runner(cfg: TrainConfig):
+    with contextlib.redirect_stdout(io.StringIO()):
+        _, runner = build_runner(cfg, TaskConfig.preset("real"))
+    alg, env = runner.alg, runner.env
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(cfg.steps_per_env):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards * cfg.reward_scale, dones, extras)
+        alg.compute_returns(obs)
+    return alg
+
+
+def _update_as(alg, cls, **attrs) -> dict:
+    """Run one update of ``alg`` as class ``cls`` on a copy of its state and stored rollout."""
+    alg = copy.copy(alg)
+    alg.__class__ = cls
+    alg.actor, alg.critic = copy.deepcopy(alg._raw_actor), copy.deepcopy(alg._raw_critic)
+    alg._raw_actor, alg._raw_critic = alg.actor, alg.critic
+    alg.optimizer = type(alg.optimizer)(list(alg.actor.parameters()) + list(alg.critic.parameters()),
+                                        lr=alg.learning_rate)
+    st = alg.storage = copy.copy(alg.storage)
+    for name in ("actions", "values", "advantages", "returns", "actions_log_prob", "rewards", "dones"):
+        setattr(st, name, getattr(st, name).clone())
+    st.observations = st.observations.clone()
+    st.distribution_params = tuple(p.clone() for p in st.distribution_params)
+    alg._loss_fns, alg._pool = None, None
+    for k, v in attrs.items():
+        setattr(alg, k, v)
+    torch.manual_seed(7)
+    losses = alg.update()
+    params = torch.cat([p.detach().flatten() for p in (*alg.actor.parameters(), *alg.critic.parameters())])
+    return {"losses": losses, "params": params, "lr": alg.learning_rate,
+            "norm": alg.actor.obs_normalizer._mean.clone(), "stored": st.step}
+
+
+CFG = TrainConfig(num_envs=256, steps_per_env=8, num_minibatches=4, num_epochs=3, hidden_dims=(32, 32),
+                  threads=1, compiled_physics=False)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_fast_update_matches_rsl_rl(parallel: bool) -> None:
+    alg = _rollout_runner(CFG)
+    assert isinstance(alg, FastPPO) and alg.fast_path_supported()
+    ref = _update_as(alg, PPO)
+    new = _update_as(alg, FastPPO, compile_update=False, parallel_actor_critic=parallel)
+    start = torch.cat([p.detach().flatten() for p in (*alg.actor.parameters(), *alg.critic.parameters())])
+    assert float((ref["params"] - start).abs().max()) > 1e-4  # the update moved the parameters
+    assert torch.allclose(new["params"], ref["params"], atol=1e-6, rtol=1e-5)
+    assert new["lr"] == ref["lr"] and new["stored"] == ref["stored"] == 0
+    assert torch.allclose(new["norm"], ref["norm"])
+    for k in ("value", "surrogate", "entropy"):
+        assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-5, abs=1e-7), k
+
+
+@pytest.mark.compiled
+@pytest.mark.skipif(shutil.which("g++") is None and shutil.which("gcc") is None,
+                    reason="torch.compile on CPU needs a C++ compiler")
+def test_compiled_parallel_update_matches_rsl_rl() -> None:
+    alg = _rollout_runner(CFG)
+    ref = _update_as(alg, PPO)
+    new = _update_as(alg, FastPPO, compile_update=True, parallel_actor_critic=True)
+    # Inductor fuses and reorders float32 arithmetic: equal up to rounding, amplified a little by Adam
+    assert torch.allclose(new["params"], ref["params"], atol=2e-5, rtol=1e-4)
+    assert new["lr"] == ref["lr"]
+    for k in ("value", "surrogate", "entropy"):
+        assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-4, abs=1e-6), k
+
+
+def test_unsupported_configurations_fall_back_to_rsl_rl() -> None:
+    alg = _rollout_runner(TrainConfig(num_envs=64, steps_per_env=4, hidden_dims=(8,), threads=1,
+                                      compiled_physics=False))
+    alg.normalize_advantage_per_mini_batch = True
+    assert not alg.fast_path_supported()
+    assert set(alg.update()) == {"value", "surrogate", "entropy"}
