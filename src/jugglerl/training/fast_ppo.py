@@ -204,6 +204,8 @@ class FastPPO(PPO):
         finally:
             if parallel:
                 torch.set_num_threads(threads)
+        with torch.no_grad():  # rsl_rl's update leaves the actor's distribution set (logged action std)
+            actor.distribution.update(actor.mlp(actor.obs_normalizer(actor_fields[0][:1])))
         actor.update_normalization(obs)
         critic.update_normalization(obs)
         value, surrogate, entropy = (sums / (self.num_learning_epochs * n_mb)).tolist()
