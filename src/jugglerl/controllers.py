@@ -1,8 +1,11 @@
 """The one controller interface: a trained policy and the model-based baseline both implement it.
 
-A controller maps the (N, 24) observation to (N, 4) actions in [-1, 1] (thrust, roll, pitch, yaw
-rate; see ``JuggleEnv.action_to_command``). ``reset(mask)`` tells it which envs started a new
-episode (stateful controllers such as a Kalman-filter planner clear their memory there).
+A controller maps the (N, D) observation to (N, 4) actions in [-1, 1] (thrust, roll, pitch, yaw
+rate; see ``JuggleEnv.action_to_command``); D = 24 (the paper's observation) or 26 (with the bounce
+features). ``reset(mask)`` tells it which envs started a new episode (stateful controllers such as a
+Kalman-filter planner clear their memory there). A controller that needs task observation settings
+(a trained policy needs the observation it was trained on) exposes ``observation_overrides()``;
+:func:`task_for_controller` applies them.
 """
 
 from __future__ import annotations
@@ -15,8 +18,16 @@ import torch
 @runtime_checkable
 class Controller(Protocol):
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        """(N, 24) observations -> (N, 4) actions in [-1, 1]."""
+        """(N, D) observations -> (N, 4) actions in [-1, 1]."""
         ...
+
+
+def task_for_controller(controller: Controller, task):
+    """``task`` (a TaskConfig) with the observation settings ``controller`` requires (if it says)."""
+    from dataclasses import replace
+
+    fn = getattr(controller, "observation_overrides", None)
+    return replace(task, **fn()) if callable(fn) else task
 
 
 def reset_controller(controller: Controller, mask: torch.Tensor) -> None:

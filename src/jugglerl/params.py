@@ -99,6 +99,10 @@ def drag_k(mass: float, radius: float, drag_coefficient: float = 0.47, air_densi
     return air_density * drag_coefficient * math.pi * radius**2 / (2.0 * mass)
 
 
+RESTITUTION_MEANINGS = ("drop_test", "intrinsic")
+"""Valid values of ``RacketParams.restitution_meaning``."""
+
+
 @dataclass(frozen=True)
 class RacketParams:
     """Flat disk racket rigidly mounted above the CoG, with a two-zone restitution model."""
@@ -110,9 +114,16 @@ class RacketParams:
     outer_radius: float = 0.055
     """Outer radius of the racket, m; the annulus sweet_radius..outer_radius uses e_outer."""
     e_sweet: float = 0.82
-    """Restitution in the sweet spot (per-env values override it, see SimState.e_sweet)."""
+    """Restitution in the sweet spot (per-env values override it, see SimState.e_sweet), in the meaning
+    ``restitution_meaning`` gives it."""
     e_outer: float = 0.64
-    """Restitution in the outer annulus."""
+    """Restitution in the outer annulus (same meaning)."""
+    restitution_meaning: str = "drop_test"
+    """'drop_test' (default, the paper's meaning): e is the rebound/approach speed ratio of a ball dropped
+    on the free, hovering drone at that contact point, drone recoil included (the paper measured 0.82 /
+    0.64 this way); the impulse is then j = (1 + e) m_ball u_n. 'intrinsic': e is the two-body impulse's
+    own coefficient, j = (1 + e) u_n / k, which a drop test sees as (e - mu) / (1 + mu) with
+    mu = m_ball k - 1 (0.82 -> 0.745 at the centre). Identical when the drone ignores impacts."""
     friction: float = 0.0
     """Coulomb friction coefficient mu of the ball on the racket (0: frictionless)."""
 
@@ -120,6 +131,9 @@ class RacketParams:
         _check_nonneg(self, "offset", "friction")
         _check_positive(self, "sweet_radius", "outer_radius")
         _check_unit_interval(self, "e_sweet", "e_outer")
+        if self.restitution_meaning not in RESTITUTION_MEANINGS:
+            raise ValueError(f"RacketParams.restitution_meaning must be one of {', '.join(RESTITUTION_MEANINGS)} "
+                             f"(got {self.restitution_meaning!r})")
         if self.sweet_radius > self.outer_radius:
             raise ValueError(
                 f"RacketParams.sweet_radius must be <= outer_radius={self.outer_radius} "

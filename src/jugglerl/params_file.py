@@ -72,6 +72,8 @@ def _fmt(value: Any) -> str:
         return str(value)
     if isinstance(value, tuple):
         return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value
     raise TypeError(f"cannot write {value!r} to a params file")
 
 
@@ -139,6 +141,10 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
                 raise ValueError(f"params file {source}: {key} must be a list of {len(ref)} numbers "
                                  f"(got {value!r})")
             kwargs[name] = tuple(float(v) for v in value)
+        elif isinstance(ref, str):
+            if not isinstance(value, str):
+                raise ValueError(f"params file {source}: {key} must be a string (got {value!r})")
+            kwargs[name] = value
         else:
             if not _is_number(value) or not math.isfinite(value):
                 raise ValueError(f"params file {source}: {key} must be a finite number (got {value!r})")

@@ -57,8 +57,9 @@ def test_bounce_on_fixed_racket_reaches_e2_h(height: float) -> None:
 
 
 def test_bounce_on_hovering_drone_feels_the_reaction() -> None:
-    """Finite drone mass, centre hit: v_ball' = -v (e M - m) / (M + m); the drone is pushed down."""
-    p = SimParams(ball_drag=False)
+    """Finite drone mass, centre hit, intrinsic restitution: v_ball' = -v (e M - m) / (M + m); the drone
+    is pushed down."""
+    p = SimParams(ball_drag=False, racket=RacketParams(restitution_meaning="intrinsic"))
     h = 0.5
     state = drop_state(p, 1, h)
     cmd = hover_command(p, 1)
@@ -71,14 +72,51 @@ def test_bounce_on_hovering_drone_feels_the_reaction() -> None:
     assert abs(float(state.vel[0, 2]) + (1 + e) * m / (big_m + m) * v_in) < 0.02
 
 
+@pytest.mark.parametrize("offset_x", [0.0, 0.05])
+@pytest.mark.parametrize("e", [0.64, 0.82, 0.9])
+def test_drop_test_on_hovering_drone_measures_the_parameter(e: float, offset_x: float) -> None:
+    """The default 'drop_test' meaning (the paper's measurement): a ball dropped on the free, hovering
+    drone rebounds with speed ratio exactly e, at the centre and off centre (drone recoil and spin
+    included); the drone takes the equal and opposite impulse (1 + e) m v_in."""
+    p = SimParams(ball_drag=False, racket=RacketParams(e_sweet=e, e_outer=e, outer_radius=0.1))
+    h = 0.5
+    state = drop_state(p, 1, h, xy=(offset_x, 0.0))
+    state, ev = _first_bounce(state, p, hover_command(p, 1))
+    # speeds at the impact: v_in = sqrt(2 g h) exactly (drag off); the rebound speed is read back from
+    # the energy apex of the outgoing arc, measured from the contact height
+    v_in = math.sqrt(2 * G * h)
+    k = int(ev.contact[0].nonzero()[0])
+    z_c = float(ev.world_position[0, k, 2]) + p.ball.radius
+    v_out = math.sqrt(2 * G * (float(_energy_apex(state)[0]) - z_c))
+    assert abs(v_out / v_in - e) < 2e-3
+    m, big_m = p.ball.mass, p.quad.mass
+    assert abs(float(state.vel[0, 2]) + (1 + e) * m * v_in / big_m) < 0.02  # recoil (PID acts after)
+
+
+def test_drop_test_meaning_converts_to_intrinsic() -> None:
+    """The reference audit's numbers: drop-test 0.82 / 0.75 / 0.90 at the centre are intrinsic
+    0.898 / 0.825 / 0.982 for the 47 g ball on the 1.09 kg drone; intrinsic 0.82 drops as 0.745."""
+    from jugglerl.physics.racket import restitution_factor
+
+    p = SimParams()
+    inv_mb = torch.tensor(1.0 / p.ball.mass, dtype=F64)
+    k_n = inv_mb + 1.0 / p.quad.mass
+    for measured, intrinsic in ((0.82, 0.898), (0.75, 0.825), (0.90, 0.982)):
+        e_int = float(restitution_factor(torch.tensor(measured, dtype=F64), k_n, inv_mb, p)) - 1.0
+        assert abs(e_int - intrinsic) < 1.5e-3
+    mu = p.ball.mass / p.quad.mass
+    assert abs((0.82 - mu) / (1 + mu) - 0.745) < 1e-3
+
+
 def test_two_body_impulse_on_moving_racket() -> None:
     """No gravity, drag off: a ball at v_b hits a racket (drone) moving up at v_r, centre hit.
     Relative normal velocity flips with factor e; momentum is conserved; the impact is central."""
-    p = SimParams(quad=QuadParams(gravity=0.0), ball_drag=False, control_dt=0.005)
+    intrinsic = RacketParams(restitution_meaning="intrinsic")
+    p = SimParams(quad=QuadParams(gravity=0.0), ball_drag=False, control_dt=0.005, racket=intrinsic)
     v_b, v_r = -4.0, 1.5
     e = p.racket.e_sweet
     for reaction in (True, False):
-        params = SimParams(quad=p.quad, ball_drag=False, control_dt=0.005, ball_reaction=reaction)
+        params = SimParams(quad=p.quad, ball_drag=False, control_dt=0.005, ball_reaction=reaction, racket=intrinsic)
         state = drop_state(params, 1, 0.01, ball_vel=torch.tensor([[0.0, 0.0, v_b]], dtype=F64))
         state = state.replace(vel=torch.tensor([[0.0, 0.0, v_r]], dtype=F64))
         cmd = torch.zeros(1, 4, dtype=F64)  # thrust 0 (= m g with g = 0)
@@ -134,7 +172,7 @@ def test_impact_conserves_momentum(restitution: float) -> None:
     impulse (off-centre hits spin it up), and with e = 1 the kinetic energy is conserved."""
     quad = QuadParams(gravity=0.0)
     p = SimParams(quad=quad, ball_drag=False, control_dt=0.005,
-                  racket=RacketParams(e_sweet=restitution, e_outer=restitution))
+                  racket=RacketParams(e_sweet=restitution, e_outer=restitution, restitution_meaning="intrinsic"))
     n = 4
     xy = torch.tensor([[0.0, 0.0], [0.03, 0.0], [-0.02, 0.04], [0.01, -0.035]], dtype=F64)
     pos = torch.zeros(n, 3, dtype=F64)

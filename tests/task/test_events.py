@@ -42,12 +42,13 @@ def test_bounces_from_hovering_racket_are_scored_by_apex_window():
 
 def test_dribbling_scores_no_successful_hits():
     """A scripted dribbler (altitude hold under a ball bouncing ~15 cm on an elastic racket) makes many
-    racket contacts inside the contact window but no hits and no successful hits."""
-    task = fixed_task(release=1.075 + 0.15, e=1.0, wrong_hit_terminates=False)
+    racket contacts inside the contact window (Eq. 4a hits) but no rewarded hits (the anti-dribble
+    gate) and no successful hits (no apex in the window)."""
+    task = fixed_task(release=1.075 + 0.15, e=1.0, reaction=False, wrong_hit_terminates=False)
     log = run(task, 250)
     contacts = sum(int(r.events.contact[0]) for r in log)
     assert contacts >= 8
-    assert sum(int(r.events.hit[0]) for r in log) == 0
+    assert sum(int(r.events.rewarded_hit[0]) for r in log) == 0
     assert sum(int(r.events.success[0]) for r in log) == 0
     assert sum(float(r.terms["hit"][0]) + float(r.terms["apex"][0]) for r in log) == 0.0
 
@@ -114,3 +115,31 @@ def test_wrong_hit_rule_unit():
     assert out2.success.tolist() == [True, False]
     assert tr3.armed.tolist() == [True, True]
     assert tr3.pending.tolist() == [False, False]
+
+
+def test_slow_recovery_hit_counts_by_eq4_but_is_not_rewarded():
+    """A contact inside the window after a low apex (the ball falls slower than the anti-dribble gate)
+    is a hit by Eq. 4a; when its apex lands in the window it is a successful hit, although it pays no
+    r_hit (the gate shapes the reward only)."""
+    from jugglerl.physics.state import ContactEvents
+    from jugglerl.task.events import HitTracker, update_events
+
+    task = fixed_task()
+    n, s = 2, 4
+    contact = torch.zeros(n, s, dtype=torch.bool)
+    contact[:, 1] = True
+    world = torch.zeros(n, s, 3)
+    world[:, :, 2] = 1.05
+    ev = ContactEvents(contact, torch.zeros(n, s, 2), torch.zeros(n, s), torch.full((n, s), 1.0),
+                       torch.full((n, s), 0.8), world)
+    tr = HitTracker.initial(n, torch.device("cpu"))
+    # env 0 falls slowly (1 m/s, below the ~2.2 m/s gate), env 1 fast (3 m/s)
+    vel_in = torch.tensor([[0.0, 0.0, -1.0], [0.0, 0.0, -3.0]])
+    assert task.incoming_speed_gate > 1.0
+    tr2, out = update_events(tr, ev, torch.zeros(n, 3), vel_in, torch.tensor([[0.0, 0.0, 5.0]] * n), task)
+    assert out.hit.tolist() == [True, True]
+    assert out.rewarded_hit.tolist() == [False, True]
+    ev0 = ContactEvents(torch.zeros(n, s, dtype=torch.bool), *[torch.zeros_like(x) for x in ev.__dict__.values()][1:])
+    _, out2 = update_events(tr2, ev0, torch.tensor([[0.0, 0.0, 1.70]] * n), torch.tensor([[0.0, 0.0, 0.05]] * n),
+                            torch.tensor([[0.0, 0.0, -0.15]] * n), task)
+    assert out2.success.tolist() == [True, True]

@@ -14,7 +14,7 @@ from jugglerl.task.rewards import reward_terms
 
 def events(hit: bool, success: bool, radius: float) -> StepEvents:
     t = torch.tensor
-    return StepEvents(contact=t([hit]), hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
+    return StepEvents(contact=t([hit]), hit=t([hit]), rewarded_hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
                       apex_z=t([1.7 if success else 0.0]), success=t([success]), scored_apex=t([success]),
                       contact_radius=t([radius]), contact_z=t([1.05]))
 

@@ -20,7 +20,7 @@ def run_dir(tmp_path_factory):
 def test_policy_file_and_training_checkpoint_load_the_same_actor(run_dir):
     a = load_policy(run_dir / "policy.pt")
     b = load_policy(run_dir / "model_latest.pt")
-    obs = torch.randn(5, 24)
+    obs = torch.randn(5, a.obs_dim)
     assert torch.allclose(a.act(obs), b.act(obs))
     assert a.act(obs).shape == (5, 4) and a.act(obs).abs().max() <= 1.0
     assert a.meta["info"]["seed"] == 0 and "command" in a.meta["info"]

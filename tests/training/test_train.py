@@ -28,7 +28,7 @@ def test_smoke_run_improves_episode_length(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     # the paper's own randomisation: the wider training default makes the first 30 iterations slower
-    cfg = TrainConfig(num_envs=512, seed=3, threads=2, save_interval=10, task_overrides=())
+    cfg = TrainConfig(num_envs=512, seed=3, threads=2, save_interval=10, recipe="paper")
     train(cfg, tmp_path / "run", iterations=30, progress=False)
     ea = EventAccumulator(str(tmp_path / "run"))
     ea.Reload()
@@ -139,12 +139,19 @@ def test_train_cli_saves_task_overrides(tmp_path):
                  str(out), "--task", "episode_length=7", "--task", "rewards.spin=0"]) == 0
     meta = yaml.safe_load((out / "config.yaml").read_text())
     assert meta["task"]["episode_length"] == 7 and meta["task"]["rewards"]["spin"] == 0.0
-    # the training default (wider release x, y) comes first, --task after it
-    assert meta["train"]["task_overrides"] == ["dr.ball_xy=-0.12,0.12", "episode_length=7", "rewards.spin=0"]
-    assert meta["task"]["dr"]["ball_xy"] == [-0.12, 0.12]
+    # the recipe's overrides (default 'adaptive': wider release x, y, bounce features, apex shaping) come
+    # first, --task after them
+    assert meta["train"]["recipe"] == "adaptive"
+    assert meta["train"]["task_overrides"] == ["episode_length=7", "rewards.spin=0"]
+    assert meta["task"]["dr"]["ball_xy"] == [-0.12, 0.12] and meta["task"]["bounce_features"] is True
+    assert meta["task"]["rewards"]["apex_shaping"] == 25.0
     out2 = tmp_path / "plain"
     assert main(["train", "--iterations", "1", "--envs", "16", "--threads", "1", "--no-progress", "--out",
-                 str(out2), "--set", "task_overrides="]) == 0
+                 str(out2), "--recipe", "paper"]) == 0
     meta = yaml.safe_load((out2 / "config.yaml").read_text())
     assert meta["task"]["dr"]["ball_xy"] == [-0.07, 0.07] and meta["train"]["task_overrides"] == []
+    assert meta["task"]["bounce_features"] is False and meta["task"]["rewards"]["apex_shaping"] == 0.0
+    from jugglerl.training.checkpoints import load_policy
+
+    assert load_policy(out / "policy.pt").obs_dim == 26 and load_policy(out2 / "policy.pt").obs_dim == 24
     assert main(["train", "--iterations", "1", "--out", str(tmp_path / "bad"), "--task", "nope=1"]) == 2

@@ -38,7 +38,6 @@ from gymnasium.vector.utils import batch_space
 
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import EPISODE_STATS, JuggleEnv, StepResult
-from jugglerl.task.observations import POLICY_OBS_DIM
 
 ENV_ID = "jugglerl/Juggle-v0"
 """Registered gymnasium id (single env and vector entry point)."""
@@ -96,7 +95,7 @@ class JuggleVectorEnv(gym.vector.VectorEnv):
         self.env = JuggleEnv(_task(preset, task_cfg), num_envs, device=device, seed=seed, compiled=compiled)
         self.num_envs = num_envs
         self.to_numpy = to_numpy
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (POLICY_OBS_DIM,), np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.env.cfg.policy_obs_dim,), np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -175,7 +174,7 @@ class JuggleGymEnv(gym.Env):
                              f"(got {render_mode!r})")
         self.render_mode = render_mode
         self.env = JuggleEnv(_task(preset, task_cfg), 1, device=device, seed=seed)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (POLICY_OBS_DIM,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.env.cfg.policy_obs_dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self._renderer: Any = None
         self._trail: deque[np.ndarray] = deque(maxlen=40)

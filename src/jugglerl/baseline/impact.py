@@ -107,8 +107,15 @@ def outgoing_velocity(contact_pos: torch.Tensor, apex: float | torch.Tensor, lan
     return torch.cat((vxy, vz.unsqueeze(-1)), -1)
 
 
-def bounce_gain(restitution: float, drone_mass: float, ball_mass: float) -> float:
-    """G = (1 + e) m / (m + m_b): ball velocity change per unit of approach speed along the normal."""
+def bounce_gain(restitution: float, drone_mass: float, ball_mass: float, drop_test: bool = True) -> float:
+    """Ball velocity change per unit of approach speed along the normal at the racket centre.
+
+    ``drop_test`` (the simulator's default ``RacketParams.restitution_meaning``): e is the speed ratio a
+    drop test on the hovering drone measures, so G = 1 + e. Otherwise e is the intrinsic two-body
+    coefficient and G = (1 + e) m / (m + m_b).
+    """
+    if drop_test:
+        return 1.0 + restitution
     return (1.0 + restitution) * drone_mass / (drone_mass + ball_mass)
 
 

@@ -148,7 +148,8 @@ class MBPPController:
         self.ball_r = task.sim.ball.radius
         self.offset = task.sim.racket.offset
         self.apex = cfg.target_apex if cfg.target_apex is not None else 0.5 * sum(task.apex_window)
-        self.g0 = bounce_gain(cfg.restitution, self.mass, cfg.ball_mass)
+        drop_test = task.sim.racket.restitution_meaning == "drop_test" or not task.sim.ball_reaction
+        self.g0 = bounce_gain(cfg.restitution, self.mass, cfg.ball_mass, drop_test=drop_test)
         self.dtype = dt64 = torch.float64 if cfg.float64 else torch.float32
         kw = {"device": self.device, "dtype": dt64}
         # candidates: every contact height for the target apex, then for each rescue apex

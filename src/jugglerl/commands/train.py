@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jugglerl.commands import add_params_arg, task_from_args
 from jugglerl.task.config import PRESETS
-from jugglerl.training.config import PROFILES
+from jugglerl.training.config import PROFILES, RECIPES
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -36,9 +36,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--task", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a task field for training, dotted for nested ones, e.g. --task rewards.xy=0 "
                         "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; applied "
-                        "after TrainConfig.task_overrides, whose default widens dr.ball_xy to +-0.12 m; "
-                        "'--set task_overrides=' removes that; saved in config.yaml; pass the same ones "
-                        "again with --resume)")
+                        "after the --recipe's; saved in config.yaml; pass the same ones again with --resume)")
+    p.add_argument("--recipe", default=None, choices=sorted(RECIPES),
+                   help="training recipe (default adaptive): paper = the preset exactly as the paper defines "
+                        "it; wide-release = ball release x, y U[+-0.12] m; adaptive = wide-release + bounce-memory "
+                        "observation + apex-shaping reward (docs/training.md)")
     return p
 
 
@@ -82,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
     if args.threads is not None:
         overrides["threads"] = args.threads
     overrides.update(parse_overrides(args.set))
+    if args.recipe is not None:
+        overrides["recipe"] = args.recipe
     if args.task:
         base = overrides.get("task_overrides", TrainConfig.from_profile(args.profile).task_overrides)
         overrides["task_overrides"] = (*base, *args.task)

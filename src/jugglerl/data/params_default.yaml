@@ -20,8 +20,9 @@ racket:  # Racket parameters.
   offset: 0.055  # Height of the racket centre above the CoG along body z, m.
   sweet_radius: 0.055  # Radius of the sweet spot, m (restitution e_sweet inside).
   outer_radius: 0.055  # Outer radius of the racket, m; the annulus sweet_radius..outer_radius uses e_outer.
-  e_sweet: 0.82  # Restitution in the sweet spot (per-env values override it, see SimState.e_sweet).
-  e_outer: 0.64  # Restitution in the outer annulus.
+  e_sweet: 0.82  # Restitution in the sweet spot (per-env values override it, see SimState.e_sweet), in the meaning ``restitution_meaning`` gives it.
+  e_outer: 0.64  # Restitution in the outer annulus (same meaning).
+  restitution_meaning: drop_test  # 'drop_test' (default, the paper's meaning): e is the rebound/approach speed ratio of a ball dropped on the free, hovering drone at that contact point, drone recoil included (the paper measured 0.82 / 0.64 this way); the impulse is then j = (1 + e) m_ball u_n. 'intrinsic': e is the two-body impulse's own coefficient, j = (1 + e) u_n / k, which a drop test sees as (e - mu) / (1 + mu) with mu = m_ball k - 1 (0.82 -> 0.745 at the centre). Identical when the drone ignores impacts.
   friction: 0.0  # Coulomb friction coefficient mu of the ball on the racket (0: frictionless).
 controller:  # Rate controller and mixer parameters.
   kp: [30.0, 30.0, 12.0]  # Proportional gain per axis, 1/s.

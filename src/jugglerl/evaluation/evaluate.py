@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field, replace
 import torch
 from tqdm import tqdm
 
-from jugglerl.controllers import Controller, reset_controller
+from jugglerl.controllers import Controller, reset_controller, task_for_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
 
@@ -76,7 +76,7 @@ def evaluate(
     steps = int(round(seconds / task.control_dt))
     if steps < 1:
         raise ValueError(f"seconds must be >= {task.control_dt} (got {seconds})")
-    task = replace(task, episode_length=steps)
+    task = replace(task_for_controller(controller, task), episode_length=steps)
     env = JuggleEnv(task, episodes, device=device, seed=seed)
     obs, _ = env.observations()
     rel0 = obs[:, 15:18] - obs[:, 0:3]  # ball - drone at release (observation layout, task/observations.py)

@@ -17,6 +17,7 @@ import torch
 
 from jugglerl.params import SimParams
 from jugglerl.physics.quadrotor import lag_coefficients, mean_square_lag
+from jugglerl.physics.racket import restitution_factor
 from jugglerl.physics.rate_controller import ROTOR_SPIN, Consts
 
 Vec = list[torch.Tensor]
@@ -141,8 +142,8 @@ def step_components(
         cond = torch.minimum(torch.minimum(above, pen), torch.minimum(-u_n, racket.outer_radius - radius))
         mask = (cond > 0).to(cond.dtype)  # = heaviside(cond, 0), which Inductor does not vectorise
         e = torch.where(radius <= racket.sweet_radius, e_sweet, e_outer)
-        ep1 = e + 1.0
         k_n = inv_k_lin + x_c * x_c * (1.0 / iy) + y_c * y_c * (1.0 / ix) if params.ball_reaction else inv_k_lin
+        ep1 = restitution_factor(e, k_n, inv_mb, params)
         j_neg = ep1 * u_n * mask / k_n
         if racket.friction > 0:
             raise NotImplementedError("friction is only implemented in the eager step")

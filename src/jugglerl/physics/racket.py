@@ -14,7 +14,9 @@ effective inverse mass k = 1/m_ball + 1/m + (r x n)^T J^-1 (r x n) = 1/m_ball + 
 The drone receives -j n (linear and angular). Optional Coulomb friction uses an impulse
 min(mu j, |u_t| / k_t), k_t = 1/m_ball + 1/m (the rotational part of the tangential effective mass
 is neglected, see docs/physics.md). Restitution depends on the contact radius: e_sweet inside
-``sweet_radius`` (inclusive), e_outer in the annulus up to ``outer_radius``.
+``sweet_radius`` (inclusive), e_outer in the annulus up to ``outer_radius``; by default these are
+drop-test values (``RacketParams.restitution_meaning``), converted to the impulse's own coefficient by
+:func:`restitution_factor`.
 
 Two drivers share :func:`resolve_contacts`, so they give the same numbers:
 :func:`contact_masked` runs it on every env with a 0/1 float mask (fixed shapes, no host sync: used
@@ -36,6 +38,21 @@ def body_coords_rows(ball_pos: torch.Tensor, pos: torch.Tensor, rot: torch.Tenso
     """R^T (ball_pos - pos): (3, N) ball centre in body coordinates (from the CoG). rot: (9, N)."""
     rel = ball_pos - pos
     return torch.addcmul(torch.addcmul(rot[0:3] * rel[0], rot[3:6], rel[1]), rot[6:9], rel[2])
+
+
+def restitution_factor(e: torch.Tensor, k_n: torch.Tensor, inv_mb: torch.Tensor, params: SimParams) -> torch.Tensor:
+    """1 + e_intrinsic, the factor of the normal impulse j = (1 + e_intrinsic) u_n / k_n (any shape).
+
+    ``e`` is the zone's restitution in the meaning of ``RacketParams.restitution_meaning``. For
+    'drop_test' (the paper's measurement on a free, hovering drone) the impulse is chosen so that the
+    ball leaves an unpowered drone at rest with speed ratio exactly e at that contact point:
+    1 + e_intrinsic = (1 + e) m_ball k_n, i.e. e_intrinsic = e + (1 + e) mu with mu = m_ball k_n - 1
+    (0.82 -> 0.898 for the 47 g ball at the centre; values of e above (1 - mu) / (1 + mu) ~ 0.917
+    imply an energy-adding racket). For 'intrinsic', or when the drone ignores impacts, it is 1 + e.
+    """
+    if params.ball_reaction and params.racket.restitution_meaning == "drop_test":
+        return (1.0 + e) * k_n / inv_mb
+    return e + 1.0
 
 
 def resolve_contacts(
@@ -84,12 +101,12 @@ def resolve_contacts(
         cond = torch.minimum(torch.minimum(above, pen), cond)
     mask = (cond > 0).to(u_n.dtype)
     e = torch.where(radius <= racket.sweet_radius, e_sweet, e_outer)
-    ep1 = e + 1.0
     if params.ball_reaction:
         sq = xy * xy
         k_n = torch.add(inv_k_lin, sq[0], alpha=1.0 / iy).add_(sq[1], alpha=1.0 / ix)
     else:
         k_n = inv_k_lin
+    ep1 = restitution_factor(e, k_n, inv_mb, params)
     j_neg = ep1 * u_n * mask / k_n  # = -j <= 0: the impulse on the ball is -j_neg n
 
     if racket.friction > 0:

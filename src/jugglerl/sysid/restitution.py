@@ -15,7 +15,9 @@ body z, its normal is body z.
    right after the impact, so the rebound uses momentum conservation with the measured masses and
    inertia: the ball's normal velocity change is dv = -(1 + e) u_n / (m_ball k) with the effective
    inverse mass k = 1/m_ball + 1/m + y^2/J_x + x^2/J_y at the contact point (x, y), hence
-   e = -dv m_ball k / u_n - 1, with u_n the relative normal velocity before impact.
+   e = -dv m_ball k / u_n - 1, with u_n the relative normal velocity before impact. That is the
+   intrinsic coefficient; with the default ``restitution_meaning='drop_test'`` (the paper's meaning)
+   the fit reports e = -dv / u_n - 1, the speed ratio a drop test on the hovering drone measures.
 3. **Zones**: the step model e(r) = e_sweet for r <= R, e_outer beyond, fitted by least squares over
    every split of the bounces sorted by contact radius; R is the midpoint of the split.
 """
@@ -270,8 +272,8 @@ def _bounce(t, p, pre, post, i, tr, centre, rot, params: SimParams, k_drag: floa
     if u_n > -min_speed:
         return None
     x, y = float(r_ref[:, 0] @ arm), float(r_ref[:, 1] @ arm)
-    mk = 1.0
-    if params.ball_reaction:
+    mk = 1.0  # drop-test meaning (the default): e = rebound / approach speed ratio, recoil included
+    if params.ball_reaction and params.racket.restitution_meaning == "intrinsic":
         ix, iy = quad.inertia[0], quad.inertia[1]
         mk += ball.mass * (1.0 / quad.mass + y * y / ix + x * x / iy)
     dv_n = float(normal @ (s_post[3:] - s_pre[3:]))

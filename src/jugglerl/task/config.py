@@ -34,13 +34,19 @@ class RewardWeights:
     """r_smooth = w * exp(-||a_t - a_{t-1}||) (dense)."""
     spin: float = 10.0
     """r_spin = -w * |yaw| (dense)."""
+    apex_shaping: float = 0.0
+    """Not in the paper (0 = off, the paper's recipe): r_apex_shaping = w * exp(-|z_pred - z_mid| / s),
+    paid on the step of a hit, z_pred = the apex the ball's outgoing state predicts (drag-free), z_mid the
+    apex window's centre, s = ``apex_shaping_scale``: credit for the hit strength right at the hit."""
+    apex_shaping_scale: float = 0.2
+    """Length scale s of r_apex_shaping, m."""
 
     def as_dict(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in REWARD_TERMS}
 
 
-REWARD_TERMS = ("hit", "apex", "rpos", "contact", "xy", "smooth", "spin")
-"""Names of the reward terms, in the paper's order."""
+REWARD_TERMS = ("hit", "apex", "rpos", "contact", "xy", "smooth", "spin", "apex_shaping")
+"""Names of the reward terms: the paper's seven (Eq. 6, in its order), then our shaping term."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +111,9 @@ class TaskConfig:
     """Domain randomisation at reset."""
     privileged_physics: bool = False
     """Add restitution and ball mass to the critic observation."""
+    bounce_features: bool = False
+    """Append the bounce-memory features (online restitution estimate, task/bounce_memory.py) to the
+    policy observation: 26-d instead of the paper's 24-d."""
 
     def __post_init__(self) -> None:
         if self.episode_length < 1:
@@ -129,6 +138,14 @@ class TaskConfig:
     @property
     def control_dt(self) -> float:
         return self.sim.control_dt
+
+    @property
+    def policy_obs_dim(self) -> int:
+        """Width of the policy observation: 24 (the paper's), + 2 with ``bounce_features``."""
+        from jugglerl.task.bounce_memory import BOUNCE_FEATURE_DIM
+        from jugglerl.task.observations import POLICY_OBS_DIM
+
+        return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
 
     @property
     def incoming_speed_gate(self) -> float:

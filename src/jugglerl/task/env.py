@@ -14,6 +14,7 @@ import torch
 
 from jugglerl.physics import make_step, reset
 from jugglerl.physics.state import ContactEvents, SimState
+from jugglerl.task.bounce_memory import BounceMemory, update_bounce_memory
 from jugglerl.task.config import REWARD_TERMS, TaskConfig
 from jugglerl.task.events import HitTracker, StepEvents, update_events
 from jugglerl.task.observations import critic_observation, policy_observation
@@ -32,7 +33,7 @@ class StepResult:
     """Output of one env step. N = number of envs."""
 
     obs: torch.Tensor
-    """(N, 24) policy observation (post-reset for finished envs)."""
+    """(N, D) policy observation (post-reset for finished envs); D = ``cfg.policy_obs_dim``."""
     critic_obs: torch.Tensor
     """(N, 25) or (N, 27) critic observation."""
     reward: torch.Tensor
@@ -55,7 +56,7 @@ class StepResult:
     final_state: SimState
     """State after the physics step, before auto-reset (the last state of finished episodes)."""
     final_obs: torch.Tensor
-    """(N, 24) policy observation of ``final_state`` (equals ``obs`` where not done)."""
+    """(N, D) policy observation of ``final_state`` (equals ``obs`` where not done)."""
     final_critic_obs: torch.Tensor
     """(N, 25|27) critic observation of ``final_state``."""
 
@@ -135,6 +136,7 @@ class JuggleEnv:
         n, dev = self.num_envs, self.device
         self.state = sample_initial_state(self.cfg, n, self.generator, dev, self.dtype)
         self.tracker = HitTracker.initial(n, dev)
+        self.bounce = BounceMemory.initial(n, dev, self.dtype)
         self.prev_action = self.hover_action.expand(n, 4).clone()
         self.episode_step = torch.zeros(n, dtype=torch.long, device=dev)
         self._stats = {k: torch.zeros(n, device=dev) for k in EPISODE_STATS}
@@ -142,12 +144,16 @@ class JuggleEnv:
         return self.observations()
 
     def observations(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Current (policy obs (N, 24), critic obs (N, 25|27))."""
-        return self.observe(self.state, self.episode_step)
+        """Current (policy obs (N, D), critic obs (N, D + 1|3)); D = ``cfg.policy_obs_dim`` (24 or 26)."""
+        return self.observe(self.state, self.episode_step, self.bounce)
 
-    def observe(self, s: SimState, episode_step: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(policy obs (N, 24), critic obs (N, 25|27)) of state ``s`` at (N,) ``episode_step``."""
-        obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel)
+    def observe(self, s: SimState, episode_step: torch.Tensor, bounce: BounceMemory | None = None,
+                base: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(policy obs (N, D), critic obs) of state ``s`` at (N,) ``episode_step`` with bounce memory
+        ``bounce`` (needed when ``cfg.bounce_features``); ``base``: the 24-d part if already built."""
+        obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel) if base is None else base
+        if self.cfg.bounce_features:
+            obs = torch.cat((obs, (bounce if bounce is not None else self.bounce).features()), dim=-1)
         progress = episode_step.to(obs.dtype) / self.cfg.episode_length
         if self.cfg.privileged_physics:
             return obs, critic_observation(obs, progress, s.e_sweet, s.ball_mass)
@@ -165,8 +171,9 @@ class JuggleEnv:
         prev = self.state
         state, contacts = self._physics(prev, self.action_to_command(action))
         self.tracker, ev = update_events(self.tracker, contacts, prev.ball_pos, prev.ball_vel,
-                                         state.ball_vel, cfg)
-        terms = reward_terms(cfg.rewards, ev, state.pos, state.quat, state.ball_pos, action, self.prev_action)
+                                         state.ball_vel, cfg, ball_pos=state.ball_pos)
+        terms = reward_terms(cfg.rewards, ev, state.pos, state.quat, state.ball_pos, action, self.prev_action,
+                             apex_window=cfg.apex_window)
         reward = torch.stack(list(terms.values()), dim=0).sum(0)
         self.episode_step = self.episode_step + 1
 
@@ -200,11 +207,16 @@ class JuggleEnv:
         episode.update({f"ep_{k}": v.clone() for k, v in self._term_sums.items()})
         episode["survived"] = truncated.to(self.dtype)
 
-        final_obs, final_critic = self.observe(state, self.episode_step)
+        base = policy_observation(state.pos, state.quat, state.vel, state.ball_pos, state.ball_vel)
+        if cfg.bounce_features:
+            prev_base = policy_observation(prev.pos, prev.quat, prev.vel, prev.ball_pos, prev.ball_vel)
+            self.bounce = update_bounce_memory(self.bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity)
+        final_obs, final_critic = self.observe(state, self.episode_step, self.bounce, base)
         # auto-reset finished envs in place
         fresh = sample_initial_state(cfg, self.num_envs, self.generator, self.device, self.dtype)
         self.state = state.where(done, fresh)
         self.tracker = self.tracker.where(done, HitTracker.initial(self.num_envs, self.device))
+        self.bounce = self.bounce.where(done, BounceMemory.initial(self.num_envs, self.device, self.dtype))
         self.prev_action = torch.where(done.unsqueeze(-1), self.hover_action, action)
         self.episode_step = torch.where(done, torch.zeros_like(self.episode_step), self.episode_step)
         keep = (~done).to(self.dtype)

@@ -3,13 +3,16 @@
 Rules (documented in docs/task.md):
 
 * contact: any ball-racket impact in the control step (first one used for height/radius).
-* hit (counted, pays r_hit and r_contact): contact inside ``contact_window`` (world z of the contact
-  point), with the ball armed (it passed an apex since the previous contact, if
-  ``require_apex_between_hits``), falling at least ``incoming_speed_gate`` m/s, and at least
-  ``min_steps_between_hits`` steps after the previous hit.
+* hit (the paper's Eq. 4a; the metric counts these): a contact inside ``contact_window`` (world z of
+  the contact point) with the ball armed (it passed an apex since the previous contact, if
+  ``require_apex_between_hits``; an unarmed contact is a wrong hit).
+* rewarded hit (pays r_hit and r_contact): a hit that also passes the training-side anti-dribble
+  gates: the ball falls at least ``incoming_speed_gate`` m/s and it is at least
+  ``min_steps_between_hits`` steps after the previous rewarded hit. These gates shape the reward only;
+  they never remove a hit from the metric.
 * apex: the ball's v_z turns from + to - during a step without contact. Apex height is
   z_prev + v_z,prev^2 / (2 g) (the drag-free apex of the ballistic arc, exact to ~1 mm here).
-* successful hit (pays r_apex; the paper's metric counts these): the first apex after a hit lies in
+* successful hit (Eq. 4a and 4b; pays r_apex; the paper's metric): the first apex after a hit lies in
   ``apex_window``.
 * wrong hit: a contact while the ball is not armed (hit again before it passed an apex).
 """
@@ -33,7 +36,7 @@ class HitTracker:
     pending: torch.Tensor
     """bool: a counted hit is waiting for its apex."""
     steps_since_hit: torch.Tensor
-    """int64: control steps since the last counted hit (large at reset)."""
+    """int64: control steps since the last rewarded hit (large at reset)."""
 
     @staticmethod
     def initial(n: int, device: torch.device) -> HitTracker:
@@ -58,7 +61,9 @@ class StepEvents:
     contact: torch.Tensor
     """bool: a ball-racket impact happened."""
     hit: torch.Tensor
-    """bool: the impact counts as a hit (window and gates satisfied)."""
+    """bool: the impact is a hit by Eq. 4a (armed, contact inside the contact window)."""
+    rewarded_hit: torch.Tensor
+    """bool: a hit that also passes the anti-dribble reward gates (pays r_hit, r_contact)."""
     wrong_hit: torch.Tensor
     """bool: impact before the ball passed an apex since the previous one."""
     apex: torch.Tensor
@@ -73,6 +78,8 @@ class StepEvents:
     """float: distance of the contact point from the racket centre where ``contact``, m."""
     contact_z: torch.Tensor
     """float: world height of the contact point where ``contact``, m."""
+    predicted_apex_z: torch.Tensor
+    """float: where ``hit``, the apex the ball's state after the step predicts (drag-free), m; else 0."""
 
 
 def update_events(
@@ -82,10 +89,12 @@ def update_events(
     prev_ball_vel: torch.Tensor,
     ball_vel: torch.Tensor,
     cfg: TaskConfig,
+    ball_pos: torch.Tensor | None = None,
 ) -> tuple[HitTracker, StepEvents]:
     """Advance the hit logic by one control step.
 
-    prev_ball_pos, prev_ball_vel: (N, 3) ball state before the step; ball_vel: (N, 3) after it.
+    prev_ball_pos, prev_ball_vel: (N, 3) ball state before the step; ball_vel, ball_pos: (N, 3) after it
+    (``ball_pos`` only feeds ``predicted_apex_z``; without it that is 0).
     """
     contact = contacts.any
     radius, _, _, world = contacts.first()
@@ -95,7 +104,8 @@ def update_events(
     fast_enough = -prev_ball_vel[:, 2] >= cfg.incoming_speed_gate
     gap_ok = tracker.steps_since_hit >= cfg.min_steps_between_hits
     armed_ok = tracker.armed if cfg.require_apex_between_hits else torch.ones_like(contact)
-    hit = contact & armed_ok & in_window & fast_enough & gap_ok
+    hit = contact & armed_ok & in_window
+    rewarded_hit = hit & fast_enough & gap_ok
     wrong_hit = contact & ~tracker.armed
 
     g = cfg.sim.quad.gravity
@@ -105,12 +115,16 @@ def update_events(
     scored_apex = apex & tracker.pending
     success = scored_apex & (apex_z >= alo) & (apex_z <= ahi)
 
+    if ball_pos is None:
+        predicted = torch.zeros_like(apex_z)
+    else:
+        predicted = torch.where(hit, ball_pos[:, 2] + ball_vel[:, 2].clamp_min(0.0) ** 2 / (2.0 * g), 0.0)
     pending = (tracker.pending & ~apex) | hit
     armed = (tracker.armed | apex) & ~contact
-    steps = torch.where(hit, torch.zeros_like(tracker.steps_since_hit), tracker.steps_since_hit + 1)
+    steps = torch.where(rewarded_hit, torch.zeros_like(tracker.steps_since_hit), tracker.steps_since_hit + 1)
     new_tracker = HitTracker(armed=armed, pending=pending, steps_since_hit=steps)
     events = StepEvents(
-        contact=contact, hit=hit, wrong_hit=wrong_hit, apex=apex, apex_z=apex_z, success=success,
-        scored_apex=scored_apex, contact_radius=radius, contact_z=contact_z,
+        contact=contact, hit=hit, rewarded_hit=rewarded_hit, wrong_hit=wrong_hit, apex=apex, apex_z=apex_z, success=success,
+        scored_apex=scored_apex, contact_radius=radius, contact_z=contact_z, predicted_apex_z=predicted,
     )
     return new_tracker, events

@@ -16,7 +16,11 @@ import torch
 from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
+from jugglerl.task.bounce_memory import BOUNCE_FEATURE_DIM
 from jugglerl.task.observations import POLICY_OBS_DIM
+
+OBS_DIMS = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
+"""Observation widths a policy file may declare: the paper's 24, or 26 with the bounce features."""
 
 FORMAT = "jugglerl-policy-1"
 SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
@@ -24,7 +28,8 @@ SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
 
 
 class Policy(torch.nn.Module):
-    """Deterministic policy: (N, 24) observations -> (N, 4) actions in [-1, 1]."""
+    """Deterministic policy: (N, D) observations -> (N, 4) actions in [-1, 1] (D = 24, or 26 with the
+    bounce features; see :meth:`observation_overrides`)."""
 
     def __init__(self, hidden_dims: list[int], activation: str, obs_dim: int = POLICY_OBS_DIM,
                  meta: dict | None = None) -> None:
@@ -44,8 +49,17 @@ class Policy(torch.nn.Module):
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        """Controller interface: observation (N, 24) -> action (N, 4)."""
+        """Controller interface: observation (N, D) -> action (N, 4)."""
         return self.forward(obs)
+
+    @property
+    def bounce_features(self) -> bool:
+        """The policy was trained on the observation with the bounce features (26-d)."""
+        return self.obs_dim == POLICY_OBS_DIM + BOUNCE_FEATURE_DIM
+
+    def observation_overrides(self) -> dict:
+        """Task observation settings this policy needs (see controllers.task_for_controller)."""
+        return {"bounce_features": self.bounce_features}
 
 
 def save_policy(path: Path, runner, env, cfg, task, info: dict) -> None:
@@ -58,7 +72,7 @@ def save_policy(path: Path, runner, env, cfg, task, info: dict) -> None:
         "actor_state_dict": actor_state,
         "hidden_dims": list(cfg.hidden_dims),
         "activation": cfg.activation,
-        "obs_dim": POLICY_OBS_DIM,
+        "obs_dim": task.policy_obs_dim,
         "preset": task.name,
         "info": info,
         "task": to_dict(task),
@@ -84,7 +98,8 @@ def _from_training_checkpoint(path: Path, blob: dict) -> dict:
     meta = yaml.safe_load(cfg_file.read_text())
     state = {k.removeprefix("actor."): v for k, v in blob["actor_state_dict"].items()}
     return {"format": FORMAT, "actor_state_dict": state, "hidden_dims": meta["train"]["hidden_dims"],
-            "activation": meta["train"]["activation"], "obs_dim": POLICY_OBS_DIM,
+            "activation": meta["train"]["activation"],
+            "obs_dim": POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if meta["task"].get("bounce_features") else 0),
             "preset": meta["task"]["name"], "info": {"command": meta.get("command"), "seed": meta.get("seed")}}
 
 
@@ -105,8 +120,9 @@ def load_policy(spec: str | Path = "default", preset: str = "real", device: str 
             blob = _from_training_checkpoint(path, blob)
         else:
             raise ValueError(f"{path} is not a jugglerl policy (format {blob.get('format')!r})")
-    if blob["obs_dim"] != POLICY_OBS_DIM:
-        raise ValueError(f"{path} expects {blob['obs_dim']}-d observations; this version uses {POLICY_OBS_DIM}")
+    if blob["obs_dim"] not in OBS_DIMS:
+        raise ValueError(f"{path} expects {blob['obs_dim']}-d observations; this version builds "
+                         f"{' or '.join(map(str, OBS_DIMS))}")
     policy = Policy(blob["hidden_dims"], blob["activation"], blob["obs_dim"],
                     meta={"preset": blob.get("preset"), "info": blob.get("info", {}), "path": str(path),
                           "task": blob.get("task")})

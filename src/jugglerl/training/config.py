@@ -54,11 +54,14 @@ class TrainConfig:
     """Multiplier on the task reward fed to PPO (logged episode terms stay unscaled)."""
     init_thrust_at_hover: bool = True
     """Initialise the actor's thrust output bias to the hover action."""
-    task_overrides: tuple[str, ...] = ("dr.ball_xy=-0.12,0.12",)
-    """Task fields changed for training only, as ``FIELD=VALUE`` (``train --task`` appends to these;
-    evaluation uses the preset as is). Default: ball release x, y U[-0.12, 0.12] m instead of the
-    paper's U[-0.07, 0.07] m, which makes the hard first catches (low, far off-centre releases) common
-    enough to learn (docs/training.md). ``()`` trains on the preset's own randomisation."""
+    recipe: str = "adaptive"
+    """Named training recipe (RECIPES): task fields changed for training only. 'paper' trains on the
+    preset exactly as the paper defines it; 'wide-release' widens the ball release x, y to U[-0.12,
+    0.12] m (the previous default); 'adaptive' (default) adds the bounce-memory observation and the
+    apex-shaping reward (docs/training.md)."""
+    task_overrides: tuple[str, ...] = ()
+    """More task fields changed for training only, as ``FIELD=VALUE``, applied after the recipe's
+    (``train --task`` appends to these; evaluation uses the preset as is)."""
     seed: int = 0
     """Seed for torch, the env generator and PPO."""
     threads: int = 2
@@ -72,8 +75,15 @@ class TrainConfig:
         for name in ("num_envs", "steps_per_env", "num_epochs", "num_minibatches", "threads", "save_interval"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1 (got {getattr(self, name)})")
+        if self.recipe not in RECIPES:
+            raise ValueError(f"unknown recipe {self.recipe!r}; valid recipes: {', '.join(RECIPES)}")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed' (got {self.schedule!r})")
+
+    @property
+    def training_task_overrides(self) -> tuple[str, ...]:
+        """The recipe's task overrides, then ``task_overrides``."""
+        return (*RECIPES[self.recipe], *self.task_overrides)
 
     @staticmethod
     def from_profile(name: str, **overrides: object) -> TrainConfig:
@@ -110,6 +120,13 @@ class TrainConfig:
             "critic": dict(mlp),
         }
 
+
+RECIPES: dict[str, tuple[str, ...]] = {
+    "paper": (),
+    "wide-release": ("dr.ball_xy=-0.12,0.12",),
+    "adaptive": ("dr.ball_xy=-0.12,0.12", "bounce_features=true", "rewards.apex_shaping=25"),
+}
+"""Recipe name -> task overrides for training (see ``TrainConfig.recipe``)."""
 
 PROFILES: dict[str, dict] = {
     "cpu": {},

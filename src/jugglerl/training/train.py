@@ -65,14 +65,15 @@ def train(
 ) -> dict:
     """Train a juggling policy; returns the last iteration's metrics (see JuggleRunner.learn_for).
 
-    ``task`` (default: the ``cfg.preset`` preset) is changed by ``cfg.task_overrides`` for training.
+    ``task`` (default: the ``cfg.preset`` preset) is changed by the recipe's and ``cfg.task_overrides``
+    for training (``cfg.training_task_overrides``).
     Raises FileExistsError if ``out`` holds a run and neither ``resume`` nor ``force`` is set.
     """
     out = Path(out)
     latest = out / "model_latest.pt"
     rank = int(os.getenv("RANK", "0"))
     # before the run folder is touched, so a bad override leaves nothing behind
-    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
+    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), list(cfg.training_task_overrides))
     world = int(os.getenv("WORLD_SIZE", "1"))
     if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)
         if out.exists() and any(out.iterdir()) and not (resume or force):

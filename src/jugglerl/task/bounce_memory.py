@@ -1,0 +1,93 @@
+"""Memory of the last bounces, built from the observation stream: an online restitution estimate.
+
+A policy that sees only the current 24-d observation cannot tell a bouncy racket from a dull one
+before it hits, so it learns one hit strength (docs/training.md). This module gives it what MBPP
+estimates online: the racket's restitution, measured from its own bounces. It reads nothing but
+consecutive 24-d policy observations (``task/observations.py``), so training, evaluation, the twin and
+the deployment runtime compute it with the same code from whatever produces those observations.
+
+Per control step (observations ``prev`` and ``obs``, ``dt`` apart): a bounce is a jump of the ball's
+vertical velocity by more than ``jump`` m/s (gravity alone lowers it by g dt = 0.2 m/s) while the
+ball is just above the drone (0 < z_ball - z_drone < ``max_rel_z`` before the step). Its drop-test
+restitution (``RacketParams.restitution_meaning``) is
+
+    e = (v1 - v0 + g dt) / (-(v0 - g dt / 2 - w0)) - 1
+
+with v0, v1 the ball's vertical velocity before/after the step and w0 the drone's before it (the ball
+leaves the racket with speed ratio e relative to its approach speed at mid-step). The estimate is an
+exponential average over the episode's bounces (``alpha``), clipped to [0, 1.2].
+
+Features appended to the policy observation when ``TaskConfig.bounce_features`` is on (2 columns):
+
+====== =================== ==============================================
+index  name                meaning
+====== =================== ==============================================
+24     bounce_seen         1 after the episode's first bounce, else 0
+25     bounce_restitution  restitution estimate (0 before the first bounce)
+====== =================== ==============================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+BOUNCE_FEATURE_NAMES = ("bounce_seen", "bounce_restitution")
+"""Names of the bounce features, in order (appended after the 24 observation entries)."""
+BOUNCE_FEATURE_DIM = len(BOUNCE_FEATURE_NAMES)
+
+# columns of the 24-d policy observation used here (task/observations.py)
+_QUAD_VZ, _BALL_VZ, _REL_Z = 14, 20, 23
+
+
+@dataclass(frozen=True)
+class BounceMemoryConfig:
+    """Bounce detection and averaging."""
+
+    jump: float = 1.0
+    """Smallest upward jump of the ball's vertical velocity in one step that is a bounce, m/s."""
+    max_rel_z: float = 0.4
+    """The ball must be at most this far above the drone's CoG before the step, m."""
+    alpha: float = 0.5
+    """Weight of the newest bounce in the running estimate (1 = last bounce only)."""
+    min_approach: float = 0.5
+    """Bounces approaching slower than this (m/s) are ignored (the ratio is ill-conditioned)."""
+
+
+@dataclass
+class BounceMemory:
+    """Per-env memory. All (N,) float tensors."""
+
+    seen: torch.Tensor
+    """1.0 after the first bounce of the episode."""
+    restitution: torch.Tensor
+    """Running drop-test restitution estimate (0 before the first bounce)."""
+
+    @staticmethod
+    def initial(n: int, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32) -> BounceMemory:
+        z = torch.zeros(n, device=device, dtype=dtype)
+        return BounceMemory(seen=z, restitution=z.clone())
+
+    def where(self, mask: torch.Tensor, other: BounceMemory) -> BounceMemory:
+        """Rows of ``other`` where (N,) bool ``mask``, else rows of self."""
+        return BounceMemory(seen=torch.where(mask, other.seen, self.seen),
+                            restitution=torch.where(mask, other.restitution, self.restitution))
+
+    def features(self) -> torch.Tensor:
+        """(N, 2) features in BOUNCE_FEATURE_NAMES order."""
+        return torch.stack((self.seen, self.restitution), dim=-1)
+
+
+def update_bounce_memory(mem: BounceMemory, prev_obs: torch.Tensor, obs: torch.Tensor, dt: float,
+                         gravity: float, cfg: BounceMemoryConfig | None = None) -> BounceMemory:
+    """Advance the memory by one step. prev_obs, obs: (N, >=24) consecutive policy observations."""
+    cfg = cfg or BounceMemoryConfig()
+    v0, v1 = prev_obs[:, _BALL_VZ], obs[:, _BALL_VZ]
+    rel_z = prev_obs[:, _REL_Z]
+    approach = -(v0 - 0.5 * gravity * dt - prev_obs[:, _QUAD_VZ])
+    bounce = (v1 - v0 > cfg.jump) & (rel_z > 0.0) & (rel_z < cfg.max_rel_z) & (approach > cfg.min_approach)
+    e = ((v1 - v0 + gravity * dt) / approach.clamp_min(cfg.min_approach) - 1.0).clamp(0.0, 1.2)
+    avg = torch.where(mem.seen > 0, (1.0 - cfg.alpha) * mem.restitution + cfg.alpha * e, e)
+    return BounceMemory(seen=torch.where(bounce, torch.ones_like(mem.seen), mem.seen),
+                        restitution=torch.where(bounce, avg, mem.restitution))
