@@ -124,7 +124,9 @@ def update_events(
     steps = torch.where(rewarded_hit, torch.zeros_like(tracker.steps_since_hit), tracker.steps_since_hit + 1)
     new_tracker = HitTracker(armed=armed, pending=pending, steps_since_hit=steps)
     events = StepEvents(
-        contact=contact, hit=hit, rewarded_hit=rewarded_hit, wrong_hit=wrong_hit, apex=apex, apex_z=apex_z, success=success,
-        scored_apex=scored_apex, contact_radius=radius, contact_z=contact_z, predicted_apex_z=predicted,
+        contact=contact, hit=hit, rewarded_hit=rewarded_hit, wrong_hit=wrong_hit, apex=apex, apex_z=apex_z,
+        success=success,
+        scored_apex=scored_apex, contact_radius=radius, contact_z=contact_z,
+        predicted_apex_z=predicted,
     )
     return new_tracker, events
