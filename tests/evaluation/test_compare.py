@@ -65,3 +65,27 @@ def test_json_round_trip():
     cmp = HeightsComparison("paper-sim", [3.0], 3, 60.0, 0, {"mbpp": [_fake_result(5.0)]}, {"mbpp": "mbpp"})
     back = load_comparison(json.loads(json.dumps(cmp.to_dict())))
     assert json.dumps(back.to_dict()) == json.dumps(cmp.to_dict())  # (NaN fields compare as text)
+
+
+def test_compare_restitution_fixes_e_and_the_release_height(tmp_path):
+    """Each cell runs with the restitution and the release height fixed (their randomisation off); the
+    outputs are written and the JSON records the sweep."""
+    from jugglerl.cli import main
+
+    folder = tmp_path / "rest"
+    assert main(["compare", "restitution", "--restitutions", "0.75", "0.9", "--controllers", "mbpp",
+                 "--episodes", "2", "--seconds", "1", "--release-height", "4.0", "--out", str(folder)]) == 0
+    assert {p.name for p in folder.iterdir()} == {"results.json", "table.md", "restitution.png"}
+    d = json.loads((folder / "results.json").read_text())
+    assert d["variable"] == "restitution" and d["values"] == [0.75, 0.9]
+    assert d["fixed"] == {"release_height": 4.0}
+    assert "sweet-spot restitution" in (folder / "table.md").read_text()
+    assert main(["compare", "restitution", "--restitutions", "1.5", "--controllers", "mbpp", "--out",
+                 str(tmp_path / "bad")]) == 2
+
+
+def test_restitution_sweep_tasks_fix_e():
+    from jugglerl.commands.eval import build_task
+
+    t = build_task("paper-sim", release_height=3.5, restitution=0.9)
+    assert t.dr.restitution == () and t.dr.ball_z == () and t.sim.racket.e_sweet == 0.9

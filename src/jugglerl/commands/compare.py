@@ -1,4 +1,5 @@
-"""``jugglerl compare heights``: RL policy vs MBPP across ball release heights (the paper's Fig. 3)."""
+"""``jugglerl compare heights|restitution``: RL policy vs MBPP across ball release heights (the
+paper's Fig. 3) or across the racket's sweet-spot restitution."""
 
 from __future__ import annotations
 
@@ -11,14 +12,20 @@ from jugglerl.commands import add_policy_args
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    from jugglerl.evaluation.compare import DEFAULT_HEIGHTS
+    from jugglerl.evaluation.compare import DEFAULT_HEIGHTS, DEFAULT_RESTITUTIONS
 
-    p = sub.add_parser("compare", help="compare controllers (RL policy vs MBPP) across release heights",
-                       description="Evaluate each controller at each fixed release height with the paper's metric "
-                                   "and write results.json, table.md and heights.png to --out.")
-    p.add_argument("what", choices=("heights",), help="the comparison to run (heights: the paper's Fig. 3)")
+    p = sub.add_parser("compare", help="compare controllers (RL policy vs MBPP) across release heights or restitution",
+                       description="Evaluate each controller at each fixed release height (heights) or sweet-spot "
+                                   "restitution (restitution) with the paper's metric and write results.json, "
+                                   "table.md and heights.png / restitution.png to --out.")
+    p.add_argument("what", choices=("heights", "restitution"),
+                   help="the sweep: heights (the paper's Fig. 3) or restitution (drop-test e of the sweet spot)")
     p.add_argument("--heights", type=float, nargs="+", default=list(DEFAULT_HEIGHTS),
-                   help="release heights in m (default 1.5 2.0 2.5 3.0 3.5 4.0 4.5)")
+                   help="heights: release heights in m (default 1.5 2.0 2.5 3.0 3.5 4.0 4.5)")
+    p.add_argument("--restitutions", type=float, nargs="+", default=list(DEFAULT_RESTITUTIONS),
+                   help="restitution: sweet-spot restitutions (default 0.7 0.75 0.8 0.85 0.9 0.95)")
+    p.add_argument("--release-height", type=float, default=3.5,
+                   help="restitution: fixed release height in m (default 3.5)")
     p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=("policy", "mbpp"),
                    help="controllers to compare (default: policy mbpp)")
     add_policy_args(p)
@@ -35,8 +42,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
     p.add_argument("--mocap-sigma", type=float, default=1e-3,
                    help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
-    p.add_argument("--out", type=Path, default=Path("runs/compare_heights"),
-                   help="output folder for results.json, table.md, heights.png (default runs/compare_heights)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder for results.json, table.md and the PNG (default runs/compare_<what>)")
     return p
 
 
@@ -45,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     from jugglerl.commands.eval import build_controller, build_task
     from jugglerl.devices import resolve_device
-    from jugglerl.evaluation.compare import compare_heights, heights_table
+    from jugglerl.evaluation.compare import compare_sweep, sweep_table
     from jugglerl.evaluation.evaluate import evaluate
     from jugglerl.viz.compare import plot_heights
 
@@ -63,14 +70,30 @@ def run(args: argparse.Namespace) -> int:
     def evaluate_fn(ctrl, task, **kw):
         return evaluate(ctrl, task, device=device, **kw)
 
-    cmp = compare_heights(make, args.controllers, lambda h: build_task(args.preset, release_height=h), args.heights,
-                          args.episodes, args.seconds, args.seed, evaluate_fn,
-                          progress=lambda msg: print(msg, file=sys.stderr, flush=True))
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps(cmp.to_dict(), indent=2) + "\n")
-    table = heights_table(cmp)
-    (args.out / "table.md").write_text(table)
-    png = plot_heights(cmp, args.out / "heights.png")
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    if args.what == "heights":
+        cmp = compare_sweep(make, args.controllers, lambda h: build_task(args.preset, release_height=h),
+                            args.heights, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
+                            variable="release_height")
+        png_name = "heights.png"
+    else:
+        for e in args.restitutions:
+            if not 0.0 <= e <= 1.0:
+                raise ValueError(f"--restitutions must lie in [0, 1] (got {e})")
+        build_task(args.preset, release_height=args.release_height)  # validates the height up front
+        cmp = compare_sweep(make, args.controllers,
+                            lambda e: build_task(args.preset, release_height=args.release_height, restitution=e),
+                            args.restitutions, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
+                            variable="restitution", fixed={"release_height": args.release_height})
+        png_name = "restitution.png"
+    out = args.out or Path("runs") / f"compare_{args.what}"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(cmp.to_dict(), indent=2) + "\n")
+    table = sweep_table(cmp)
+    (out / "table.md").write_text(table)
+    png = plot_heights(cmp, out / png_name)
     print(table)
-    print(f"wrote {args.out / 'results.json'}, {args.out / 'table.md'}, {png}")
+    print(f"wrote {out / 'results.json'}, {out / 'table.md'}, {png}")
     return 0

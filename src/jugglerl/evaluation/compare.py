@@ -1,8 +1,8 @@
-"""Release-height comparison (the paper's Fig. 3): controllers x release heights, same metric.
+"""Controller sweeps with the paper's metric: release height (the paper's Fig. 3) and restitution.
 
-Each (controller, height) cell is one :func:`~jugglerl.evaluation.evaluate.evaluate` call with the
-release height fixed (its randomisation off; restitution still randomised as in the preset). The
-result is plain data (``HeightsComparison.to_dict`` is the JSON), a Markdown table and a PNG.
+Each (controller, value) cell is one :func:`~jugglerl.evaluation.evaluate.evaluate` call with the
+swept quantity fixed (its randomisation off; everything else randomised as in the preset). The
+result is plain data (``Comparison.to_dict`` is the JSON), a Markdown table and a PNG.
 """
 
 from __future__ import annotations
@@ -14,20 +14,38 @@ from jugglerl.evaluation.evaluate import EvalResult
 
 DEFAULT_HEIGHTS = (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 """Release heights of the paper's Fig. 3, m."""
+DEFAULT_RESTITUTIONS = (0.70, 0.75, 0.80, 0.85, 0.90, 0.95)
+"""Sweet-spot restitutions (drop-test meaning) of ``compare restitution``: the paper's DR range
+[0.75, 0.90] in steps of 0.05 and one step outside on each side."""
+
+VARIABLES = {
+    "release_height": ("release height", "m"),
+    "restitution": ("sweet-spot restitution (drop test)", ""),
+}
+"""Swept quantity -> (axis label, unit)."""
 
 
 @dataclass
-class HeightsComparison:
-    """Results of a sweep: ``cells[controller][i]`` is the result at ``heights[i]``."""
+class Comparison:
+    """Results of a sweep: ``cells[controller][i]`` is the result at ``values[i]`` of ``variable``."""
 
     preset: str
-    heights: list[float]
+    values: list[float]
     episodes: int
     seconds: float
     seed: int
     cells: dict[str, list[EvalResult]] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)
     """controller -> description (checkpoint path or MBPP variant)."""
+    variable: str = "release_height"
+    """The swept quantity (a key of VARIABLES)."""
+    fixed: dict[str, float] = field(default_factory=dict)
+    """Other quantities held fixed in every cell (e.g. the release height of a restitution sweep)."""
+
+    @property
+    def heights(self) -> list[float]:
+        """The swept values (name kept for release-height sweeps)."""
+        return self.values
 
     def to_dict(self) -> dict:
         out = {k: v for k, v in asdict(self).items() if k != "cells"}
@@ -35,57 +53,83 @@ class HeightsComparison:
         return out
 
 
-def load_comparison(data: dict) -> HeightsComparison:
-    """Rebuild a :class:`HeightsComparison` from its ``to_dict()`` JSON."""
+HeightsComparison = Comparison
+"""Earlier name of :class:`Comparison` (release-height sweeps)."""
+
+
+def load_comparison(data: dict) -> Comparison:
+    """Rebuild a :class:`Comparison` from its ``to_dict()`` JSON (also reads the older 'heights' files)."""
     cells = {c: [EvalResult(**r) for r in rs] for c, rs in data["cells"].items()}
-    return HeightsComparison(preset=data["preset"], heights=list(data["heights"]), episodes=data["episodes"],
-                             seconds=data["seconds"], seed=data["seed"], cells=cells, labels=data.get("labels", {}))
+    values = data["values"] if "values" in data else data["heights"]
+    return Comparison(preset=data["preset"], values=list(values), episodes=data["episodes"], seconds=data["seconds"],
+                      seed=data["seed"], cells=cells, labels=data.get("labels", {}),
+                      variable=data.get("variable", "release_height"), fixed=data.get("fixed", {}))
+
+
+def compare_sweep(make_controller: Callable[[str, object, int], tuple[object, str]], controllers: Sequence[str],
+                  task_for_value: Callable[[float], object], values: Sequence[float], episodes: int,
+                  seconds: float, seed: int, evaluate_fn: Callable[..., EvalResult],
+                  progress: Callable[[str], None] | None = None, variable: str = "release_height",
+                  fixed: dict[str, float] | None = None) -> Comparison:
+    """Evaluate every controller at every value of ``variable``.
+
+    make_controller(name, task, num_envs) -> (controller, description); task_for_value(v) -> TaskConfig;
+    evaluate_fn(controller, task, episodes=, seconds=, seed=) -> EvalResult.
+    """
+    if variable not in VARIABLES:
+        raise ValueError(f"unknown sweep variable {variable!r}; valid: {', '.join(VARIABLES)}")
+    if not values:
+        raise ValueError(f"the {VARIABLES[variable][0]} values (heights, restitutions) must not be empty")
+    first = task_for_value(values[0])
+    out = Comparison(preset=first.name, values=list(values), episodes=episodes, seconds=seconds, seed=seed,
+                     variable=variable, fixed=dict(fixed or {}))
+    label, unit = VARIABLES[variable]
+    for name in controllers:
+        out.cells[name] = []
+        for v in values:
+            task = task_for_value(v)
+            ctrl, desc = make_controller(name, task, episodes)
+            out.labels[name] = desc
+            res = evaluate_fn(ctrl, task, episodes=episodes, seconds=seconds, seed=seed)
+            out.cells[name].append(res)
+            if progress is not None:
+                progress(f"{name} @ {label} {v:g}{(' ' + unit) if unit else ''}: {res.mean_successful_hits:.1f} +- "
+                         f"{res.std_successful_hits:.1f} successful hits ({res.wall_s:.0f} s)")
+    return out
 
 
 def compare_heights(make_controller: Callable[[str, object, int], tuple[object, str]], controllers: Sequence[str],
                     task_for_height: Callable[[float], object], heights: Sequence[float], episodes: int,
                     seconds: float, seed: int, evaluate_fn: Callable[..., EvalResult],
-                    progress: Callable[[str], None] | None = None) -> HeightsComparison:
-    """Evaluate every controller at every height.
-
-    make_controller(name, task, num_envs) -> (controller, description); task_for_height(h) -> TaskConfig;
-    evaluate_fn(controller, task, episodes=, seconds=, seed=) -> EvalResult.
-    """
-    if not heights:
-        raise ValueError("heights must not be empty")
-    first = task_for_height(heights[0])
-    out = HeightsComparison(preset=first.name, heights=list(heights), episodes=episodes, seconds=seconds, seed=seed)
-    for name in controllers:
-        out.cells[name] = []
-        for h in heights:
-            task = task_for_height(h)
-            ctrl, label = make_controller(name, task, episodes)
-            out.labels[name] = label
-            res = evaluate_fn(ctrl, task, episodes=episodes, seconds=seconds, seed=seed)
-            out.cells[name].append(res)
-            if progress is not None:
-                progress(f"{name} @ {h:g} m: {res.mean_successful_hits:.1f} +- {res.std_successful_hits:.1f} "
-                         f"successful hits ({res.wall_s:.0f} s)")
-    return out
+                    progress: Callable[[str], None] | None = None) -> Comparison:
+    """:func:`compare_sweep` over release heights (the paper's Fig. 3)."""
+    return compare_sweep(make_controller, controllers, task_for_height, heights, episodes, seconds, seed,
+                         evaluate_fn, progress, variable="release_height")
 
 
-def heights_table(cmp: HeightsComparison) -> str:
-    """Markdown table: one row per height; per controller mean +- std successful hits, survival and the
-    mean longest run of consecutive successful hits."""
+def sweep_table(cmp: Comparison) -> str:
+    """Markdown table: one row per value; per controller mean +- std successful hits (Eq. 4), survival
+    and the mean longest run of consecutive successful hits (the paper's wording of its metric)."""
     names = list(cmp.cells)
-    head = "| release height (m) | " + " | ".join(
+    label, unit = VARIABLES.get(cmp.variable, (cmp.variable, ""))
+    head = f"| {label}{f' ({unit})' if unit else ''} | " + " | ".join(
         f"{n}: hits (mean ± std) | {n}: survival | {n}: longest run" for n in names) + " |"
     sep = "|---|" + "---|---|---|" * len(names)
     rows = [head, sep]
-    for i, h in enumerate(cmp.heights):
+    for i, v in enumerate(cmp.values):
         cells = []
         for n in names:
             r = cmp.cells[n][i]
             cells += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%",
                       f"{r.mean_longest_streak:.1f}"]
-        rows.append(f"| {h:g} | " + " | ".join(cells) + " |")
+        rows.append(f"| {v:g} | " + " | ".join(cells) + " |")
     limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits if cmp.cells else float("nan")
+    fixed = "".join(f", {k.replace('_', ' ')} {v:g}" for k, v in cmp.fixed.items())
     rows.append("")
-    rows.append(f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}, seed {cmp.seed}; "
+    rows.append(f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}, seed {cmp.seed}{fixed}; "
                 f"cycle-limited maximum {limit:.1f} successful hits per episode.")
     return "\n".join(rows) + "\n"
+
+
+heights_table = sweep_table
+"""Earlier name of :func:`sweep_table`."""

@@ -1,4 +1,4 @@
-"""Bar plot of the release-height comparison (successful hits per episode, mean ± std)."""
+"""Bar plot of a controller sweep (release height or restitution): successful hits, mean ± std."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from jugglerl.evaluation.compare import HeightsComparison
+from jugglerl.evaluation.compare import VARIABLES, Comparison
 
 COLORS = {"policy": "#1f4e9c", "mbpp": "#e8731a"}
 
 
-def plot_heights(cmp: HeightsComparison, path: Path | str, dpi: int = 120) -> Path:
-    """Grouped bars (one group per release height, one bar per controller) with std error bars
-    (clipped at 0 below)."""
+def plot_heights(cmp: Comparison, path: Path | str, dpi: int = 120) -> Path:
+    """Grouped bars (one group per swept value, one bar per controller) with std error bars (clipped at
+    0 below)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig = Figure(figsize=(8.0, 4.2), dpi=dpi)
@@ -34,10 +34,13 @@ def plot_heights(cmp: HeightsComparison, path: Path | str, dpi: int = 120) -> Pa
     if cmp.cells:
         limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits
         ax.axhline(limit, color="grey", ls="--", lw=1, label=f"cycle limit ({limit:.0f})")
-    ax.set_xticks(x, [f"{h:g}" for h in cmp.heights])
-    ax.set_xlabel("ball release height [m]")
+    label, unit = VARIABLES.get(cmp.variable, (cmp.variable, ""))
+    ax.set_xticks(x, [f"{h:g}" for h in cmp.values])
+    ax.set_xlabel((f"ball {label}" if cmp.variable == "release_height" else label) + (f" [{unit}]" if unit else ""))
     ax.set_ylabel(f"successful hits per {cmp.seconds:g} s episode")
-    ax.set_title(f"RL vs MBPP across release heights ({cmp.preset}, {cmp.episodes} episodes per bar)")
+    fixed = "".join(f", {k.replace('_', ' ')} {v:g}" for k, v in cmp.fixed.items())
+    ax.set_title(f"RL vs MBPP across {label.split(' (')[0]}s ({cmp.preset}{fixed}, {cmp.episodes} episodes per bar)",
+                 fontsize=10)
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
