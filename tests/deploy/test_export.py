@@ -81,3 +81,34 @@ def test_missing_and_mismatched_onnx_fail_with_a_clear_message(tmp_path, wrong_w
     junk.write_bytes(b"not an onnx file")
     with pytest.raises(ValueError, match="not a loadable ONNX model"):
         OnnxPolicy(junk)
+
+
+def test_bounce_feature_policy_exports_and_runs_with_the_stream_builder(tmp_path):
+    """A policy of the 'adaptive' recipe (26-d observation) exports with its 26-name layout, matches
+    torch, and the runtime's stream builder produces the same observation as the training env."""
+    from jugglerl.task.bounce_memory import StreamObservation, observation_names
+    from jugglerl.training.config import TrainConfig
+    from jugglerl.training.train import train
+
+    run = tmp_path / "run"
+    train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1), run, iterations=1, progress=False)
+    out = tmp_path / "p.onnx"
+    assert main(["export", "--checkpoint", str(run / "policy.pt"), "--out", str(out), "--check", "50"]) == 0
+    onnx_policy = OnnxPolicy(out)
+    assert onnx_policy.bounce_features and onnx_policy.obs_dim == 26
+    assert json.loads(onnx_policy.meta["obs_layout"]) == observation_names(True)
+    policy = load_policy(run / "policy.pt")
+    # the env with bounce features vs the stream builder fed the env's 24-d observations
+    task = TaskConfig.preset("real").with_overrides(bounce_features=True)
+    env = JuggleEnv(task, 1, seed=5)
+    stream = StreamObservation(True, task.control_dt, task.sim.quad.gravity)
+    obs, _ = env.observations()
+    assert torch.allclose(stream(obs[:, :24]), obs)
+    for _ in range(120):
+        r = env.step(policy.act(obs))
+        if bool(r.done[0]):
+            break
+        obs = r.obs
+        assert torch.allclose(stream(obs[:, :24]), obs)
+        ref = policy.act(obs).numpy()
+        assert np.abs(onnx_policy(obs.numpy()) - ref).max() <= 1e-5

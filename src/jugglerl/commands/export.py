@@ -11,7 +11,7 @@ from jugglerl.commands import add_policy_args
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="export a policy to ONNX for the deployment runtime",
-                       description="Write policy.onnx: input 'obs' (N, 24) -> output 'action' (N, 4) in [-1, 1], "
+                       description="Write policy.onnx: input 'obs' (N, 24|26) -> output 'action' (N, 4) in [-1, 1], "
                                    "observation normaliser and mean action inside, pinned opset, metadata "
                                    "(observation layout, action mapping, training config hash).")
     add_policy_args(p)
@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     if args.check > 0:
         policy = load_policy(args.checkpoint, preset=args.preset)
         gen = torch.Generator().manual_seed(0)
-        obs = torch.randn(args.check, 24, generator=gen)
+        obs = torch.randn(args.check, policy.obs_dim, generator=gen)
         err = float(np.abs(OnnxPolicy(args.out)(obs.numpy()) - policy.act(obs).numpy()).max())
         print(f"onnxruntime vs torch on {args.check} random observations: max |diff| = {err:.2e}")
         if err > 1e-5:

@@ -1,6 +1,7 @@
 """Export a policy to ONNX, with its observation normaliser and the deterministic action baked in.
 
-The ONNX graph maps ``obs`` (N, 24) float32 (the observation of ``jugglerl.task.observations``) to
+The ONNX graph maps ``obs`` (N, D) float32 (the observation of ``jugglerl.task.observations``, D = 24,
+or 26 with the bounce features of ``jugglerl.task.bounce_memory``) to
 ``action`` (N, 4) float32 in [-1, 1]: normalise -> MLP -> mean action -> clip. It is written with a
 pinned opset and carries metadata (``metadata_props``) that the runtime checks at start-up:
 
@@ -8,7 +9,7 @@ pinned opset and carries metadata (``metadata_props``) that the runtime checks a
 key                  value
 ==================== ==========================================================================
 jugglerl_format      ``EXPORT_FORMAT``
-obs_layout           JSON list of the 24 observation names, in order
+obs_layout           JSON list of the D observation names, in order
 action_mapping       JSON: formula, thrust_max_acc (m/s^2), mass (kg), rate_max (rad/s)
 preset               task preset the policy was trained for
 train_config_hash    sha256 of the policy file's task config and train info (canonical JSON)
@@ -29,8 +30,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from jugglerl.task.bounce_memory import observation_names
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.observations import OBS_NAMES, POLICY_OBS_DIM
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
 INPUT_NAME = "obs"
@@ -53,7 +54,7 @@ class ExportConfig:
 
 
 class _ExportedPolicy(torch.nn.Module):
-    """obs (N, 24) -> normaliser -> MLP -> deterministic action -> clip to [-1, 1]."""
+    """obs (N, D) -> normaliser -> MLP -> deterministic action -> clip to [-1, 1]."""
 
     def __init__(self, policy: torch.nn.Module) -> None:
         super().__init__()
@@ -95,7 +96,7 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
     module = _ExportedPolicy(policy).eval()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    dummy = torch.zeros(1, POLICY_OBS_DIM)
+    dummy = torch.zeros(1, policy.obs_dim)
     dyn = {INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}} if cfg.dynamic_batch else None
     # the TorchScript exporter (dynamo=False): deterministic and fast for an MLP; its deprecation notice is muted
     with torch.no_grad(), warnings.catch_warnings():
@@ -104,7 +105,7 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
                           opset_version=cfg.opset, dynamic_axes=dyn, dynamo=False)
     meta = {
         "jugglerl_format": EXPORT_FORMAT,
-        "obs_layout": json.dumps(list(OBS_NAMES)),
+        "obs_layout": json.dumps(observation_names(policy.bounce_features)),
         "action_mapping": json.dumps(action_mapping(task, policy.meta.get("task"))),
         "preset": str(task.name),
         "train_config_hash": config_hash(policy.meta),
@@ -124,8 +125,9 @@ class OnnxPolicy:
     """A policy.onnx loaded for inference with onnxruntime (one thread, CPU).
 
     Start-up checks: the file exists, is an ONNX model exported by :func:`export_onnx`, has input
-    ``obs`` of width 24 and output ``action`` of width 4, and its observation layout equals this
-    version's. Any mismatch raises ``ValueError`` / ``FileNotFoundError`` naming what is wrong.
+    ``obs`` of width 24 (or 26 with the bounce features) and output ``action`` of width 4, and its
+    observation layout equals this version's for that width. Any mismatch raises ``ValueError`` /
+    ``FileNotFoundError`` naming what is wrong.
     """
 
     def __init__(self, path: str | Path, threads: int = 1) -> None:
@@ -144,9 +146,10 @@ class OnnxPolicy:
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
         if len(inputs) != 1 or inputs[0].name != INPUT_NAME:
             raise ValueError(f"{path}: expected one input named {INPUT_NAME!r}, got {[i.name for i in inputs]}")
-        if inputs[0].shape[-1] != POLICY_OBS_DIM:
-            raise ValueError(f"{path}: input {INPUT_NAME!r} has width {inputs[0].shape[-1]}; "
-                             f"this runtime builds {POLICY_OBS_DIM}-d observations")
+        width = inputs[0].shape[-1]
+        if width not in (24, 26):
+            raise ValueError(f"{path}: input {INPUT_NAME!r} has width {width}; "
+                             f"this runtime builds 24-d or 26-d observations")
         if len(outputs) != 1 or outputs[0].name != OUTPUT_NAME or outputs[0].shape[-1] != ACTION_DIM:
             raise ValueError(f"{path}: expected one output {OUTPUT_NAME!r} of width {ACTION_DIM}, got "
                              f"{[(o.name, o.shape) for o in outputs]}")
@@ -154,14 +157,20 @@ class OnnxPolicy:
         if self.meta.get("jugglerl_format") != EXPORT_FORMAT:
             raise ValueError(f"{path}: not exported by `jugglerl export` (format "
                              f"{self.meta.get('jugglerl_format')!r}, expected {EXPORT_FORMAT!r})")
-        if json.loads(self.meta.get("obs_layout", "[]")) != list(OBS_NAMES):
-            raise ValueError(f"{path}: observation layout differs from this version's {POLICY_OBS_DIM}-d layout")
+        if json.loads(self.meta.get("obs_layout", "[]")) != observation_names(width == 26):
+            raise ValueError(f"{path}: observation layout differs from this version's {width}-d layout")
         self.path = path
+        self.obs_dim = int(width)
+
+    @property
+    def bounce_features(self) -> bool:
+        """The policy needs the bounce-memory features (26-d observation)."""
+        return self.obs_dim == 26
 
     @property
     def preset(self) -> str:
         return self.meta.get("preset", "real")
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """(N, 24) float32 observations -> (N, 4) float32 actions in [-1, 1]."""
+        """(N, D) float32 observations -> (N, 4) float32 actions in [-1, 1]."""
         return self.session.run(None, {INPUT_NAME: np.ascontiguousarray(obs, dtype=np.float32)})[0]

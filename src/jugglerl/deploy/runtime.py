@@ -31,6 +31,7 @@ import torch
 from jugglerl.deploy.export import OnnxPolicy
 from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg, StateMsg
 from jugglerl.deploy.telemetry import TelemetryWriter
+from jugglerl.task.bounce_memory import StreamObservation
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import action_to_ctbr
 from jugglerl.task.observations import policy_observation
@@ -107,8 +108,12 @@ class Runtime:
         self._last_yaw_quat = (1.0, 0.0, 0.0, 0.0)
         self._rejected_seen = 0
         self._seq_seen: int | None = None
+        # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
+        # code as training, task/bounce_memory.py), updated once per control cycle
+        self.observation = StreamObservation(getattr(policy, "bounce_features", False), self.period,
+                                             task.sim.quad.gravity)
         # warm up onnxruntime so the first cycle is not slow
-        self.policy(np.zeros((1, 24), dtype=np.float32))
+        self.policy(np.zeros((1, self.observation.width), dtype=np.float32))
 
     def stop(self) -> None:
         """Ask the loop to end after the current wait (safe from a signal handler)."""
@@ -139,7 +144,7 @@ class Runtime:
             reason = "stale"
         else:
             self._last_yaw_quat = dg.msg.quat
-            action = self.policy(state_observation(dg.msg))[0]
+            action = self.policy(self.observation(state_observation(dg.msg)))[0]
             if not np.isfinite(action).all():
                 reason = "non_finite_action"
         if reason is None:

@@ -91,3 +91,44 @@ def update_bounce_memory(mem: BounceMemory, prev_obs: torch.Tensor, obs: torch.T
     avg = torch.where(mem.seen > 0, (1.0 - cfg.alpha) * mem.restitution + cfg.alpha * e, e)
     return BounceMemory(seen=torch.where(bounce, torch.ones_like(mem.seen), mem.seen),
                         restitution=torch.where(bounce, avg, mem.restitution))
+
+
+def observation_names(bounce_features: bool) -> list[str]:
+    """Names of the policy observation entries, in order (24, or 26 with the bounce features)."""
+    from jugglerl.task.observations import OBS_NAMES
+
+    return list(OBS_NAMES) + (list(BOUNCE_FEATURE_NAMES) if bounce_features else [])
+
+
+class StreamObservation:
+    """Stateful observation builder for one stream of 24-d observations (the deployment runtime, the
+    twin): appends the bounce features when ``bounce_features``, else passes the observation through.
+
+    ``__call__(obs24 (N, 24)) -> (N, 24|26)``; consecutive calls are ``dt`` s apart. ``reset()`` clears
+    the memory (a new trial).
+    """
+
+    def __init__(self, bounce_features: bool, dt: float, gravity: float, num: int = 1,
+                 cfg: BounceMemoryConfig | None = None) -> None:
+        self.bounce_features, self.dt, self.gravity, self.num, self.cfg = bounce_features, dt, gravity, num, cfg
+        self.reset()
+
+    @property
+    def width(self) -> int:
+        return 24 + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
+
+    def reset(self) -> None:
+        self.memory = BounceMemory.initial(self.num)
+        self._prev: torch.Tensor | None = None
+
+    def __call__(self, obs24):
+        """(N, 24) torch tensor or numpy array -> the policy observation, same type (float32)."""
+        if not self.bounce_features:
+            return obs24
+        is_numpy = not isinstance(obs24, torch.Tensor)
+        t = torch.as_tensor(obs24, dtype=torch.float32)
+        if self._prev is not None:
+            self.memory = update_bounce_memory(self.memory, self._prev, t, self.dt, self.gravity, self.cfg)
+        self._prev = t.clone()
+        out = torch.cat((t, self.memory.features().to(t.dtype)), dim=-1)
+        return out.numpy() if is_numpy else out
