@@ -1,6 +1,7 @@
 """Physical and numerical parameters of the simulator, validated on construction.
 
-All defaults come from the JuggleRL paper (Tab. I) and ``shared/REFERENCE.md``.
+All defaults come from the JuggleRL paper (Tab. I: mass, inertia, k_f, ball mass, restitution) and the
+reference code's numbers in ``shared/REFERENCE.md`` (k_m, omega_max, T_m, arm length).
 Every dataclass is frozen; invalid values raise :class:`ValueError` naming the field and the
 allowed range. Units are SI throughout (m, s, kg, N, rad).
 """
@@ -48,11 +49,12 @@ class QuadParams:
     k_f: float = 5.39e-6
     """Thrust coefficient: rotor force f = k_f * Omega^2, N/(rad/s)^2."""
     k_m: float = 1.52164e-7
-    """Moment constant: rotor drag torque = k_m * Omega^2, N m/(rad/s)^2."""
+    """Moment constant: rotor drag torque = k_m * Omega^2, N m/(rad/s)^2 (reference code's air.yaml)."""
     omega_max: float = 1356.6
-    """Maximum rotor speed, rad/s (9.93 N per rotor at the default k_f)."""
+    """Maximum rotor speed, rad/s (9.93 N per rotor at the default k_f; reference code's air.yaml)."""
     motor_time_constant: float = 0.0272
-    """First-order rotor-speed lag T_m, s."""
+    """First-order rotor-speed lag T_m, s, integrated exactly (reference code's air.yaml; its Euler step at
+    20 ms behaves like ~15 ms, see docs/physics.md)."""
     arm_length: float = 0.125
     """Distance of each rotor from the CoG, m (X layout, rotors at 45, 135, 225, 315 deg)."""
     gravity: float = 9.81
@@ -148,10 +150,10 @@ class RateControllerParams:
     Gains are angular-acceleration gains (1/s, 1/s^2, dimensionless); the torque is the gain times
     the axis inertia, so the same gains work for any airframe mass/inertia. With the rotor lag T_m the
     roll/pitch loop is T_m s^2 + (1 + kd) s + kp: kp = 30 /s, kd = 0.1 give w_n = 33 rad/s and damping
-    0.61 (9 % overshoot); kp ~ 19 (damping 0.7) is too slow for 90 % in 80 ms. Measured on the simulator
-    (1 rad/s roll-rate step from hover, 200 Hz, tests/physics/test_quadrotor.py): 90 % after 70 ms,
-    9 % overshoot, 0.3 % error after 0.5 s. The small integral (ki = 3) removes steady-state error from
-    disturbances without adding overshoot. Yaw (kp 12) is slower: drag torques are weak. See
+    0.61 (9 % overshoot, continuous model); kp ~ 19 (damping 0.7) is too slow for 90 % in 80 ms. Measured
+    on the simulator (1 rad/s roll-rate step from hover, 200 Hz, tests/physics/test_quadrotor.py): 90 %
+    after 67.9 ms, 11.6 % overshoot, 0.35 % error after 0.5 s. The small integral (ki = 3) removes
+    steady-state error from disturbances. Yaw (kp 12) is slower: drag torques are weak. See
     ``docs/physics.md``.
     """
 

@@ -6,9 +6,9 @@ quad:  # Quadrotor parameters.
   mass: 1.09  # Total mass including the racket, kg.
   inertia: [0.00529, 0.00562, 0.0078]  # Diagonal inertia about the body axes at the CoG, kg m^2.
   k_f: 5.39e-06  # Thrust coefficient: rotor force f = k_f * Omega^2, N/(rad/s)^2.
-  k_m: 1.52164e-07  # Moment constant: rotor drag torque = k_m * Omega^2, N m/(rad/s)^2.
-  omega_max: 1356.6  # Maximum rotor speed, rad/s (9.93 N per rotor at the default k_f).
-  motor_time_constant: 0.0272  # First-order rotor-speed lag T_m, s.
+  k_m: 1.52164e-07  # Moment constant: rotor drag torque = k_m * Omega^2, N m/(rad/s)^2 (reference code's air.yaml).
+  omega_max: 1356.6  # Maximum rotor speed, rad/s (9.93 N per rotor at the default k_f; reference code's air.yaml).
+  motor_time_constant: 0.0272  # First-order rotor-speed lag T_m, s, integrated exactly (reference code's air.yaml; its Euler step at 20 ms behaves like ~15 ms, see docs/physics.md).
   arm_length: 0.125  # Distance of each rotor from the CoG, m (X layout, rotors at 45, 135, 225, 315 deg).
   gravity: 9.81  # Gravity magnitude, m/s^2 (world z is up).
 ball:  # Ball parameters.
