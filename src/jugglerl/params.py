@@ -1,6 +1,7 @@
 """Physical and numerical parameters of the simulator, validated on construction.
 
-All defaults come from the JuggleRL paper (Tab. I) and ``shared/REFERENCE.md``.
+All defaults come from the JuggleRL paper (Tab. I: mass, inertia, k_f, ball mass, restitution) and the
+reference code's numbers in ``shared/REFERENCE.md`` (k_m, omega_max, T_m, arm length).
 Every dataclass is frozen; invalid values raise :class:`ValueError` naming the field and the
 allowed range. Units are SI throughout (m, s, kg, N, rad).
 """
@@ -48,11 +49,12 @@ class QuadParams:
     k_f: float = 5.39e-6
     """Thrust coefficient: rotor force f = k_f * Omega^2, N/(rad/s)^2."""
     k_m: float = 1.52164e-7
-    """Moment constant: rotor drag torque = k_m * Omega^2, N m/(rad/s)^2."""
+    """Moment constant: rotor drag torque = k_m * Omega^2, N m/(rad/s)^2 (reference code's air.yaml)."""
     omega_max: float = 1356.6
-    """Maximum rotor speed, rad/s (9.93 N per rotor at the default k_f)."""
+    """Maximum rotor speed, rad/s (9.93 N per rotor at the default k_f; reference code's air.yaml)."""
     motor_time_constant: float = 0.0272
-    """First-order rotor-speed lag T_m, s."""
+    """First-order rotor-speed lag T_m, s, integrated exactly (reference code's air.yaml; its Euler step at
+    20 ms behaves like ~15 ms, see docs/physics.md)."""
     arm_length: float = 0.125
     """Distance of each rotor from the CoG, m (X layout, rotors at 45, 135, 225, 315 deg)."""
     gravity: float = 9.81
@@ -99,6 +101,10 @@ def drag_k(mass: float, radius: float, drag_coefficient: float = 0.47, air_densi
     return air_density * drag_coefficient * math.pi * radius**2 / (2.0 * mass)
 
 
+RESTITUTION_MEANINGS = ("drop_test", "intrinsic")
+"""Valid values of ``RacketParams.restitution_meaning``."""
+
+
 @dataclass(frozen=True)
 class RacketParams:
     """Flat disk racket rigidly mounted above the CoG, with a two-zone restitution model."""
@@ -110,9 +116,16 @@ class RacketParams:
     outer_radius: float = 0.055
     """Outer radius of the racket, m; the annulus sweet_radius..outer_radius uses e_outer."""
     e_sweet: float = 0.82
-    """Restitution in the sweet spot (per-env values override it, see SimState.e_sweet)."""
+    """Restitution in the sweet spot (per-env values override it, see SimState.e_sweet), in the meaning
+    ``restitution_meaning`` gives it."""
     e_outer: float = 0.64
-    """Restitution in the outer annulus."""
+    """Restitution in the outer annulus (same meaning)."""
+    restitution_meaning: str = "drop_test"
+    """'drop_test' (default, the paper's meaning): e is the rebound/approach speed ratio of a ball dropped
+    on the free, hovering drone at that contact point, drone recoil included (the paper measured 0.82 /
+    0.64 this way); the impulse is then j = (1 + e) m_ball u_n. 'intrinsic': e is the two-body impulse's
+    own coefficient, j = (1 + e) u_n / k, which a drop test sees as (e - mu) / (1 + mu) with
+    mu = m_ball k - 1 (0.82 -> 0.745 at the centre). Identical when the drone ignores impacts."""
     friction: float = 0.0
     """Coulomb friction coefficient mu of the ball on the racket (0: frictionless)."""
 
@@ -120,6 +133,9 @@ class RacketParams:
         _check_nonneg(self, "offset", "friction")
         _check_positive(self, "sweet_radius", "outer_radius")
         _check_unit_interval(self, "e_sweet", "e_outer")
+        if self.restitution_meaning not in RESTITUTION_MEANINGS:
+            raise ValueError(f"RacketParams.restitution_meaning must be one of {', '.join(RESTITUTION_MEANINGS)} "
+                             f"(got {self.restitution_meaning!r})")
         if self.sweet_radius > self.outer_radius:
             raise ValueError(
                 f"RacketParams.sweet_radius must be <= outer_radius={self.outer_radius} "
@@ -134,10 +150,10 @@ class RateControllerParams:
     Gains are angular-acceleration gains (1/s, 1/s^2, dimensionless); the torque is the gain times
     the axis inertia, so the same gains work for any airframe mass/inertia. With the rotor lag T_m the
     roll/pitch loop is T_m s^2 + (1 + kd) s + kp: kp = 30 /s, kd = 0.1 give w_n = 33 rad/s and damping
-    0.61 (9 % overshoot); kp ~ 19 (damping 0.7) is too slow for 90 % in 80 ms. Measured on the simulator
-    (1 rad/s roll-rate step from hover, 200 Hz, tests/physics/test_quadrotor.py): 90 % after 70 ms,
-    9 % overshoot, 0.3 % error after 0.5 s. The small integral (ki = 3) removes steady-state error from
-    disturbances without adding overshoot. Yaw (kp 12) is slower: drag torques are weak. See
+    0.61 (9 % overshoot, continuous model); kp ~ 19 (damping 0.7) is too slow for 90 % in 80 ms. Measured
+    on the simulator (1 rad/s roll-rate step from hover, 200 Hz, tests/physics/test_quadrotor.py): 90 %
+    after 67.9 ms, 11.6 % overshoot, 0.35 % error after 0.5 s. The small integral (ki = 3) removes
+    steady-state error from disturbances. Yaw (kp 12) is slower: drag torques are weak. See
     ``docs/physics.md``.
     """
 
