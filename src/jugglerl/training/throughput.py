@@ -61,7 +61,7 @@ def measure_training(
             raise ValueError(f"measure_training: {name} must be >= {0 if name == 'warmup' else 1} (got {value})")
     runs = []
     for v in variants:
-        t = apply_task_overrides(task or TaskConfig.preset(v.cfg.preset), v.cfg.task_overrides)
+        t = apply_task_overrides(task or TaskConfig.preset(v.cfg.preset), list(v.cfg.training_task_overrides))
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the models
             env, runner = build_runner(v.cfg, t, device)
         runs.append((v, runner))
