@@ -64,8 +64,10 @@ class TrainConfig:
     (``train --task`` appends to these; evaluation uses the preset as is)."""
     seed: int = 0
     """Seed for torch, the env generator and PPO."""
-    threads: int = 2
-    """torch.set_num_threads for the run (CPU)."""
+    threads: int = 1
+    """torch.set_num_threads for the run (CPU): the rollout's kernels. The fast update runs actor and
+    critic as two single-threaded streams whatever this is (``parallel_update``). Default 1: on a
+    shared 2-core CPU two-thread kernels collapse (BENCHMARKS.md, issue 12)."""
     save_interval: int = 25
     """Iterations between checkpoints."""
     fast_update: bool = True
