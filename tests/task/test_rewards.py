@@ -16,7 +16,8 @@ def events(hit: bool, success: bool, radius: float) -> StepEvents:
     t = torch.tensor
     return StepEvents(contact=t([hit]), hit=t([hit]), rewarded_hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
                       apex_z=t([1.7 if success else 0.0]), success=t([success]), scored_apex=t([success]),
-                      contact_radius=t([radius]), contact_z=t([1.05]))
+                      contact_radius=t([radius]), contact_z=t([1.05]),
+                      predicted_apex_z=t([1.75 if hit else 0.0]))
 
 
 def test_terms_match_equation_6():
@@ -61,3 +62,20 @@ def test_zero_weight_disables_a_term():
     terms = reward_terms(w, events(True, False, 0.0), quad, quat, quad, a, a)
     assert float(terms["xy"][0]) == 0.0 and float(terms["hit"][0]) == 0.0
     assert float(terms["contact"][0]) == 10.0
+
+
+def test_apex_shaping_pays_at_the_hit_by_the_predicted_apex():
+    """r_apex_shaping = w exp(-|z_pred - z_mid| / s) on a hit, 0 otherwise and 0 with weight 0 (the
+    paper's recipe)."""
+    import math
+
+    w = RewardWeights(apex_shaping=25.0, apex_shaping_scale=0.2)
+    z = torch.zeros(1, 3)
+    q = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    a = torch.zeros(1, 4)
+    ev = events(True, False, 0.0)
+    terms = reward_terms(w, ev, z, q, z, a, a, apex_window=(1.6, 1.85))
+    assert abs(float(terms["apex_shaping"][0]) - 25.0 * math.exp(-abs(1.75 - 1.725) / 0.2)) < 1e-5
+    assert float(reward_terms(w, events(False, False, 0.0), z, q, z, a, a, apex_window=(1.6, 1.85))
+                 ["apex_shaping"][0]) == 0.0
+    assert float(reward_terms(RewardWeights(), ev, z, q, z, a, a, apex_window=(1.6, 1.85))["apex_shaping"][0]) == 0.0
