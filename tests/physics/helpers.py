@@ -58,3 +58,18 @@ def run(state: SimState, command: torch.Tensor, params: SimParams, steps: int) -
         state, ev = step(state, command, params)
         events.append(ev)
     return state, events
+
+
+def mix(thrust: torch.Tensor, torque: torch.Tensor, params: SimParams) -> torch.Tensor:
+    """Collective thrust (N,) and body torque (N, 3) -> rotor forces (N, 4) through the simulator's mixer
+    (``rate_controller.mix_rows``: thrust, then roll/pitch, then yaw)."""
+    from jugglerl.physics.consts import allocation_matrix, consts
+    from jugglerl.physics.rate_controller import mix_rows, thrust_split
+
+    quad = params.quad
+    a_inv = torch.linalg.inv(allocation_matrix(quad)).to(dtype=torque.dtype, device=torque.device)
+    c = consts(params, torque.device, torque.dtype)
+    base, headroom = thrust_split(thrust, quad)
+    rp = a_inv[:, 1:3] @ torque[:, :2].T / quad.k_f
+    yaw = a_inv[0, 3] * c.spin[0, 0] * torque[:, 2] / quad.k_f
+    return (mix_rows(base, headroom, rp, yaw, c, quad.omega_max**2) * quad.k_f).T

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import shutil
+from dataclasses import replace
 
 import pytest
 import torch
 
-from jugglerl.params import SimParams
+from jugglerl.params import RacketParams, SimParams
 from jugglerl.physics import make_step
+from jugglerl.physics.consts import consts
 from jugglerl.physics.fused import step_components
-from jugglerl.physics.rate_controller import consts
 from jugglerl.physics.sim import _rows, _state_rows, _step_rows
 
 from .helpers import F64, ctbr_from_action, drop_state
@@ -26,7 +27,11 @@ def _scenario(p: SimParams, n: int, dtype: torch.dtype, seed: int = 0):
     return state, [ctbr_from_action(a, p) for a in actions]
 
 
-@pytest.mark.parametrize("params", [SimParams(), SimParams(ball_drag=False), SimParams(ball_reaction=False)])
+FRICTION = SimParams(racket=RacketParams(friction=0.3))
+
+
+@pytest.mark.parametrize("params", [SimParams(), SimParams(ball_drag=False), SimParams(ball_reaction=False), FRICTION,
+                                    replace(FRICTION, ball_reaction=False)])
 def test_component_implementation_matches_rows_eagerly(params: SimParams) -> None:
     """What torch.compile runs, executed eagerly, equals the eager rows step (float64)."""
     state, commands = _scenario(params, 128, F64)

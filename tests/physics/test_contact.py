@@ -9,7 +9,7 @@ import torch
 
 from jugglerl.params import QuadParams, RacketParams, SimParams
 from jugglerl.physics import SimState, reset, step
-from jugglerl.physics.rate_controller import consts
+from jugglerl.physics.consts import consts
 from jugglerl.physics.rotations import quat_to_matrix
 from jugglerl.physics.sim import _rows, _state_rows, _step_rows
 

@@ -9,10 +9,11 @@ import torch
 
 from jugglerl.params import QuadParams, SimParams
 from jugglerl.physics import reset, step
+from jugglerl.physics.consts import allocation_matrix, consts
 from jugglerl.physics.quadrotor import hover_rotor_speed
-from jugglerl.physics.rate_controller import allocation_matrix, consts, mix, rate_control_rows, thrust_split
+from jugglerl.physics.rate_controller import rate_control_rows, thrust_split
 
-from .helpers import F64, hover_command, run
+from .helpers import F64, hover_command, mix, run
 
 
 def test_hover_holds_altitude_for_5_s() -> None:

@@ -11,13 +11,14 @@ uses it only under ``torch.compile``.
 
 from __future__ import annotations
 
-import math
-
 import torch
 
 from jugglerl.params import SimParams
+from jugglerl.physics.ball import ball_drag_k
+from jugglerl.physics.consts import ROTOR_SPIN, Consts
 from jugglerl.physics.quadrotor import lag_coefficients, mean_square_lag
-from jugglerl.physics.rate_controller import ROTOR_SPIN, Consts
+from jugglerl.physics.racket import contact_env, friction_impulse
+from jugglerl.physics.rate_controller import thrust_split
 
 Vec = list[torch.Tensor]
 
@@ -51,14 +52,11 @@ def step_components(
     e_sweet, e_outer, ball_mass = per_env
     cmd = list(command.unbind(0))
     top = quad.omega_max**2
-    base = cmd[0].clamp(0.0, 4.0 * quad.f_max) * (0.25 / quad.k_f)
-    headroom = torch.minimum(base, top - base)
+    base, headroom = thrust_split(cmd[0], quad)
     rate_cmd = cmd[1:]
-    inv_mb = ball_mass.reciprocal()
-    inv_k_lin = inv_mb + 1.0 / quad.mass if params.ball_reaction else inv_mb
+    _, _, inv_mb, inv_k_lin = contact_env(e_sweet, e_outer, ball_mass, params).unbind(0)
     if params.ball_drag:
-        ball = params.ball
-        k_drag = (0.5 * ball.air_density * ball.drag_coefficient * math.pi * ball.radius**2) / ball_mass
+        k_drag = ball_drag_k(params.ball, ball_mass)
     decay, k1, k2 = lag_coefficients(dt, quad.motor_time_constant)
     spin = ROTOR_SPIN
     half_top = 0.5 * top
@@ -144,8 +142,12 @@ def step_components(
         ep1 = e + 1.0
         k_n = inv_k_lin + x_c * x_c * (1.0 / iy) + y_c * y_c * (1.0 / ix) if params.ball_reaction else inv_k_lin
         j_neg = ep1 * u_n * mask / k_n
-        if racket.friction > 0:
-            raise NotImplementedError("friction is only implemented in the eager step")
+        if racket.friction > 0:  # the rows implementation, on stacked components
+            rows_bv, rows_v, rows_w = torch.stack(bv), torch.stack(v), torch.stack(w)
+            rows_bv, rows_v, rows_w = friction_impulse(rows_bv - rows_v, torch.stack(rot), rows_w,
+                                                       torch.stack((x_c, y_c)), j_neg, inv_mb, rows_bv, rows_v,
+                                                       params)
+            bv, v, w = list(rows_bv.unbind(0)), list(rows_v.unbind(0)), list(rows_w.unbind(0))
         jb = j_neg * inv_mb
         bv = [bv[i] - n[i] * jb for i in range(3)]
         if params.ball_reaction:

@@ -17,7 +17,7 @@ import math
 import torch
 
 from jugglerl.params import QuadParams, SimParams
-from jugglerl.physics.rate_controller import Consts
+from jugglerl.physics.consts import Consts
 from jugglerl.physics.rotations import integrate_quat_rows
 
 

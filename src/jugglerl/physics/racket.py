@@ -93,7 +93,7 @@ def resolve_contacts(
     j_neg = ep1 * u_n * mask / k_n  # = -j <= 0: the impulse on the ball is -j_neg n
 
     if racket.friction > 0:
-        ball_vel, vel, omega = _friction_impulse(ball_vel - vel, rot, omega, xy, j_neg, inv_mb, ball_vel,
+        ball_vel, vel, omega = friction_impulse(ball_vel - vel, rot, omega, xy, j_neg, inv_mb, ball_vel,
                                                  vel, params)
     ball_vel = torch.addcmul(ball_vel, normal, j_neg * inv_mb, value=-1.0)
     if params.ball_reaction:
@@ -162,7 +162,7 @@ def contact_gathered(
     return ball_pos, ball_vel, vel, omega, loc1
 
 
-def _friction_impulse(
+def friction_impulse(
     dv: torch.Tensor,
     rot: torch.Tensor,
     omega: torch.Tensor,
@@ -173,7 +173,11 @@ def _friction_impulse(
     vel: torch.Tensor,
     params: SimParams,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Coulomb friction impulse (only built when ``racket.friction > 0``); shapes as in the caller."""
+    """Coulomb friction impulse (only built when ``racket.friction > 0``), shared by both step layouts.
+
+    dv: (3, n) ball minus drone velocity (world); rot: (9, n); omega: (3, n) body; xy: (2, n) contact
+    point; j_neg, inv_mb: (n,); ball_vel, vel: (3, n) world. Returns (ball_vel, vel, omega).
+    """
     off, mu = params.racket.offset, params.racket.friction
     m, inertia = params.quad.mass, params.quad.inertia
     # tangential relative velocity in body coordinates: R^T dv - omega x (x, y, off)

@@ -17,10 +17,11 @@ import torch
 
 from jugglerl.params import SimParams
 from jugglerl.physics.ball import ball_drag_k, ball_step_rows
+from jugglerl.physics.consts import Consts, consts
 from jugglerl.physics.fused import step_components
 from jugglerl.physics.quadrotor import hover_rotor_speed, rigid_body_rows
 from jugglerl.physics.racket import EVENT_ROWS, body_coords_rows, contact_env, contact_gathered, contact_masked
-from jugglerl.physics.rate_controller import Consts, consts, rate_control_rows, thrust_split
+from jugglerl.physics.rate_controller import rate_control_rows, thrust_split
 from jugglerl.physics.rotations import quat_rows_to_matrix
 from jugglerl.physics.state import ContactEvents, SimState
 
@@ -202,8 +203,7 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     shape gets its own compiled graph (``dynamic=False``, one graph without breaks) instead of
     recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
     on-disk cache makes later processes faster). The compiled path runs :mod:`jugglerl.physics.fused`
-    (the same equations written per component, which Inductor fuses into one loop) unless the racket
-    has friction, which only the rows implementation has.
+    (the same equations written per component, which Inductor fuses into one loop).
     """
     if not compiled:
         return lambda state, command: step(state, command, params)
@@ -215,14 +215,8 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
         if fn is None:
             c = consts(params, state.device, state.dtype)
 
-            if params.racket.friction == 0:
-
-                def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                    return step_components(params, c, rows, per_env, cmd)[:2]
-            else:  # friction is only in the rows implementation
-
-                def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                    return _step_rows(params, c, rows, per_env, cmd, False)[:2]
+            def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
+                return step_components(params, c, rows, per_env, cmd)[:2]
 
             options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
             keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
