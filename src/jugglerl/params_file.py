@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import ast
 import inspect
-import math
 from dataclasses import fields, is_dataclass, replace
 from functools import lru_cache
 from importlib import resources
@@ -24,6 +23,7 @@ from typing import Any
 import yaml
 
 from jugglerl import params as params_module
+from jugglerl.overrides import OverrideError, convert, field_types
 from jugglerl.params import SimParams
 
 DEFAULT_PARAMS_FILE = "params_default.yaml"
@@ -108,10 +108,6 @@ def save_params(path: str | Path, sim: SimParams, header: str | None = None) -> 
     return path
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 def _build(cls: type, data: Any, where: str, source: str) -> Any:
     """Typed construction of the dataclass ``cls`` from ``data``; errors name the field and the file."""
     if not isinstance(data, dict):
@@ -125,24 +121,17 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
         raise ValueError(f"params file {source}: unknown field(s) {names}; valid "
                          f"{where + ' ' if where else ''}fields: {', '.join(valid)}")
     kwargs: dict[str, Any] = {}
+    hints = field_types(cls)
     for name, value in data.items():
         key = f"{where}.{name}" if where else name
         ref = getattr(default, name)
         if is_dataclass(ref):
             kwargs[name] = _build(type(ref), value, key, source)
-        elif isinstance(ref, bool):
-            if not isinstance(value, bool):
-                raise ValueError(f"params file {source}: {key} must be true or false (got {value!r})")
-            kwargs[name] = value
-        elif isinstance(ref, tuple):
-            if not (isinstance(value, list) and len(value) == len(ref) and all(map(_is_number, value))):
-                raise ValueError(f"params file {source}: {key} must be a list of {len(ref)} numbers "
-                                 f"(got {value!r})")
-            kwargs[name] = tuple(float(v) for v in value)
-        else:
-            if not _is_number(value) or not math.isfinite(value):
-                raise ValueError(f"params file {source}: {key} must be a finite number (got {value!r})")
-            kwargs[name] = float(value) if isinstance(ref, float) else value
+            continue
+        try:  # YAML values are already typed: strings are not parsed as numbers
+            kwargs[name] = convert(value, hints[name], key, parse_text=False)
+        except OverrideError as exc:
+            raise ValueError(f"params file {source}: {exc}") from None
     try:
         return replace(default, **kwargs)
     except ValueError as exc:

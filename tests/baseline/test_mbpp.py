@@ -5,21 +5,21 @@ import torch
 
 from jugglerl.baseline import MBPPConfig, MBPPController
 from jugglerl.baseline.tracking import command_to_action
-from jugglerl.commands.eval import build_task
 from jugglerl.evaluation.evaluate import evaluate
+from jugglerl.registry import make_task
 from jugglerl.task.env import JuggleEnv
 
 
 def test_end_to_end_episode_from_a_high_release_scores_at_least_5_hits():
     torch.manual_seed(0)
-    task = build_task("paper-sim", release_height=4.0)  # restitution still randomised per env
+    task = make_task("paper-sim", release_height=4.0)  # restitution still randomised per env
     ctrl = MBPPController(task, 2)
     result = evaluate(ctrl, task, episodes=2, seconds=10.0, seed=0)
     assert result.min_successful_hits >= 5, result.successful_hits
 
 
 def test_command_to_action_inverts_the_env_mapping():
-    task = build_task("paper-sim")
+    task = make_task("paper-sim")
     env = JuggleEnv(task, 3)
     a = torch.tensor([[0.3, -0.2, 0.5, 0.1], [-0.9, 0.0, 0.0, 0.0], [1.0, 1.0, -1.0, 0.5]])
     cmd = env.action_to_command(a)
@@ -28,7 +28,7 @@ def test_command_to_action_inverts_the_env_mapping():
 
 
 def test_reset_clears_only_masked_rows_and_actions_are_bounded():
-    task = build_task("paper-sim", release_height=4.0)
+    task = make_task("paper-sim", release_height=4.0)
     env = JuggleEnv(task, 3, seed=0)
     ctrl = MBPPController(task, 3, MBPPConfig(seed=1))
     obs, _ = env.observations()
@@ -46,4 +46,4 @@ def test_bad_config_raises():
     with pytest.raises(ValueError, match="restitution"):
         MBPPConfig(restitution=1.5)
     with pytest.raises(ValueError, match="contact_heights"):
-        MBPPController(build_task("paper-sim"), 1, MBPPConfig(contact_heights=(0.5,)))
+        MBPPController(make_task("paper-sim"), 1, MBPPConfig(contact_heights=(0.5,)))

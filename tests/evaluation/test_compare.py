@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from jugglerl.commands.eval import build_task
 from jugglerl.evaluation.compare import compare_heights, heights_table
 from jugglerl.evaluation.evaluate import EvalResult
+from jugglerl.registry import make_task
 from jugglerl.viz.compare import plot_heights
 
 
@@ -27,7 +27,7 @@ def test_compare_heights_runs_every_cell_with_the_fixed_release_height(tmp_path)
         calls.append((ctrl, task.dr.ball_z, episodes))
         return _fake_result(10.0 * task.release_height + (1 if ctrl[0] == "mbpp" else 0))
 
-    cmp = compare_heights(make, ["policy", "mbpp"], lambda h: build_task("paper-sim", release_height=h),
+    cmp = compare_heights(make, ["policy", "mbpp"], lambda h: make_task("paper-sim", release_height=h),
                           [2.0, 4.0], 3, 60.0, 0, fake_eval)
     assert [c[0] for c in calls] == [("policy", 2.0), ("policy", 4.0), ("mbpp", 2.0), ("mbpp", 4.0)]
     assert all(c[1] == () and c[2] == 3 for c in calls)  # release randomisation off, episodes passed on
@@ -41,7 +41,7 @@ def test_compare_heights_runs_every_cell_with_the_fixed_release_height(tmp_path)
 
 def test_empty_heights_raise():
     with pytest.raises(ValueError, match="heights"):
-        compare_heights(lambda *a: (None, ""), ["mbpp"], lambda h: build_task("paper-sim"), [], 1, 1.0, 0,
+        compare_heights(lambda *a: (None, ""), ["mbpp"], lambda h: make_task("paper-sim"), [], 1, 1.0, 0,
                         lambda *a, **k: None)
 
 

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from jugglerl.cli import main
-from jugglerl.commands.eval import build_task
+from jugglerl.registry import make_task
 
 KEYS = ("mean_successful_hits", "std_successful_hits", "min_successful_hits", "max_successful_hits",
         "survival_rate", "cycle_limited_max_hits", "mean_apex_error_m", "mean_contact_radius_m",
@@ -27,14 +27,14 @@ def test_eval_json_has_the_documented_keys(tmp_path):
 
 
 def test_overrides_switch_randomisation_off():
-    t = build_task("paper-sim", release_height=3.0, restitution=0.8, ball_mass=0.005)
+    t = make_task("paper-sim", release_height=3.0, restitution=0.8, ball_mass=0.005)
     assert t.release_height == 3.0 and t.dr.ball_z == ()
     assert t.sim.racket.e_sweet == 0.8 and t.dr.restitution == ()
     assert t.sim.ball.mass == 0.005
     with pytest.raises(ValueError, match="release-height"):
-        build_task("real", release_height=9.0)
+        make_task("real", release_height=9.0)
     with pytest.raises(ValueError, match="e_sweet"):
-        build_task("real", restitution=1.5)
+        make_task("real", restitution=1.5)
 
 
 def test_bad_input_exits_2(tmp_path, capsys):

@@ -7,8 +7,8 @@ import json
 import pytest
 
 from jugglerl.cli import main
-from jugglerl.commands import task_from_args
 from jugglerl.params_file import load_params
+from jugglerl.registry import make_task
 
 
 @pytest.mark.slow
@@ -33,7 +33,7 @@ def test_workflow_from_logs_to_a_calibrated_file(tmp_path, capsys):
     assert (d / "heat.png").is_file() and json.loads((d / "drag.json").read_text())["tracks"] == 4
     text = (d / "cal.yaml").read_text()
     assert "# sysid thrust" in text and "# sysid restitution" in text and "# sysid drag" in text  # history kept
-    assert task_from_args("twin", cal).sim == sim
+    assert make_task("twin", cal).sim == sim
 
 
 def test_bad_logs_exit_2_with_the_reason(tmp_path, capsys):

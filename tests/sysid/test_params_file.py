@@ -7,10 +7,9 @@ from dataclasses import replace
 import pytest
 import yaml
 
-from jugglerl.commands import task_from_args
-from jugglerl.commands.eval import build_task
 from jugglerl.params import QuadParams, RacketParams, SimParams
 from jugglerl.params_file import default_params_path, dump_params, load_params, parse_params, save_params
+from jugglerl.registry import make_task
 
 
 def test_shipped_default_file_is_exactly_the_dataclass_defaults():
@@ -67,10 +66,10 @@ def test_params_replace_the_presets_physics_in_every_command(tmp_path):
     sim = replace(SimParams(), quad=replace(QuadParams(), mass=1.2), racket=RacketParams(e_sweet=0.7))
     path = save_params(tmp_path / "cal.yaml", sim)
     for preset in ("real", "twin", "paper-sim"):
-        task = task_from_args(preset, path)
+        task = make_task(preset, path)
         assert task.sim == sim and task.name == preset
-    assert task_from_args("twin").sim.racket.outer_radius == 0.10  # no file: the preset's own physics
-    t = build_task("twin", restitution=0.75, params=path)  # eval: the file first, then the eval overrides
+    assert make_task("twin").sim.racket.outer_radius == 0.10  # no file: the preset's own physics
+    t = make_task("twin", restitution=0.75, params=path)  # eval: the file first, then the eval overrides
     assert t.sim.quad.mass == 1.2 and t.sim.racket.e_sweet == 0.75
 
 

@@ -102,8 +102,14 @@ def test_torchrun_gloo_two_cpu_processes(tmp_path):
     assert int(rows[-1]["env_steps"]) == 2 * 2 * 64 * 16
 
 
+def parse_overrides(items):
+    from jugglerl.overrides import parse_fields
+    from jugglerl.training.config import TrainConfig
+
+    return parse_fields(TrainConfig, items, "--set")
+
+
 def test_set_overrides_parse_and_reject():
-    from jugglerl.commands.train import parse_overrides
 
     assert parse_overrides(["entropy_coef=0.01", "hidden_dims=128,128", "num_epochs=3"]) == {
         "entropy_coef": 0.01, "hidden_dims": (128, 128), "num_epochs": 3}
@@ -111,6 +117,12 @@ def test_set_overrides_parse_and_reject():
         parse_overrides(["nope=1"])
     with pytest.raises(ValueError, match="not a valid int"):
         parse_overrides(["num_epochs=x"])
+    assert parse_overrides(["init_thrust_at_hover=off", "task_overrides=dr.ball_xy=-0.1,0.1;rewards.xy=0"]) == {
+        "init_thrust_at_hover": False, "task_overrides": ("dr.ball_xy=-0.1,0.1", "rewards.xy=0")}
+    assert parse_overrides(["task_overrides="]) == {"task_overrides": ()}
+    for bad in ("init_thrust_at_hover=ture", "hidden_dims=64,6.5", "entropy_coef=nan", "gamma=0.9x"):
+        with pytest.raises(ValueError, match=bad.partition("=")[0]):
+            parse_overrides([bad])
 
 
 def test_task_overrides_dotted_typed_and_validated():

@@ -21,17 +21,3 @@ def add_policy_args(p: argparse.ArgumentParser) -> None:
                    help="'default' (shipped policy for --preset), a policy.pt, or a run's model_*.pt")
     p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default real)")
     add_params_arg(p)
-
-
-def task_from_args(preset: str, params: Path | str | None = None):
-    """``TaskConfig.preset(preset)`` with its ``sim`` replaced by the parameter file ``params`` (if given)."""
-    from dataclasses import replace
-
-    from jugglerl.task.config import TaskConfig
-
-    task = TaskConfig.preset(preset)
-    if params is None:
-        return task
-    from jugglerl.params_file import load_params
-
-    return replace(task, sim=load_params(params))

@@ -1,36 +1,19 @@
 """``jugglerl bench``: simulator throughput (env-steps/s) and peak memory, eager and compiled;
 ``--mbpp``: the MBPP baseline's batched planning time.
 
-One env-step is one 50 Hz control step with all its physics sub-steps. Commands are random CTBR
-around hover (thrust m g (1 + 5 % noise), body rates 0.3 rad/s noise, drawn before timing); balls
-are dropped onto the rackets from 0.4-1.2 m and bounce (about one contact per env every 0.5-1 s,
-like juggling); envs whose ball fell away or stopped bouncing (or whose drone tilted past 60 deg)
-are re-seeded between timed repeats. Each
-configuration gets one untimed warm-up repeat (which also compiles), then ``--repeats`` timed
-repeats of ``--steps`` steps; the median is reported.
-
-``--mbpp``: instead, the MBPP baseline's planning cost. N envs of the paper-sim task are driven by
-MBPP for ``--warmup-steps`` (so balls are in flight, hits are being planned); then, per timed repeat,
-one batched replan (``MBPPController.replan``: impact prediction, aim, candidate primitives, feasibility,
-selection) and one full controller step (``act``: filter + replan + tracking) are timed on the same
-observation, and the env advances one step with that action. Medians over ``--repeats`` (default 50
-with --mbpp).
-
-Peak memory: on CUDA ``torch.cuda.max_memory_allocated`` per configuration; on CPU the process's
-resident-set high-water mark (``resource.getrusage(RUSAGE_SELF).ru_maxrss``), which includes the
-Python/torch baseline and only grows, so later configurations report the maximum so far.
+Parsing and printing only: the simulator benchmark (scenario, timing, medians, peak memory) is
+:mod:`jugglerl.physics.bench`, the MBPP planning benchmark :mod:`jugglerl.baseline.bench`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
-MODES = ("eager", "compiled")
+MODES = ("eager", "compiled")  # = jugglerl.physics.bench.MODES (not imported: keeps --help fast)
+
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -60,155 +43,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def bench_mbpp(n: int, device, repeats: int, warmup: int, seed: int) -> dict:
-    """Median wall time of one batched MBPP replan and one full MBPP step for ``n`` envs."""
-    import torch
-
-    from jugglerl.baseline import MBPPController
-    from jugglerl.commands.eval import build_task
-    from jugglerl.task.env import JuggleEnv
-
-    task = build_task("paper-sim")
-    env = JuggleEnv(task, n, device=device, seed=seed)
-    ctrl = MBPPController(task, n, device=device)
-    obs, _ = env.observations()
-    for _ in range(warmup):
-        obs = env.step(ctrl.act(obs)).obs
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-    plan_s, act_s, impact = [], [], 0.0
-    for _ in range(repeats):
-        o = obs.to(ctrl.dtype)
-        pos, rot, vel = o[:, 0:3], o[:, 3:12].reshape(-1, 3, 3), o[:, 12:15]
-        a0 = ctrl.thrust_acc.unsqueeze(-1) * rot[:, :, 2] - ctrl.g * ctrl.ez
-        sync()
-        t0 = time.perf_counter()
-        ctrl.replan(pos, vel, a0)
-        sync()
-        plan_s.append(time.perf_counter() - t0)
-        impact += float(ctrl.diagnostics["impact_mode"].float().mean())
-        t0 = time.perf_counter()
-        action = ctrl.act(obs)
-        sync()
-        act_s.append(time.perf_counter() - t0)
-        obs = env.step(action).obs
-    return {"envs": n, "plan_ms": 1000 * statistics.median(plan_s), "act_ms": 1000 * statistics.median(act_s),
-            "_impact_fraction": impact / repeats, "_plan_range": (1000 * min(plan_s), 1000 * max(plan_s))}
-
-
-def _peak_mem_mb(device) -> float:
-    import torch
-
-    if device.type == "cuda":
-        return torch.cuda.max_memory_allocated(device) / 2**20
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
-
-
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-class _Scenario:
-    """Drones hovering at 1 m with balls dropped onto their rackets, and a bank of random commands."""
-
-    def __init__(self, params, n: int, device, dtype, seed: int, bank: int = 16) -> None:
-        import torch
-
-        self.params, self.n, self.device, self.dtype = params, n, device, dtype
-        self.gen = torch.Generator(device="cpu").manual_seed(seed)
-        q = params.quad
-        cmds = []
-        for _ in range(bank):
-            noise = torch.randn(n, 4, generator=self.gen, dtype=torch.float64)
-            cmd = torch.cat((q.mass * q.gravity * (1.0 + 0.05 * noise[:, :1]), 0.3 * noise[:, 1:]), 1)
-            cmds.append(cmd.to(device=device, dtype=dtype))
-        self.commands = cmds
-        self.state = self.fresh(n)
-
-    def fresh(self, n: int):
-        import torch
-
-        from jugglerl.physics import reset
-
-        p = self.params
-        pos = torch.zeros(n, 3, dtype=torch.float64)
-        pos[:, 2] = 1.0
-        ball = pos.clone()
-        ball[:, :2] += 0.01 * torch.randn(n, 2, generator=self.gen, dtype=torch.float64)
-        drop = 0.4 + 0.8 * torch.rand(n, generator=self.gen, dtype=torch.float64)
-        ball[:, 2] += p.racket.offset + p.ball.radius + drop
-        return reset(p, pos.to(self.device, self.dtype), ball.to(self.device, self.dtype))
-
-    def reseed(self) -> int:
-        """Re-seed envs whose ball fell below the racket or stopped bouncing (arc apex < 10 cm above the
-        racket), or whose drone tilted past 60 deg."""
-        import torch
-
-        s = self.state
-        racket_z = s.pos[:, 2] + self.params.racket.offset
-        apex = s.ball_pos[:, 2] + s.ball_vel[:, 2].clamp_min(0) ** 2 / (2 * self.params.quad.gravity)
-        fell = (s.ball_pos[:, 2] < racket_z - 0.05) | (apex < racket_z + self.params.ball.radius + 0.1)
-        tilted = (1.0 - 2.0 * (s.quat[:, 1] ** 2 + s.quat[:, 2] ** 2)) < 0.5  # body z . world z < cos 60
-        bad = fell | tilted | ~torch.isfinite(s.pos).all(1)
-        count = int(bad.sum())
-        if count:
-            self.state = s.where(bad, self.fresh(self.n))
-        return count
-
-    def run(self, fn, steps: int) -> tuple[float, int]:
-        """Time ``steps`` control steps; returns (seconds, contacts)."""
-        import torch
-
-        sync = torch.cuda.synchronize if self.device.type == "cuda" else (lambda: None)
-        state, bank = self.state, self.commands
-        contacts = torch.zeros((), dtype=torch.int64, device=self.device)
-        sync()
-        t0 = time.perf_counter()
-        for k in range(steps):
-            state, ev = fn(state, bank[k % len(bank)])
-            contacts += ev.contact.sum()
-        sync()
-        elapsed = time.perf_counter() - t0
-        self.state = state
-        return elapsed, int(contacts)
-
-
-def bench_one(params, n: int, mode: str, device, dtype, repeats: int, steps: int, seed: int) -> dict:
-    """Benchmark one (envs, mode) configuration; returns the JSON record plus diagnostics."""
-    import torch
-
-    from jugglerl.physics import make_step
-
-    if device.type == "cuda":
-        torch.cuda.reset_peak_memory_stats(device)
-    scen = _Scenario(params, n, device, dtype, seed)
-    fn = make_step(params, compiled=(mode == "compiled"))
-    t0 = time.perf_counter()
-    scen.run(fn, 2)  # first call compiles in compiled mode
-    warm = time.perf_counter() - t0
-    if steps <= 0:  # about 0.4 s per repeat, from the warm-up speed
-        dt, _ = scen.run(fn, 5)
-        steps = int(min(400, max(20, 0.4 / max(dt / 5, 1e-6))))
-    scen.run(fn, steps)  # warm-up repeat
-    rates, contacts, reseeded = [], 0, 0
-    for r in range(repeats):
-        reseeded += scen.reseed()
-        elapsed, c = scen.run(fn, steps)
-        contacts += c
-        rates.append(n * steps / elapsed)
-        _log(f"  [{mode} {n}] repeat {r + 1}/{repeats}: {rates[-1] / 1e6:.3f} M env-steps/s")
-    return {
-        "envs": n,
-        "mode": mode,
-        "env_steps_per_s": statistics.median(rates),
-        "peak_mem_mb": round(_peak_mem_mb(device), 1),
-        "_steps": steps,
-        "_first_call_s": warm,
-        "_contacts_per_env_step": contacts / (n * steps * repeats),
-        "_reseeded": reseeded,
-        "_spread": (min(rates), max(rates)),
-    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -216,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     from jugglerl.devices import resolve_device
     from jugglerl.params import SimParams
+    from jugglerl.physics.bench import bench_step
 
     if any(n < 1 for n in args.envs):
         raise ValueError(f"--envs must be positive integers (got {args.envs})")
@@ -240,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         for mode in args.mode:
             for n in args.envs:
                 _log(f"[{mode} {n}] warm-up{' + compile' if mode == 'compiled' else ''} ...")
-                rec = bench_one(params, n, mode, device, dtype, args.repeats, args.steps, args.seed)
+                rec = bench_step(params, n, mode, device, dtype, args.repeats, args.steps, args.seed, _log)
                 lo, hi = rec["_spread"]
                 _log(f"[{mode} {n}] median {rec['env_steps_per_s'] / 1e6:.3f} M env-steps/s "
                      f"(range {lo / 1e6:.3f}-{hi / 1e6:.3f}; {rec['_steps']} steps x {args.repeats}; "
@@ -267,6 +104,8 @@ def _write_json(path: Path | None, records: list[dict]) -> None:
 
 def _run_mbpp(args: argparse.Namespace, device) -> int:
     import torch
+
+    from jugglerl.baseline.bench import bench_mbpp
 
     repeats = args.repeats
     _log(f"jugglerl bench --mbpp: device {device}, {torch.get_num_threads()} thread(s), {repeats} repeats, "

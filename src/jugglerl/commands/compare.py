@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.registry import CONTROLLERS, make_controller, make_task
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -19,7 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("what", choices=("heights",), help="the comparison to run (heights: the paper's Fig. 3)")
     p.add_argument("--heights", type=float, nargs="+", default=list(DEFAULT_HEIGHTS),
                    help="release heights in m (default 1.5 2.0 2.5 3.0 3.5 4.0 4.5)")
-    p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=("policy", "mbpp"),
+    p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=CONTROLLERS,
                    help="controllers to compare (default: policy mbpp)")
     add_policy_args(p)
     p.set_defaults(preset="paper-sim")
@@ -43,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.commands.eval import build_controller, build_task
+    from jugglerl.commands.eval import controller_options
     from jugglerl.devices import resolve_device
     from jugglerl.evaluation.compare import compare_heights, heights_table
     from jugglerl.evaluation.evaluate import evaluate
@@ -56,14 +57,15 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
 
+    options = controller_options(args)
+
     def make(name: str, task, n: int):
-        ns = argparse.Namespace(**{**vars(args), "controller": name})
-        return build_controller(ns, task, n, device)
+        return make_controller(name, task, n, device, options)
 
     def evaluate_fn(ctrl, task, **kw):
         return evaluate(ctrl, task, device=device, **kw)
 
-    cmp = compare_heights(make, args.controllers, lambda h: build_task(args.preset, release_height=h), args.heights,
+    cmp = compare_heights(make, args.controllers, lambda h: make_task(args.preset, release_height=h), args.heights,
                           args.episodes, args.seconds, args.seed, evaluate_fn,
                           progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     args.out.mkdir(parents=True, exist_ok=True)

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import replace
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.registry import CONTROLLERS, ControllerOptions, make_controller, make_task
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -37,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def add_controller_args(p: argparse.ArgumentParser) -> None:
     """--controller and the MBPP options (shared by eval and compare)."""
-    p.add_argument("--controller", default="policy", choices=("policy", "mbpp"),
+    p.add_argument("--controller", default="policy", choices=CONTROLLERS,
                    help="policy (trained, --checkpoint) or mbpp (model-based baseline); default policy")
     p.add_argument("--mbpp-open-loop", action="store_true",
                    help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
@@ -45,45 +45,10 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
 
 
-def build_controller(args: argparse.Namespace, task, num_envs: int, device, preset: str | None = None):
-    """The controller named by ``args.controller`` for ``num_envs`` envs of ``task``.
-
-    Returns (controller, description) where description names the checkpoint or the MBPP variant.
-    """
-    if args.controller == "mbpp":
-        from jugglerl.baseline import MBPPConfig, MBPPController
-
-        cfg = MBPPConfig(replan=not args.mbpp_open_loop, mocap_sigma=args.mocap_sigma, seed=args.seed)
-        name = "mbpp (open loop)" if args.mbpp_open_loop else "mbpp"
-        return MBPPController(task, num_envs, cfg, device=device), name
-    from jugglerl.training.checkpoints import load_policy
-
-    policy = load_policy(args.checkpoint, preset=preset or args.preset, device=device)
-    return policy, policy.meta.get("path")
-
-
-def build_task(preset: str, release_height: float | None = None, restitution: float | None = None,
-               ball_mass: float | None = None, params: Path | None = None):
-    """Preset (physics from the ``params`` file if given) with the eval overrides applied (fixed values
-    switch the matching randomisation off)."""
-    from jugglerl.commands import task_from_args
-    from jugglerl.params import BallParams, RacketParams
-
-    task = task_from_args(preset, params)
-    dr, sim = task.dr, task.sim
-    if release_height is not None:
-        if not task.ball_z_bounds[0] < release_height < task.ball_z_bounds[1]:
-            raise ValueError(f"--release-height must be inside the ball workspace {task.ball_z_bounds} m")
-        task = replace(task, release_height=release_height)
-        dr = replace(dr, ball_z=())
-    if restitution is not None:
-        racket = RacketParams(**{**sim.racket.__dict__, "e_sweet": restitution})
-        sim = replace(sim, racket=racket)
-        dr = replace(dr, restitution=())
-    if ball_mass is not None:
-        sim = replace(sim, ball=BallParams(**{**sim.ball.__dict__, "mass": ball_mass}))
-        dr = replace(dr, ball_mass=())
-    return replace(task, sim=sim, dr=dr)
+def controller_options(args: argparse.Namespace) -> ControllerOptions:
+    """The registry's controller options from the parsed flags (eval and compare)."""
+    return ControllerOptions(checkpoint=args.checkpoint, preset=args.preset, mbpp_open_loop=args.mbpp_open_loop,
+                             mocap_sigma=args.mocap_sigma, seed=args.seed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
-    task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass, args.params)
-    controller, name = build_controller(args, task, args.episodes, device)
+    task = make_task(args.preset, args.params, args.release_height, args.restitution, args.ball_mass)
+    controller, name = make_controller(args.controller, task, args.episodes, device, controller_options(args))
     result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
                       device=device, progress=True)
     print(f"controller: {name}")

@@ -26,8 +26,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.commands import task_from_args
     from jugglerl.devices import resolve_device
+    from jugglerl.registry import make_task
     from jugglerl.training.checkpoints import load_policy
     from jugglerl.viz.plots import plot_trajectory
     from jugglerl.viz.trajectory import rollout
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out} exists and is not a folder")
     torch.set_num_threads(min(2, torch.get_num_threads()))
     device = resolve_device(args.device)
-    task = task_from_args(args.preset, args.params)
+    task = make_task(args.preset, args.params)
     policy = load_policy(args.checkpoint, preset=args.preset, device=device)
 
     traj = rollout(policy, task, seconds=args.seconds, seed=args.seed, device=device)

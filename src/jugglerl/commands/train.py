@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from jugglerl.commands import add_params_arg, task_from_args
+from jugglerl.commands import add_params_arg
 from jugglerl.task.config import PRESETS
 from jugglerl.training.config import PROFILES
 
@@ -42,35 +42,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def parse_overrides(items: list[str]) -> dict:
-    """``["entropy_coef=0.01", "hidden_dims=128,128"]`` -> typed TrainConfig overrides."""
-    from dataclasses import fields
-
-    from jugglerl.training.config import TrainConfig
-
-    types = {f.name: type(getattr(TrainConfig(), f.name)) for f in fields(TrainConfig)}
-    out: dict = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or key not in types:
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(sorted(types))}")
-        kind = types[key]
-        try:
-            if key == "task_overrides":  # ';'-separated FIELD=VALUE items; empty: none
-                out[key] = tuple(x for x in text.split(";") if x)
-            elif kind is tuple:
-                out[key] = tuple(int(x) for x in text.split(",") if x)
-            elif kind is bool:
-                out[key] = text.lower() in ("1", "true", "yes", "on")
-            else:
-                out[key] = kind(text)
-        except ValueError:
-            raise ValueError(f"--set {item!r}: {text!r} is not a valid {kind.__name__}") from None
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
+    from jugglerl.overrides import parse_fields
+    from jugglerl.registry import make_task
     from jugglerl.training.config import TrainConfig
     from jugglerl.training.runner import TrainingDiverged
     from jugglerl.training.train import train
@@ -81,14 +56,14 @@ def run(args: argparse.Namespace) -> int:
         overrides["num_envs"] = args.envs
     if args.threads is not None:
         overrides["threads"] = args.threads
-    overrides.update(parse_overrides(args.set))
+    overrides.update(parse_fields(TrainConfig, args.set, "--set"))
     if args.task:
         base = overrides.get("task_overrides", TrainConfig.from_profile(args.profile).task_overrides)
         overrides["task_overrides"] = (*base, *args.task)
     cfg = TrainConfig.from_profile(args.profile, **overrides)
     # preset, then the parameter file; train() then applies cfg.task_overrides (the training defaults,
     # then --task); the result is saved in the run's config.yaml and policy.pt
-    task = task_from_args(args.preset, args.params)
+    task = make_task(args.preset, args.params)
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0
