@@ -13,7 +13,7 @@ from jugglerl.cli import main
 from jugglerl.deploy.export import EXPORT_FORMAT, OnnxPolicy, config_hash
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
-from jugglerl.task.observations import OBS_NAMES
+from jugglerl.task.interface import OBS_NAMES
 from jugglerl.training.checkpoints import load_policy
 
 

@@ -1,7 +1,7 @@
 """gymnasium adapters over :class:`~jugglerl.task.env.JuggleEnv`, so other RL libraries can train on it.
 
 * :class:`JuggleVectorEnv` — a ``gymnasium.vector.VectorEnv`` of N envs stepped as one batch.
-  Observations (N, 24) float32 (the policy observation, see ``jugglerl.task.observations``),
+  Observations (N, 24) float32 (the policy observation, see ``jugglerl.task.interface``),
   actions (N, 4) in [-1, 1] (thrust, roll, pitch, yaw rate). Auto-reset is *same-step*
   (``metadata["autoreset_mode"] == AutoresetMode.SAME_STEP``): when row i ends, the returned
   observation row i is already the first observation of its next episode, and, following
@@ -38,12 +38,11 @@ from gymnasium.vector.utils import batch_space
 
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import EPISODE_STATS, JuggleEnv, StepResult
-from jugglerl.task.observations import POLICY_OBS_DIM
+from jugglerl.task.interface import ACTION_DIM, POLICY_OBS_DIM
 
 ENV_ID = "jugglerl/Juggle-v0"
 """Registered gymnasium id (single env and vector entry point)."""
 
-ACTION_DIM = 4
 FINAL_INFO_KEYS = (*EPISODE_STATS, "survived")
 """Episode statistics reported in ``final_info`` (plus ``cause``)."""
 

@@ -16,10 +16,12 @@ from tensordict import TensorDict
 from jugglerl.params import to_dict
 from jugglerl.task.config import REWARD_TERMS
 from jugglerl.task.env import JuggleEnv, StepResult
+from jugglerl.task.interface import ACTION_DIM
 
 
-def episode_log(result: StepResult) -> dict[str, torch.Tensor]:
-    """Per-episode scalars of the envs that finished in ``result`` (empty dict if none did)."""
+def episode_log(result: StepResult, control_dt: float) -> dict[str, torch.Tensor]:
+    """Per-episode scalars of the envs that finished in ``result`` (empty dict if none did); ``control_dt``:
+    seconds per env step (``TaskConfig.control_dt``)."""
     done = result.done
     if not bool(done.any()):
         return {}
@@ -27,7 +29,7 @@ def episode_log(result: StepResult) -> dict[str, torch.Tensor]:
     log = {f"/reward/{k}": ep[f"ep_{k}"] for k in REWARD_TERMS}
     log["/episode/successful_hits"] = ep["successful_hits"]
     log["/episode/hits"] = ep["hits"]
-    log["/episode/length_s"] = ep["length"] * 0.02
+    log["/episode/length_s"] = ep["length"] * control_dt
     log["/episode/survived"] = ep["survived"]
     for cause, mask in result.causes.items():
         log[f"/termination/{cause}"] = mask[done].float()
@@ -40,7 +42,7 @@ class RslRlVecEnv(VecEnv):
     def __init__(self, env: JuggleEnv) -> None:
         self.env = env
         self.num_envs = env.num_envs
-        self.num_actions = 4
+        self.num_actions = ACTION_DIM
         self.max_episode_length = env.cfg.episode_length
         self.device = env.device
         self.cfg = to_dict(env.cfg)
@@ -66,5 +68,5 @@ class RslRlVecEnv(VecEnv):
         r = self.env.step(actions)
         self.last_result = r
         self._obs = self._pack(r.obs, r.critic_obs)
-        extras = {"time_outs": r.truncated, "log": episode_log(r)}
+        extras = {"time_outs": r.truncated, "log": episode_log(r, self.env.cfg.control_dt)}
         return self._obs, r.reward, r.done.long(), extras

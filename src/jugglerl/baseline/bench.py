@@ -16,6 +16,7 @@ import torch
 
 from jugglerl.baseline.mbpp import MBPPController
 from jugglerl.registry import make_env
+from jugglerl.task.interface import obs_part
 
 
 def bench_mbpp(n: int, device: torch.device, repeats: int, warmup: int, seed: int) -> dict:
@@ -30,7 +31,7 @@ def bench_mbpp(n: int, device: torch.device, repeats: int, warmup: int, seed: in
     plan_s, act_s, impact = [], [], 0.0
     for _ in range(repeats):
         o = obs.to(ctrl.dtype)
-        pos, rot, vel = o[:, 0:3], o[:, 3:12].reshape(-1, 3, 3), o[:, 12:15]
+        pos, rot, vel = obs_part(o, "quad_pos"), obs_part(o, "rot"), obs_part(o, "quad_vel")
         a0 = ctrl.thrust_acc.unsqueeze(-1) * rot[:, :, 2] - ctrl.g * ctrl.ez
         sync()
         t0 = time.perf_counter()

@@ -44,6 +44,7 @@ from jugglerl.baseline.tracking import TrackingConfig, command_to_action, track
 from jugglerl.estimation.ball_filter import BallFilterConfig, BallKalmanFilter
 from jugglerl.params import BallParams
 from jugglerl.task.config import TaskConfig
+from jugglerl.task.interface import obs_part
 
 _PLAN_FIELDS = ("p0", "v0", "a0", "alpha", "beta", "gamma", "duration")
 
@@ -198,8 +199,8 @@ class MBPPController:
         """(N, 24) observations -> (N, 4) actions in [-1, 1]."""
         cfg, dt = self.cfg, self.dt
         o = obs.to(self.device, self.dtype)
-        pos, rot, vel = o[:, 0:3], o[:, 3:12].reshape(-1, 3, 3), o[:, 12:15]
-        meas = o[:, 15:18]
+        pos, rot, vel = obs_part(o, "quad_pos"), obs_part(o, "rot"), obs_part(o, "quad_vel")
+        meas = obs_part(o, "ball_pos")
         if cfg.mocap_sigma > 0:
             noise = torch.randn(meas.shape, generator=self.gen, device=self.device, dtype=torch.float32)
             meas = meas + cfg.mocap_sigma * noise.to(self.dtype)

@@ -97,6 +97,7 @@ def _run(args: argparse.Namespace) -> int:
     from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
     from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver, parse_endpoint
     from jugglerl.task.config import TaskConfig
+    from jugglerl.task.interface import max_collective_thrust
 
     torch.set_num_threads(1)
     set_realtime(args.realtime)
@@ -107,7 +108,8 @@ def _run(args: argparse.Namespace) -> int:
     policy = OnnxPolicy(args.policy)
     task = TaskConfig.preset(args.preset or policy.preset)
     if cmd_ep.scheme == "mavlink":
-        mcfg = MavlinkSinkConfig() if args.max_thrust is None else MavlinkSinkConfig(max_thrust=args.max_thrust)
+        max_thrust = max_collective_thrust(task.sim.quad) if args.max_thrust is None else args.max_thrust
+        mcfg = MavlinkSinkConfig(max_thrust=max_thrust)
         sink = MavlinkSink(cmd_ep.host, cmd_ep.port, mcfg)
     else:
         sink = LcpCommandSink(cmd_ep.host, cmd_ep.port)

@@ -36,7 +36,7 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
     from jugglerl.deploy.fake_vehicle import scripted_state
     from jugglerl.deploy.runtime import state_observation
     from jugglerl.task.config import TaskConfig
-    from jugglerl.task.env import action_to_ctbr
+    from jugglerl.task.interface import action_to_ctbr
 
     policy = OnnxPolicy(policy_path)
     task = TaskConfig.preset(policy.preset)

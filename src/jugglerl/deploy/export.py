@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.observations import OBS_NAMES, POLICY_OBS_DIM
+from jugglerl.task.interface import OBS_NAMES, POLICY_OBS_DIM
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
 INPUT_NAME = "obs"

@@ -19,9 +19,11 @@ import contextlib
 import math
 import socket
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from jugglerl.deploy.lcp import MODE_HOVER, CommandMsg
+from jugglerl.params import QuadParams
+from jugglerl.task.interface import max_collective_thrust
 
 TYPE_MASK_CTBR = 128
 """ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE: follow body rates and thrust."""
@@ -33,8 +35,9 @@ TYPE_MASK_ATTITUDE = 1 | 2 | 4
 class MavlinkSinkConfig:
     """MAVLink identities and the thrust normalisation."""
 
-    max_thrust: float = 4 * 5.39e-6 * 1356.6**2
-    """Collective thrust (N) that maps to MAVLink thrust 1.0 (default: 4 rotors at max speed, 39.7 N)."""
+    max_thrust: float = field(default_factory=lambda: max_collective_thrust(QuadParams()))
+    """Collective thrust (N) that maps to MAVLink thrust 1.0 (default: 4 rotors at Omega_max of the
+    default QuadParams, 39.7 N; ``deploy run`` passes the task's airframe)."""
     source_system: int = 1
     """Our MAVLink system id (same vehicle as the flight controller)."""
     source_component: int = 191

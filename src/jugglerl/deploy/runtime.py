@@ -6,7 +6,7 @@ and drains it whenever datagrams arrive, so the newest state is at most one ``se
 Cycles whose deadline passed by more than a period are skipped (counted in ``overruns``).
 
 Observation and action use the training code itself: ``task.observations.policy_observation``
-and ``task.env.action_to_ctbr``.
+and ``task.interface.action_to_ctbr``.
 
 Failsafe: the cycle sends a level-attitude hover (mode ``MODE_HOVER``, hover thrust m g, zero rates,
 level attitude keeping the last yaw) and counts the reason when there is no state yet
@@ -32,7 +32,7 @@ from jugglerl.deploy.export import OnnxPolicy
 from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg, StateMsg
 from jugglerl.deploy.telemetry import TelemetryWriter
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.env import action_to_ctbr
+from jugglerl.task.interface import action_to_ctbr
 from jugglerl.task.observations import policy_observation
 
 log = logging.getLogger("jugglerl.deploy")

@@ -20,6 +20,7 @@ from tqdm import tqdm
 from jugglerl.controllers import Controller, reset_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
+from jugglerl.task.interface import obs_part
 
 
 @dataclass
@@ -79,7 +80,7 @@ def evaluate(
     task = replace(task, episode_length=steps)
     env = JuggleEnv(task, episodes, device=device, seed=seed)
     obs, _ = env.observations()
-    rel0 = obs[:, 15:18] - obs[:, 0:3]  # ball - drone at release (observation layout, task/observations.py)
+    rel0 = obs_part(obs, "rel_pos")  # ball - drone at release
     finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
     stats: dict[str, torch.Tensor] = {}
     causes = {c: 0 for c in (*TERMINATION_CAUSES, "time_out")}

@@ -16,6 +16,7 @@ from jugglerl.physics import make_step, reset
 from jugglerl.physics.state import ContactEvents, SimState
 from jugglerl.task.config import REWARD_TERMS, TaskConfig
 from jugglerl.task.events import HitTracker, StepEvents, update_events
+from jugglerl.task.interface import ACTION_DIM, action_to_ctbr, hover_action
 from jugglerl.task.observations import critic_observation, policy_observation
 from jugglerl.task.rewards import reward_terms
 
@@ -62,18 +63,6 @@ class StepResult:
     @property
     def done(self) -> torch.Tensor:
         return self.terminated | self.truncated
-
-
-def action_to_ctbr(action: torch.Tensor, cfg: TaskConfig) -> torch.Tensor:
-    """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [collective thrust N, body rates rad/s].
-
-    The one action mapping (training, evaluation and the deployment runtime use it): thrust =
-    (a0 + 1) / 2 * ``cfg.thrust_max_acc`` * mass, body rates = a1..a3 * ``cfg.rate_max``. Actions
-    outside [-1, 1] are clipped.
-    """
-    a = action.clamp(-1.0, 1.0)
-    thrust = (a[:, :1] + 1.0) * (0.5 * cfg.thrust_max_acc * cfg.sim.quad.mass)
-    return torch.cat((thrust, a[:, 1:] * cfg.rate_max), dim=-1)
 
 
 def _uniform(rng: tuple[float, ...], nominal: float, n: int, gen: torch.Generator,
@@ -125,8 +114,7 @@ class JuggleEnv:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self._physics = make_step(cfg.sim, compiled=compiled)
-        g, acc = cfg.sim.quad.gravity, cfg.thrust_max_acc
-        self.hover_action = torch.tensor([2.0 * g / acc - 1.0, 0.0, 0.0, 0.0], device=self.device)
+        self.hover_action = hover_action(cfg, self.device)
         self.reset()
 
     # ----------------------------------------------------------------------------------------------
@@ -135,7 +123,7 @@ class JuggleEnv:
         n, dev = self.num_envs, self.device
         self.state = sample_initial_state(self.cfg, n, self.generator, dev, self.dtype)
         self.tracker = HitTracker.initial(n, dev)
-        self.prev_action = self.hover_action.expand(n, 4).clone()
+        self.prev_action = self.hover_action.expand(n, ACTION_DIM).clone()
         self.episode_step = torch.zeros(n, dtype=torch.long, device=dev)
         self._stats = {k: torch.zeros(n, device=dev) for k in EPISODE_STATS}
         self._term_sums = {k: torch.zeros(n, device=dev) for k in REWARD_TERMS}

@@ -1,17 +1,6 @@
 """The one observation builder (training, evaluation, the twin and the deployment runtime use it).
 
-Policy observation, 24-d, in the paper's order (Sec. III-B):
-
-====== ============================== =====
-index  quantity                        frame
-====== ============================== =====
-0:3    drone position p                world, m
-3:12   rotation matrix R, row-major     body->world (R[0,0], R[0,1], ..., R[2,2])
-12:15  drone linear velocity v         world, m/s
-15:18  ball position                   world, m
-18:21  ball velocity                   world, m/s
-21:24  ball - drone relative position  world, m
-====== ============================== =====
+Policy observation: the layout (sizes, slices, names) is owned by :mod:`jugglerl.task.interface`.
 
 Critic ("privileged") observation: the 24 above, then t / T (episode progress), then optionally
 the sweet-spot restitution and the ball mass (``TaskConfig.privileged_physics``).
@@ -22,17 +11,7 @@ from __future__ import annotations
 import torch
 
 from jugglerl.physics.rotations import quat_to_matrix
-
-POLICY_OBS_DIM = 24
-OBS_NAMES = (
-    ["quad_pos_x", "quad_pos_y", "quad_pos_z"]
-    + [f"rot_{i}{j}" for i in range(3) for j in range(3)]
-    + ["quad_vel_x", "quad_vel_y", "quad_vel_z"]
-    + ["ball_pos_x", "ball_pos_y", "ball_pos_z"]
-    + ["ball_vel_x", "ball_vel_y", "ball_vel_z"]
-    + ["rel_pos_x", "rel_pos_y", "rel_pos_z"]
-)
-"""Names of the 24 policy observation entries, in order."""
+from jugglerl.task.interface import OBS_SLICES, POLICY_OBS_DIM
 
 
 def policy_observation(
@@ -47,7 +26,11 @@ def policy_observation(
     Takes plain tensors (not a SimState) so a state estimator can feed it directly.
     """
     rot = quat_to_matrix(quat).reshape(-1, 9)
-    return torch.cat((quad_pos, rot, quad_vel, ball_pos, ball_vel, ball_pos - quad_pos), dim=-1)
+    parts = {"quad_pos": quad_pos, "rot": rot, "quad_vel": quad_vel, "ball_pos": ball_pos, "ball_vel": ball_vel,
+             "rel_pos": ball_pos - quad_pos}
+    obs = torch.cat([parts[name] for name in OBS_SLICES], dim=-1)  # OBS_SLICES lists the blocks in order
+    assert obs.shape[-1] == POLICY_OBS_DIM
+    return obs
 
 
 def critic_observation(

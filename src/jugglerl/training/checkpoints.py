@@ -16,7 +16,7 @@ import torch
 from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
-from jugglerl.task.observations import POLICY_OBS_DIM
+from jugglerl.task.interface import ACTION_DIM, POLICY_OBS_DIM
 
 FORMAT = "jugglerl-policy-1"
 SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
@@ -30,7 +30,7 @@ class Policy(torch.nn.Module):
                  meta: dict | None = None) -> None:
         super().__init__()
         dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
-        self.actor = MLPModel(dummy, {"actor": ["policy"]}, "actor", 4, hidden_dims=hidden_dims,
+        self.actor = MLPModel(dummy, {"actor": ["policy"]}, "actor", ACTION_DIM, hidden_dims=hidden_dims,
                               activation=activation, obs_normalization=True,
                               distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0})
         self.obs_dim = obs_dim

@@ -22,7 +22,7 @@ from rsl_rl.runners import OnPolicyRunner
 from tqdm import tqdm
 
 from jugglerl.adapters.rsl_rl import RslRlVecEnv
-from jugglerl.task.observations import OBS_NAMES
+from jugglerl.task.interface import OBS_NAMES
 
 
 class TrainingDiverged(RuntimeError):

@@ -1,0 +1,91 @@
+"""The task's interface to controllers: action size and mapping, observation layout and slices.
+
+Dependency-light on purpose (torch and the config dataclasses only, no simulator): the policy, MBPP,
+the adapters, evaluation, the deployment runtime and the benchmarks read sizes and slices from here
+instead of writing them out, and the constants derived from parameters (maximum thrust, hover
+action) are computed from the :class:`TaskConfig` they belong to.
+
+Action, (N, ACTION_DIM) in [-1, 1]: collective thrust, roll, pitch, yaw rate (mapping in
+:func:`action_to_ctbr`). Policy observation, (N, POLICY_OBS_DIM), in the paper's order (Sec. III-B):
+
+====== ============================== =====
+index  quantity                        frame
+====== ============================== =====
+0:3    drone position p                world, m
+3:12   rotation matrix R, row-major     body->world (R[0,0], R[0,1], ..., R[2,2])
+12:15  drone linear velocity v         world, m/s
+15:18  ball position                   world, m
+18:21  ball velocity                   world, m/s
+21:24  ball - drone relative position  world, m
+====== ============================== =====
+"""
+
+from __future__ import annotations
+
+import torch
+
+from jugglerl.params import QuadParams
+from jugglerl.task.config import TaskConfig
+
+ACTION_DIM = 4
+"""Action size: collective thrust, roll rate, pitch rate, yaw rate (each in [-1, 1])."""
+ACTION_NAMES = ("thrust", "roll_rate", "pitch_rate", "yaw_rate")
+"""Names of the action entries, in order."""
+
+OBS_SLICES: dict[str, slice] = {
+    "quad_pos": slice(0, 3),
+    "rot": slice(3, 12),
+    "quad_vel": slice(12, 15),
+    "ball_pos": slice(15, 18),
+    "ball_vel": slice(18, 21),
+    "rel_pos": slice(21, 24),
+}
+"""Policy observation block -> its columns (see the table above)."""
+POLICY_OBS_DIM = max(s.stop for s in OBS_SLICES.values())
+"""Size of the policy observation (24)."""
+OBS_NAMES = (
+    ["quad_pos_x", "quad_pos_y", "quad_pos_z"]
+    + [f"rot_{i}{j}" for i in range(3) for j in range(3)]
+    + ["quad_vel_x", "quad_vel_y", "quad_vel_z"]
+    + ["ball_pos_x", "ball_pos_y", "ball_pos_z"]
+    + ["ball_vel_x", "ball_vel_y", "ball_vel_z"]
+    + ["rel_pos_x", "rel_pos_y", "rel_pos_z"]
+)
+"""Names of the policy observation entries, in order."""
+
+
+def obs_part(obs: torch.Tensor, name: str) -> torch.Tensor:
+    """Block ``name`` of OBS_SLICES from (N, POLICY_OBS_DIM) observations; ``"rot"`` comes as (N, 3, 3)."""
+    if name not in OBS_SLICES:
+        raise KeyError(f"unknown observation block {name!r}; valid: {', '.join(OBS_SLICES)}")
+    part = obs[:, OBS_SLICES[name]]
+    return part.reshape(-1, 3, 3) if name == "rot" else part
+
+
+def max_collective_thrust(quad: QuadParams) -> float:
+    """Thrust of four rotors at Omega_max, N (the airframe's limit, e.g. MAVLink thrust 1.0)."""
+    return 4.0 * quad.f_max
+
+
+def action_to_ctbr(action: torch.Tensor, cfg: TaskConfig) -> torch.Tensor:
+    """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [collective thrust N, body rates rad/s].
+
+    The one action mapping (training, evaluation and the deployment runtime use it): thrust =
+    (a0 + 1) / 2 * ``cfg.thrust_max_acc`` * mass, body rates = a1..a3 * ``cfg.rate_max``. Actions
+    outside [-1, 1] are clipped.
+    """
+    a = action.clamp(-1.0, 1.0)
+    thrust = (a[:, :1] + 1.0) * (0.5 * cfg.thrust_max_acc * cfg.sim.quad.mass)
+    return torch.cat((thrust, a[:, 1:] * cfg.rate_max), dim=-1)
+
+
+def action_mapping(cfg: TaskConfig) -> dict[str, float]:
+    """The constants of :func:`action_to_ctbr` (stored with exported policies and checked on load)."""
+    return {"thrust_max_acc": cfg.thrust_max_acc, "mass": cfg.sim.quad.mass, "rate_max": cfg.rate_max}
+
+
+def hover_action(cfg: TaskConfig, device: str | torch.device = "cpu") -> torch.Tensor:
+    """(4,) action that holds a level drone (thrust m g, zero rates)."""
+    g, acc = cfg.sim.quad.gravity, cfg.thrust_max_acc
+    return torch.tensor([2.0 * g / acc - 1.0, 0.0, 0.0, 0.0], device=device)
+
