@@ -1,7 +1,8 @@
 """The one controller interface: a trained policy and the model-based baseline both implement it.
 
-A controller maps the (N, 24) observation to (N, 4) actions in [-1, 1] (thrust, roll, pitch, yaw
-rate; see ``JuggleEnv.action_to_command``). ``reset(mask)`` tells it which envs started a new
+A controller maps the (N, POLICY_OBS_DIM) observation to (N, ACTION_DIM) actions in [-1, 1] (thrust,
+roll, pitch, yaw rate; sizes, slices and the action mapping are in ``jugglerl.task.interface``).
+Build one by name with ``jugglerl.registry.make_controller``. ``reset(mask)`` tells it which envs started a new
 episode (stateful controllers such as a Kalman-filter planner clear their memory there).
 """
 

@@ -142,4 +142,16 @@ def make_controller(
     from jugglerl.training.checkpoints import load_policy
 
     policy = load_policy(opt.checkpoint, preset=opt.preset or task.name, device=device)
-    return policy, policy.meta.get("path")
+    return policy, portable_path(policy.meta.get("path"))
+
+
+def portable_path(path: str | Path | None) -> str | None:
+    """A policy file's path for reports: shipped policies relative to the installed package
+    (``jugglerl/training/policies/real.pt``), other paths as given."""
+    if path is None:
+        return None
+    package = Path(__file__).resolve().parent
+    try:
+        return str(Path("jugglerl") / Path(path).resolve().relative_to(package))
+    except ValueError:
+        return str(path)

@@ -14,6 +14,7 @@ from gymnasium.vector import AutoresetMode
 from jugglerl.adapters.gymnasium import ENV_ID, JuggleGymEnv, JuggleVectorEnv, register_envs
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
+from jugglerl.task.interface import ACTION_DIM, POLICY_OBS_DIM
 
 HOVER = JuggleEnv(TaskConfig.preset("real"), 1).hover_action.numpy()
 
@@ -23,12 +24,17 @@ def short_task(steps: int = 5) -> TaskConfig:
 
 
 def test_check_env_passes_on_single_env():
+    """gymnasium's checker raises on API violations; its warnings count as failures too, except the two
+    intended ones (unbounded observation space, no spec on a directly built env)."""
     with warnings.catch_warnings():
+        warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=".*infinity.*")  # unbounded Box obs space is intended
         warnings.filterwarnings("ignore", message=".*not having a spec.*")
         check_env(JuggleGymEnv())
         env = gym.make(ENV_ID)  # with a spec: the checker also renders every declared render mode
         check_env(env.unwrapped)
+        assert env.unwrapped.observation_space.shape == (POLICY_OBS_DIM,)
+        assert env.unwrapped.action_space.shape == (ACTION_DIM,)
         env.close()
 
 

@@ -48,7 +48,7 @@ class Policy(torch.nn.Module):
         return self.forward(obs)
 
 
-def save_policy(path: Path, runner, env, cfg, task, info: dict) -> None:
+def save_policy(path: Path, runner, cfg, task, info: dict) -> None:
     """Write a policy file from a trained runner (see module docstring)."""
     from jugglerl.params import to_dict
 

@@ -135,6 +135,6 @@ def train(
             "env_steps": metrics.get("env_steps"),
             "date": time.strftime("%Y-%m-%d"),
         }
-        save_policy(out / "policy.pt", runner, env, cfg, task, info)
+        save_policy(out / "policy.pt", runner, cfg, task, info)
     return metrics
 

@@ -10,19 +10,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 import torch
 
+from jugglerl.controllers import Controller, reset_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
-
-
-class ActController(Protocol):
-    def act(self, obs: torch.Tensor) -> torch.Tensor:
-        """(N, 24) observations -> (N, 4) actions in [-1, 1]."""
-        ...
 
 
 @dataclass
@@ -91,7 +85,7 @@ class Trajectory:
         return path
 
 
-def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20.0, seed: int = 0,
+def rollout(controller: Controller, task_cfg: TaskConfig, seconds: float = 20.0, seed: int = 0,
             device: str | torch.device = "cpu") -> Trajectory:
     """Run one episode of at most ``seconds`` and record it (see module docstring)."""
     if seconds <= 0:
@@ -99,9 +93,7 @@ def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20
     steps = max(1, round(seconds / task_cfg.control_dt))
     cfg = task_cfg.with_overrides(episode_length=steps)
     env = JuggleEnv(cfg, 1, device=device, seed=seed)
-    reset = getattr(controller, "reset", None)
-    if callable(reset):
-        reset(torch.ones(1, dtype=torch.bool, device=env.device))
+    reset_controller(controller, torch.ones(1, dtype=torch.bool, device=env.device))
 
     n = steps + 1
     rec = {
