@@ -6,8 +6,9 @@ for the transport comparison, as baseline JSON over TCP). Before the first comma
 world is frozen (ball held at its release point), so the runtime can start first or second. A
 ``MODE_HOVER`` command is flown as the flight controller would: body rates from the attitude error
 (``hover_gain`` * Log(q^-1 q_target)) at the commanded thrust. Hits and successful hits are counted
-with the task's own event logic; the run ends at ``seconds``, or when the ball drops or the drone
-leaves the workspace.
+with the task's own event logic; the run ends at ``seconds``, or at the task's own termination
+rules (``task.terminations``: ball dropped or out, drone out, non-finite state; wrong hits are
+counted, not ended on).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from jugglerl.estimation.drone_filter import quat_conj, quat_log, quat_mul
 from jugglerl.physics import make_step, reset
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.events import HitTracker, update_events
+from jugglerl.task.terminations import first_cause, termination_causes
 
 
 @dataclass(frozen=True)
@@ -93,15 +95,9 @@ class Twin:
         return torch.tensor([[cmd.thrust, *rates]], dtype=torch.float32)
 
     def _ended(self) -> str | None:
-        s, t = self.state, self.base_task
-        bz, qz = float(s.ball_pos[0, 2]), float(s.pos[0, 2])
-        if bz < t.ball_z_bounds[0]:
-            return "ball_dropped"
-        if bz > t.ball_z_bounds[1] or float(s.ball_pos[0, :2].abs().max()) > t.ball_xy_bound:
-            return "ball_out"
-        if not t.quad_z_bounds[0] <= qz <= t.quad_z_bounds[1] or float(s.pos[0, :2].abs().max()) > t.quad_xy_bound:
-            return "drone_out"
-        return None
+        """The task's termination rules (``task.terminations``) on the true state; wrong hits are counted,
+        not ended on."""
+        return first_cause(termination_causes(self.base_task, self.state))
 
     def run(self) -> dict:
         """Run the twin (see module docstring); returns the counts and why it ended."""

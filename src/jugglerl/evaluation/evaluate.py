@@ -19,8 +19,9 @@ from tqdm import tqdm
 
 from jugglerl.controllers import Controller, reset_controller
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
+from jugglerl.task.env import JuggleEnv
 from jugglerl.task.interface import obs_part
+from jugglerl.task.terminations import TERMINATION_CAUSES
 
 
 @dataclass

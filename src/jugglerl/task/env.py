@@ -1,5 +1,7 @@
 """The batched juggling environment: N envs as tensor rows, auto-reset, named rewards and causes.
 
+A thin stateful wrapper over the pure task step (:mod:`jugglerl.task.step`): ``JuggleEnv`` holds the
+:class:`~jugglerl.task.step.TaskState` and the episode statistics, and does the auto-reset.
 ``JuggleEnv.step(action)`` takes (N, 4) actions in [-1, 1] (thrust, roll, pitch, yaw rate) and
 returns a :class:`StepResult`. Finished envs are reset in place (auto-reset, same step): the returned
 observations of those rows are the first observations of the new episode, and ``result.episode``
@@ -8,20 +10,20 @@ holds the finished episodes' statistics.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 
-from jugglerl.physics import make_step, reset
+from jugglerl.physics import make_step
 from jugglerl.physics.state import ContactEvents, SimState
+from jugglerl.task import step as task_step
 from jugglerl.task.config import REWARD_TERMS, TaskConfig
-from jugglerl.task.events import HitTracker, StepEvents, update_events
-from jugglerl.task.interface import ACTION_DIM, action_to_ctbr, hover_action
-from jugglerl.task.observations import critic_observation, policy_observation
-from jugglerl.task.rewards import reward_terms
+from jugglerl.task.events import HitTracker, StepEvents
+from jugglerl.task.interface import action_to_ctbr, hover_action
+from jugglerl.task.step import Transition, sample_initial_state
+from jugglerl.task.terminations import TERMINATION_CAUSES
 
-TERMINATION_CAUSES = ("ball_dropped", "ball_out", "drone_out", "wrong_hit", "non_finite")
-"""Named termination causes; ``time_out`` (truncation) is reported separately."""
+__all__ = ["EPISODE_STATS", "TERMINATION_CAUSES", "JuggleEnv", "StepResult", "sample_initial_state"]
 
 EPISODE_STATS = ("successful_hits", "hits", "contacts", "length", "apex_error_sum", "apexes",
                  "contact_radius_sum", "return")
@@ -65,35 +67,8 @@ class StepResult:
         return self.terminated | self.truncated
 
 
-def _uniform(rng: tuple[float, ...], nominal: float, n: int, gen: torch.Generator,
-             device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    if not rng:
-        return torch.full((n,), nominal, device=device, dtype=dtype)
-    lo, hi = rng
-    return lo + (hi - lo) * torch.rand(n, generator=gen, device=device, dtype=dtype)
-
-
-def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
-                         dtype: torch.dtype = torch.float32) -> SimState:
-    """Sample N initial states from the task's domain randomisation (drone level and hovering,
-    ball at rest)."""
-    dr = cfg.dr
-
-    def u(rng: tuple[float, ...], nominal: float) -> torch.Tensor:
-        return _uniform(rng, nominal, n, gen, device, dtype)
-
-    pos = torch.stack((u(dr.quad_xy, 0.0), u(dr.quad_xy, 0.0), u(dr.quad_z, 1.0)), dim=-1)
-    ball = torch.stack((u(dr.ball_xy, 0.0), u(dr.ball_xy, 0.0), u(dr.ball_z, cfg.release_height)), dim=-1)
-    return reset(
-        cfg.sim, pos, ball,
-        e_sweet=u(dr.restitution, cfg.sim.racket.e_sweet),
-        e_outer=torch.full((n,), cfg.sim.racket.e_outer, device=device, dtype=dtype),
-        ball_mass=u(dr.ball_mass, cfg.sim.ball.mass),
-    )
-
-
 class JuggleEnv:
-    """Batched juggling task over the physics simulator.
+    """Batched juggling task over the physics simulator (stateful wrapper of :mod:`jugglerl.task.step`).
 
     Args:
         cfg: task configuration (see ``TaskConfig.preset``).
@@ -117,29 +92,45 @@ class JuggleEnv:
         self.hover_action = hover_action(cfg, self.device)
         self.reset()
 
+    # the task state, as attributes (views of ``task_state``) -----------------------------------
+    @property
+    def state(self) -> SimState:
+        """Current simulator state (``task_state.sim``)."""
+        return self.task_state.sim
+
+    @state.setter
+    def state(self, value: SimState) -> None:
+        self.task_state = replace(self.task_state, sim=value)
+
+    @property
+    def tracker(self) -> HitTracker:
+        return self.task_state.tracker
+
+    @property
+    def prev_action(self) -> torch.Tensor:
+        return self.task_state.prev_action
+
+    @property
+    def episode_step(self) -> torch.Tensor:
+        """(N,) int64 steps into the current episode (settable: rsl_rl randomises it once)."""
+        return self.task_state.episode_step
+
+    @episode_step.setter
+    def episode_step(self, value: torch.Tensor) -> None:
+        self.task_state = replace(self.task_state, episode_step=value)
+
     # ----------------------------------------------------------------------------------------------
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Reset every env. Returns (policy obs (N, 24), critic obs)."""
         n, dev = self.num_envs, self.device
-        self.state = sample_initial_state(self.cfg, n, self.generator, dev, self.dtype)
-        self.tracker = HitTracker.initial(n, dev)
-        self.prev_action = self.hover_action.expand(n, ACTION_DIM).clone()
-        self.episode_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.task_state = task_step.initial_state(self.cfg, n, self.generator, dev, self.dtype)
         self._stats = {k: torch.zeros(n, device=dev) for k in EPISODE_STATS}
         self._term_sums = {k: torch.zeros(n, device=dev) for k in REWARD_TERMS}
         return self.observations()
 
     def observations(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Current (policy obs (N, 24), critic obs (N, 25|27))."""
-        return self.observe(self.state, self.episode_step)
-
-    def observe(self, s: SimState, episode_step: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(policy obs (N, 24), critic obs (N, 25|27)) of state ``s`` at (N,) ``episode_step``."""
-        obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel)
-        progress = episode_step.to(obs.dtype) / self.cfg.episode_length
-        if self.cfg.privileged_physics:
-            return obs, critic_observation(obs, progress, s.e_sweet, s.ball_mass)
-        return obs, critic_observation(obs, progress)
+        return task_step.observe(self.cfg, self.task_state)
 
     def action_to_command(self, action: torch.Tensor) -> torch.Tensor:
         """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [thrust N, body rates rad/s] (see action_to_ctbr)."""
@@ -148,73 +139,35 @@ class JuggleEnv:
     # ----------------------------------------------------------------------------------------------
     def step(self, action: torch.Tensor) -> StepResult:
         """Advance all envs by one 50 Hz control step. action: (N, 4) in [-1, 1] (clipped)."""
-        cfg = self.cfg
-        action = action.to(device=self.device, dtype=self.dtype).clamp(-1.0, 1.0)
-        prev = self.state
-        state, contacts = self._physics(prev, self.action_to_command(action))
-        self.tracker, ev = update_events(self.tracker, contacts, prev.ball_pos, prev.ball_vel,
-                                         state.ball_vel, cfg)
-        terms = reward_terms(cfg.rewards, ev, state.pos, state.quat, state.ball_pos, action, self.prev_action)
-        reward = torch.stack(list(terms.values()), dim=0).sum(0)
-        self.episode_step = self.episode_step + 1
+        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action)
+        episode = self._accumulate(tr)
+        final_obs, final_critic = task_step.observe(self.cfg, after)
+        done = tr.done
+        self.task_state = task_step.reset_done(self.cfg, after, done, self.generator)
+        keep = (~done).to(self.dtype)
+        for d in (self._stats, self._term_sums):
+            for k in d:
+                d[k] *= keep
+        obs, critic = self.observations()
+        return StepResult(obs, critic, tr.reward, tr.terminated, tr.truncated, tr.terms, tr.causes, tr.events,
+                          tr.contacts, episode, after.sim, final_obs, final_critic)
 
-        causes = self._termination_causes(state, ev)
-        # rows whose physics blew up end with cause non_finite and get reward 0; a non-finite reward on a
-        # finite state is a bug and is passed through (the training loop stops and names the term)
-        finite = ~causes["non_finite"]
-        reward = torch.where(finite, reward, torch.zeros_like(reward))
-        terminated = torch.zeros_like(ev.contact)
-        for v in causes.values():
-            terminated = terminated | v
-        truncated = (self.episode_step >= cfg.episode_length) & ~terminated
-        causes["time_out"] = truncated
-        done = terminated | truncated
-
-        # episode statistics
-        st = self._stats
+    def _accumulate(self, tr: Transition) -> dict[str, torch.Tensor]:
+        """Add the step to the running episode statistics; returns a copy of them (+ ``survived``)."""
+        ev, st, a_lo, a_hi = tr.events, self._stats, *self.cfg.apex_window
         st["successful_hits"] += ev.success
         st["hits"] += ev.hit
         st["contacts"] += ev.contact
         st["length"] += 1
-        a_lo, a_hi = cfg.apex_window
         apex_err = (ev.apex_z - 0.5 * (a_lo + a_hi)).abs()
         st["apex_error_sum"] += torch.where(ev.scored_apex, apex_err, 0.0)
         st["apexes"] += ev.scored_apex
         st["contact_radius_sum"] += torch.where(ev.hit, ev.contact_radius, 0.0)
-        st["return"] += reward
-        for k, v in terms.items():
+        st["return"] += tr.reward
+        finite = tr.finite
+        for k, v in tr.terms.items():
             self._term_sums[k] += torch.where(finite, v, 0.0)
         episode = {k: v.clone() for k, v in st.items()}
         episode.update({f"ep_{k}": v.clone() for k, v in self._term_sums.items()})
-        episode["survived"] = truncated.to(self.dtype)
-
-        final_obs, final_critic = self.observe(state, self.episode_step)
-        # auto-reset finished envs in place
-        fresh = sample_initial_state(cfg, self.num_envs, self.generator, self.device, self.dtype)
-        self.state = state.where(done, fresh)
-        self.tracker = self.tracker.where(done, HitTracker.initial(self.num_envs, self.device))
-        self.prev_action = torch.where(done.unsqueeze(-1), self.hover_action, action)
-        self.episode_step = torch.where(done, torch.zeros_like(self.episode_step), self.episode_step)
-        keep = (~done).to(self.dtype)
-        for d in (st, self._term_sums):
-            for k in d:
-                d[k] *= keep
-        obs, critic = self.observations()
-        return StepResult(obs, critic, reward, terminated, truncated, terms, causes, ev, contacts, episode,
-                          state, final_obs, final_critic)
-
-    def _termination_causes(self, s: SimState, ev: StepEvents) -> dict[str, torch.Tensor]:
-        cfg = self.cfg
-        qz_lo, qz_hi = cfg.quad_z_bounds
-        bz_lo, bz_hi = cfg.ball_z_bounds
-        finite = torch.isfinite(s.pos).all(-1) & torch.isfinite(s.ball_pos).all(-1) \
-            & torch.isfinite(s.vel).all(-1) & torch.isfinite(s.quat).all(-1) & torch.isfinite(s.omega).all(-1)
-        causes = {
-            "ball_dropped": s.ball_pos[:, 2] < bz_lo,
-            "ball_out": (s.ball_pos[:, 2] > bz_hi) | (s.ball_pos[:, :2].abs() > cfg.ball_xy_bound).any(-1),
-            "drone_out": (s.pos[:, 2] < qz_lo) | (s.pos[:, 2] > qz_hi)
-            | (s.pos[:, :2].abs() > cfg.quad_xy_bound).any(-1),
-            "wrong_hit": ev.wrong_hit if cfg.wrong_hit_terminates else torch.zeros_like(ev.wrong_hit),
-            "non_finite": ~finite,
-        }
-        return causes
+        episode["survived"] = tr.truncated.to(self.dtype)
+        return episode

@@ -1,0 +1,178 @@
+"""The juggling task as pure functions over an explicit batched state (what ``JuggleEnv`` wraps).
+
+:class:`TaskState` holds everything the task remembers between control steps for N envs: the
+simulator state, the hit logic's memory, the previous action (smoothness reward) and the step
+counter. :func:`initial_state` samples N fresh episodes from the task's domain randomisation,
+:func:`observe` builds the policy and critic observations, :func:`step` advances one control step
+and returns the new state with everything that happened (:class:`Transition`), *without* resetting
+finished envs: episode statistics and auto-reset are the thin :class:`~jugglerl.task.env.JuggleEnv`
+wrapper's job. Nothing here mutates its inputs; the only hidden input is the ``torch.Generator``
+passed to :func:`initial_state`.
+
+Every field has the env batch N as its leading dimension, and per-drone quantities keep their
+component axis last (``SimState`` drone fields (N, 3|4), ``prev_action`` (N, ACTION_DIM)), so a
+second drone becomes one more axis (N, D, ...) of those fields and of the action, not a new code path
+(docs/task.md, "Shape of the state").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from jugglerl.physics.sim import reset as sim_reset
+from jugglerl.physics.state import ContactEvents, SimState
+from jugglerl.task.config import TaskConfig
+from jugglerl.task.events import HitTracker, StepEvents, update_events
+from jugglerl.task.interface import ACTION_DIM, action_to_ctbr, hover_action
+from jugglerl.task.observations import critic_observation, policy_observation
+from jugglerl.task.rewards import reward_terms
+from jugglerl.task.terminations import termination_causes
+
+PhysicsFn = Callable[[SimState, torch.Tensor], tuple[SimState, ContactEvents]]
+"""``physics.make_step(cfg.sim, compiled)``: (state, CTBR command (N, 4)) -> (state, contacts)."""
+
+
+@dataclass
+class TaskState:
+    """Everything the task carries from one control step to the next, for N envs."""
+
+    sim: SimState
+    """Drone, ball and rate-controller state, and the per-env physical constants."""
+    tracker: HitTracker
+    """Hit logic memory (armed, pending apex, steps since the last hit), (N,) each."""
+    prev_action: torch.Tensor
+    """(N, ACTION_DIM) action of the previous step (the hover action at an episode's start)."""
+    episode_step: torch.Tensor
+    """(N,) int64 control steps into the episode."""
+
+    @property
+    def num_envs(self) -> int:
+        return self.sim.num_envs
+
+    def where(self, mask: torch.Tensor, other: TaskState) -> TaskState:
+        """Per-env select: rows where ``mask`` (N,) is True come from ``other``."""
+        return TaskState(
+            sim=self.sim.where(mask, other.sim),
+            tracker=self.tracker.where(mask, other.tracker),
+            prev_action=torch.where(mask.unsqueeze(-1), other.prev_action, self.prev_action),
+            episode_step=torch.where(mask, other.episode_step, self.episode_step),
+        )
+
+
+@dataclass
+class Transition:
+    """What one :func:`step` produced for N envs (before any reset)."""
+
+    reward: torch.Tensor
+    """(N,) total reward (0 where the physics became non-finite)."""
+    terms: dict[str, torch.Tensor]
+    """name -> (N,) weighted reward terms (raw: non-finite rows not zeroed)."""
+    terminated: torch.Tensor
+    """(N,) bool, ended by a failure (any termination cause)."""
+    truncated: torch.Tensor
+    """(N,) bool, reached ``episode_length`` without failing."""
+    causes: dict[str, torch.Tensor]
+    """cause -> (N,) bool (TERMINATION_CAUSES plus ``time_out``)."""
+    events: StepEvents
+    """Hit/apex events of the step."""
+    contacts: ContactEvents
+    """Raw per-sub-step contact events."""
+    action: torch.Tensor
+    """(N, ACTION_DIM) the clipped action that was applied."""
+
+    @property
+    def done(self) -> torch.Tensor:
+        return self.terminated | self.truncated
+
+    @property
+    def finite(self) -> torch.Tensor:
+        """(N,) bool, the physics stayed finite."""
+        return ~self.causes["non_finite"]
+
+
+def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
+                  dtype: torch.dtype = torch.float32) -> TaskState:
+    """N fresh episodes: initial states from the domain randomisation, fresh hit memory, hover as the
+    previous action, step 0. Draws from ``gen`` exactly as ``sample_initial_state``."""
+    return TaskState(
+        sim=sample_initial_state(cfg, n, gen, device, dtype),
+        tracker=HitTracker.initial(n, device),
+        prev_action=hover_action(cfg, device).expand(n, ACTION_DIM).clone(),
+        episode_step=torch.zeros(n, dtype=torch.long, device=device),
+    )
+
+
+def observe(cfg: TaskConfig, state: TaskState) -> tuple[torch.Tensor, torch.Tensor]:
+    """(policy obs (N, POLICY_OBS_DIM), critic obs (N, 25|27)) of ``state``."""
+    s = state.sim
+    obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel)
+    progress = state.episode_step.to(obs.dtype) / cfg.episode_length
+    if cfg.privileged_physics:
+        return obs, critic_observation(obs, progress, s.e_sweet, s.ball_mass)
+    return obs, critic_observation(obs, progress)
+
+
+def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Tensor) -> tuple[TaskState, Transition]:
+    """Advance every env by one control step; finished envs are *not* reset (see the module docstring).
+
+    action: (N, ACTION_DIM) in [-1, 1] (clipped); ``physics`` from ``physics.make_step(cfg.sim)``.
+    Returns (state after the step, transition).
+    """
+    prev = state.sim
+    action = action.to(device=prev.device, dtype=prev.dtype).clamp(-1.0, 1.0)
+    sim, contacts = physics(prev, action_to_ctbr(action, cfg))
+    tracker, ev = update_events(state.tracker, contacts, prev.ball_pos, prev.ball_vel, sim.ball_vel, cfg)
+    terms = reward_terms(cfg.rewards, ev, sim.pos, sim.quat, sim.ball_pos, action, state.prev_action)
+    reward = torch.stack(list(terms.values()), dim=0).sum(0)
+    episode_step = state.episode_step + 1
+
+    causes = termination_causes(cfg, sim, ev)
+    # rows whose physics blew up end with cause non_finite and get reward 0; a non-finite reward on a
+    # finite state is a bug and is passed through (the training loop stops and names the term)
+    finite = ~causes["non_finite"]
+    reward = torch.where(finite, reward, torch.zeros_like(reward))
+    terminated = torch.zeros_like(ev.contact)
+    for v in causes.values():
+        terminated = terminated | v
+    truncated = (episode_step >= cfg.episode_length) & ~terminated
+    causes["time_out"] = truncated
+    new = TaskState(sim=sim, tracker=tracker, prev_action=action, episode_step=episode_step)
+    return new, Transition(reward, terms, terminated, truncated, causes, ev, contacts, action)
+
+
+def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator) -> TaskState:
+    """``state`` with the rows where ``done`` (N,) replaced by fresh episodes (samples all N from ``gen``,
+    so the random stream does not depend on which envs finished)."""
+    fresh = initial_state(cfg, state.num_envs, gen, state.sim.device, state.sim.dtype)
+    return state.where(done, fresh)
+
+
+def _uniform(rng: tuple[float, ...], nominal: float, n: int, gen: torch.Generator,
+             device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    if not rng:
+        return torch.full((n,), nominal, device=device, dtype=dtype)
+    lo, hi = rng
+    return lo + (hi - lo) * torch.rand(n, generator=gen, device=device, dtype=dtype)
+
+
+def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
+                         dtype: torch.dtype = torch.float32) -> SimState:
+    """Sample N initial simulator states from the task's domain randomisation (drone level and
+    hovering, ball at rest)."""
+    dr = cfg.dr
+
+    def u(rng: tuple[float, ...], nominal: float) -> torch.Tensor:
+        return _uniform(rng, nominal, n, gen, device, dtype)
+
+    pos = torch.stack((u(dr.quad_xy, 0.0), u(dr.quad_xy, 0.0), u(dr.quad_z, 1.0)), dim=-1)
+    ball = torch.stack((u(dr.ball_xy, 0.0), u(dr.ball_xy, 0.0), u(dr.ball_z, cfg.release_height)), dim=-1)
+    return sim_reset(
+        cfg.sim, pos, ball,
+        e_sweet=u(dr.restitution, cfg.sim.racket.e_sweet),
+        e_outer=torch.full((n,), cfg.sim.racket.e_outer, device=device, dtype=dtype),
+        ball_mass=u(dr.ball_mass, cfg.sim.ball.mass),
+    )
+
