@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import fields, replace
 
+import pytest
 import torch
 
 from jugglerl.physics import make_step
@@ -17,13 +18,14 @@ from .conftest import AltitudeHold
 
 def _clone(state: task_step.TaskState) -> task_step.TaskState:
     return task_step.TaskState(state.sim.clone(), replace(state.tracker), state.prev_action.clone(),
-                               state.episode_step.clone())
+                               state.episode_step.clone(), replace(state.bounce))
 
 
 def _equal(a: task_step.TaskState, b: task_step.TaskState) -> bool:
     sims = all(torch.equal(getattr(a.sim, f.name), getattr(b.sim, f.name)) for f in fields(a.sim))
     trackers = all(torch.equal(getattr(a.tracker, f.name), getattr(b.tracker, f.name)) for f in fields(a.tracker))
-    return sims and trackers and torch.equal(a.prev_action, b.prev_action) and torch.equal(a.episode_step,
+    bounces = all(torch.equal(getattr(a.bounce, f.name), getattr(b.bounce, f.name)) for f in fields(a.bounce))
+    return sims and trackers and bounces and torch.equal(a.prev_action, b.prev_action) and torch.equal(a.episode_step,
                                                                                            b.episode_step)
 
 
@@ -41,8 +43,9 @@ def test_step_is_pure_and_deterministic() -> None:
     assert set(tr_a.causes) == {*TERMINATION_CAUSES, "time_out"}
 
 
-def test_env_is_the_pure_step_plus_statistics_and_auto_reset() -> None:
-    cfg = TaskConfig.preset("real").with_overrides(episode_length=40)
+@pytest.mark.parametrize("bounce_features", [False, True])
+def test_env_is_the_pure_step_plus_statistics_and_auto_reset(bounce_features: bool) -> None:
+    cfg = TaskConfig.preset("real").with_overrides(episode_length=40, bounce_features=bounce_features)
     env = JuggleEnv(cfg, 8, seed=5)
     gen = torch.Generator().manual_seed(5)
     state = task_step.initial_state(cfg, 8, gen, torch.device("cpu"))
@@ -66,6 +69,9 @@ def test_env_is_the_pure_step_plus_statistics_and_auto_reset() -> None:
         obs = r.obs
         assert torch.equal(obs, task_step.observe(cfg, state)[0])
     assert int(env.episode_step.max()) < 40
+    assert obs.shape == (8, cfg.policy_obs_dim)
+    if bounce_features:  # the drone holds altitude under a falling ball: bounces were seen and remembered
+        assert bool((state.bounce.seen > 0).any())
 
 
 def test_episode_step_is_settable_through_the_wrapper() -> None:

@@ -17,6 +17,7 @@ import torch
 from jugglerl.physics import make_step
 from jugglerl.physics.state import ContactEvents, SimState
 from jugglerl.task import step as task_step
+from jugglerl.task.bounce_memory import BounceMemory
 from jugglerl.task.config import REWARD_TERMS, TaskConfig
 from jugglerl.task.events import HitTracker, StepEvents
 from jugglerl.task.interface import action_to_ctbr, hover_action
@@ -35,7 +36,7 @@ class StepResult:
     """Output of one env step. N = number of envs."""
 
     obs: torch.Tensor
-    """(N, 24) policy observation (post-reset for finished envs)."""
+    """(N, D) policy observation (post-reset for finished envs); D = ``cfg.policy_obs_dim``."""
     critic_obs: torch.Tensor
     """(N, 25) or (N, 27) critic observation."""
     reward: torch.Tensor
@@ -58,7 +59,7 @@ class StepResult:
     final_state: SimState
     """State after the physics step, before auto-reset (the last state of finished episodes)."""
     final_obs: torch.Tensor
-    """(N, 24) policy observation of ``final_state`` (equals ``obs`` where not done)."""
+    """(N, D) policy observation of ``final_state`` (equals ``obs`` where not done)."""
     final_critic_obs: torch.Tensor
     """(N, 25|27) critic observation of ``final_state``."""
 
@@ -111,6 +112,10 @@ class JuggleEnv:
         return self.task_state.prev_action
 
     @property
+    def bounce(self) -> BounceMemory:
+        return self.task_state.bounce
+
+    @property
     def episode_step(self) -> torch.Tensor:
         """(N,) int64 steps into the current episode (settable: rsl_rl randomises it once)."""
         return self.task_state.episode_step
@@ -121,7 +126,7 @@ class JuggleEnv:
 
     # ----------------------------------------------------------------------------------------------
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reset every env. Returns (policy obs (N, 24), critic obs)."""
+        """Reset every env. Returns (policy obs (N, D), critic obs); D = ``cfg.policy_obs_dim``."""
         n, dev = self.num_envs, self.device
         self.task_state = task_step.initial_state(self.cfg, n, self.generator, dev, self.dtype)
         self._stats = {k: torch.zeros(n, device=dev) for k in EPISODE_STATS}
@@ -129,7 +134,7 @@ class JuggleEnv:
         return self.observations()
 
     def observations(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Current (policy obs (N, 24), critic obs (N, 25|27))."""
+        """Current (policy obs (N, D), critic obs (N, D + 1|3)); D = ``cfg.policy_obs_dim`` (24 or 26)."""
         return task_step.observe(self.cfg, self.task_state)
 
     def action_to_command(self, action: torch.Tensor) -> torch.Tensor:
@@ -141,7 +146,7 @@ class JuggleEnv:
         """Advance all envs by one 50 Hz control step. action: (N, 4) in [-1, 1] (clipped)."""
         after, tr = task_step.step(self.cfg, self._physics, self.task_state, action)
         episode = self._accumulate(tr)
-        final_obs, final_critic = task_step.observe(self.cfg, after)
+        final_obs, final_critic = task_step.observe(self.cfg, after, tr.obs_base)
         done = tr.done
         self.task_state = task_step.reset_done(self.cfg, after, done, self.generator)
         keep = (~done).to(self.dtype)

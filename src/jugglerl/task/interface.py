@@ -17,6 +17,7 @@ index  quantity                        frame
 15:18  ball position                   world, m
 18:21  ball velocity                   world, m/s
 21:24  ball - drone relative position  world, m
+24:26  bounce features (optional)      see BOUNCE_FEATURE_NAMES
 ====== ============================== =====
 """
 
@@ -52,6 +53,21 @@ OBS_NAMES = (
     + ["rel_pos_x", "rel_pos_y", "rel_pos_z"]
 )
 """Names of the policy observation entries, in order."""
+
+BOUNCE_FEATURE_NAMES = ("bounce_seen", "bounce_restitution")
+"""Columns appended after the POLICY_OBS_DIM entries when ``TaskConfig.bounce_features`` is on
+(``task/bounce_memory.py``: 1 after the episode's first bounce; the online restitution estimate)."""
+BOUNCE_FEATURE_DIM = len(BOUNCE_FEATURE_NAMES)
+
+
+def policy_obs_dim(cfg: TaskConfig) -> int:
+    """Width of ``cfg``'s policy observation: POLICY_OBS_DIM, + BOUNCE_FEATURE_DIM with the bounce features."""
+    return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if cfg.bounce_features else 0)
+
+
+def obs_names(cfg: TaskConfig) -> tuple[str, ...]:
+    """Names of ``cfg``'s policy observation columns, in order."""
+    return (*OBS_NAMES, *(BOUNCE_FEATURE_NAMES if cfg.bounce_features else ()))
 
 
 def obs_part(obs: torch.Tensor, name: str) -> torch.Tensor:

@@ -1,12 +1,13 @@
 """The juggling task as pure functions over an explicit batched state (what ``JuggleEnv`` wraps).
 
 :class:`TaskState` holds everything the task remembers between control steps for N envs: the
-simulator state, the hit logic's memory, the previous action (smoothness reward) and the step
-counter. :func:`initial_state` samples N fresh episodes from the task's domain randomisation,
-:func:`observe` builds the policy and critic observations, :func:`step` advances one control step
-and returns the new state with everything that happened (:class:`Transition`), *without* resetting
-finished envs: episode statistics and auto-reset are the thin :class:`~jugglerl.task.env.JuggleEnv`
-wrapper's job. Nothing here mutates its inputs; the only hidden input is the ``torch.Generator``
+simulator state, the hit logic's memory, the previous action (smoothness reward), the step counter,
+and the bounce memory behind the optional bounce features of the observation. :func:`initial_state`
+samples N fresh episodes from the task's domain randomisation, :func:`observe` builds the policy and
+critic observations, :func:`step` advances one control step and returns the new state with
+everything that happened (:class:`Transition`), *without* resetting finished envs: episode
+statistics and auto-reset are the thin :class:`~jugglerl.task.env.JuggleEnv` wrapper's job.
+Nothing here mutates its inputs; the only hidden input is the ``torch.Generator``
 passed to :func:`initial_state`.
 
 Every field has the env batch N as its leading dimension, and per-drone quantities keep their
@@ -24,6 +25,7 @@ import torch
 
 from jugglerl.physics.sim import reset as sim_reset
 from jugglerl.physics.state import ContactEvents, SimState
+from jugglerl.task.bounce_memory import BounceMemory, update_bounce_memory
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.events import HitTracker, StepEvents, update_events
 from jugglerl.task.interface import ACTION_DIM, action_to_ctbr, hover_action
@@ -47,6 +49,8 @@ class TaskState:
     """(N, ACTION_DIM) action of the previous step (the hover action at an episode's start)."""
     episode_step: torch.Tensor
     """(N,) int64 control steps into the episode."""
+    bounce: BounceMemory
+    """Memory of the episode's bounces (the bounce features; updated only with ``cfg.bounce_features``)."""
 
     @property
     def num_envs(self) -> int:
@@ -59,6 +63,7 @@ class TaskState:
             tracker=self.tracker.where(mask, other.tracker),
             prev_action=torch.where(mask.unsqueeze(-1), other.prev_action, self.prev_action),
             episode_step=torch.where(mask, other.episode_step, self.episode_step),
+            bounce=self.bounce.where(mask, other.bounce),
         )
 
 
@@ -82,6 +87,8 @@ class Transition:
     """Raw per-sub-step contact events."""
     action: torch.Tensor
     """(N, ACTION_DIM) the clipped action that was applied."""
+    obs_base: torch.Tensor
+    """(N, POLICY_OBS_DIM) the paper's observation of the state after the step (reused by :func:`observe`)."""
 
     @property
     def done(self) -> torch.Tensor:
@@ -96,19 +103,23 @@ class Transition:
 def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
                   dtype: torch.dtype = torch.float32) -> TaskState:
     """N fresh episodes: initial states from the domain randomisation, fresh hit memory, hover as the
-    previous action, step 0. Draws from ``gen`` exactly as ``sample_initial_state``."""
+    previous action, step 0, empty bounce memory. Draws from ``gen`` exactly as ``sample_initial_state``."""
     return TaskState(
         sim=sample_initial_state(cfg, n, gen, device, dtype),
         tracker=HitTracker.initial(n, device),
         prev_action=hover_action(cfg, device).expand(n, ACTION_DIM).clone(),
         episode_step=torch.zeros(n, dtype=torch.long, device=device),
+        bounce=BounceMemory.initial(n, device, dtype),
     )
 
 
-def observe(cfg: TaskConfig, state: TaskState) -> tuple[torch.Tensor, torch.Tensor]:
-    """(policy obs (N, POLICY_OBS_DIM), critic obs (N, 25|27)) of ``state``."""
+def observe(cfg: TaskConfig, state: TaskState, base: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(policy obs (N, D), critic obs (N, D + 1|3)) of ``state``; D = ``cfg.policy_obs_dim`` (24, or 26
+    with the bounce features). ``base``: the state's (N, POLICY_OBS_DIM) part if already built."""
     s = state.sim
-    obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel)
+    obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel) if base is None else base
+    if cfg.bounce_features:
+        obs = torch.cat((obs, state.bounce.features()), dim=-1)
     progress = state.episode_step.to(obs.dtype) / cfg.episode_length
     if cfg.privileged_physics:
         return obs, critic_observation(obs, progress, s.e_sweet, s.ball_mass)
@@ -124,8 +135,10 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     prev = state.sim
     action = action.to(device=prev.device, dtype=prev.dtype).clamp(-1.0, 1.0)
     sim, contacts = physics(prev, action_to_ctbr(action, cfg))
-    tracker, ev = update_events(state.tracker, contacts, prev.ball_pos, prev.ball_vel, sim.ball_vel, cfg)
-    terms = reward_terms(cfg.rewards, ev, sim.pos, sim.quat, sim.ball_pos, action, state.prev_action)
+    tracker, ev = update_events(state.tracker, contacts, prev.ball_pos, prev.ball_vel, sim.ball_vel, cfg,
+                                ball_pos=sim.ball_pos)
+    terms = reward_terms(cfg.rewards, ev, sim.pos, sim.quat, sim.ball_pos, action, state.prev_action,
+                         apex_window=cfg.apex_window)
     reward = torch.stack(list(terms.values()), dim=0).sum(0)
     episode_step = state.episode_step + 1
 
@@ -139,8 +152,13 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
         terminated = terminated | v
     truncated = (episode_step >= cfg.episode_length) & ~terminated
     causes["time_out"] = truncated
-    new = TaskState(sim=sim, tracker=tracker, prev_action=action, episode_step=episode_step)
-    return new, Transition(reward, terms, terminated, truncated, causes, ev, contacts, action)
+    base = policy_observation(sim.pos, sim.quat, sim.vel, sim.ball_pos, sim.ball_vel)
+    bounce = state.bounce
+    if cfg.bounce_features:
+        prev_base = policy_observation(prev.pos, prev.quat, prev.vel, prev.ball_pos, prev.ball_vel)
+        bounce = update_bounce_memory(bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity)
+    new = TaskState(sim=sim, tracker=tracker, prev_action=action, episode_step=episode_step, bounce=bounce)
+    return new, Transition(reward, terms, terminated, truncated, causes, ev, contacts, action, base)
 
 
 def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator) -> TaskState:
