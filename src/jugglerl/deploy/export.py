@@ -32,12 +32,11 @@ import torch
 
 from jugglerl.task.bounce_memory import observation_names
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.interface import BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
+from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
 INPUT_NAME = "obs"
 OUTPUT_NAME = "action"
-ACTION_DIM = 4
 
 
 @dataclass(frozen=True)
