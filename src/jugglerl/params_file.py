@@ -72,6 +72,8 @@ def _fmt(value: Any) -> str:
         return str(value)
     if isinstance(value, tuple):
         return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value
     raise TypeError(f"cannot write {value!r} to a params file")
 
 
