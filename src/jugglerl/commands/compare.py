@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.registry import CONTROLLERS, make_controller, make_task
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -26,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="restitution: sweet-spot restitutions (default 0.7 0.75 0.8 0.85 0.9 0.95)")
     p.add_argument("--release-height", type=float, default=3.5,
                    help="restitution: fixed release height in m (default 3.5)")
-    p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=("policy", "mbpp"),
+    p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=CONTROLLERS,
                    help="controllers to compare (default: policy mbpp)")
     add_policy_args(p)
     p.set_defaults(preset="paper-sim")
@@ -50,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.commands.eval import build_controller, build_task
+    from jugglerl.commands.eval import controller_options
     from jugglerl.devices import resolve_device
     from jugglerl.evaluation.compare import compare_sweep, sweep_table
     from jugglerl.evaluation.evaluate import evaluate
@@ -63,9 +64,10 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
 
+    options = controller_options(args)
+
     def make(name: str, task, n: int):
-        ns = argparse.Namespace(**{**vars(args), "controller": name})
-        return build_controller(ns, task, n, device)
+        return make_controller(name, task, n, device, options)
 
     def evaluate_fn(ctrl, task, **kw):
         return evaluate(ctrl, task, device=device, **kw)
@@ -74,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     if args.what == "heights":
-        cmp = compare_sweep(make, args.controllers, lambda h: build_task(args.preset, release_height=h),
+        cmp = compare_sweep(make, args.controllers, lambda h: make_task(args.preset, release_height=h),
                             args.heights, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="release_height")
         png_name = "heights.png"
@@ -82,9 +84,9 @@ def run(args: argparse.Namespace) -> int:
         for e in args.restitutions:
             if not 0.0 <= e <= 1.0:
                 raise ValueError(f"--restitutions must lie in [0, 1] (got {e})")
-        build_task(args.preset, release_height=args.release_height)  # validates the height up front
+        make_task(args.preset, release_height=args.release_height)  # validates the height up front
         cmp = compare_sweep(make, args.controllers,
-                            lambda e: build_task(args.preset, release_height=args.release_height, restitution=e),
+                            lambda e: make_task(args.preset, release_height=args.release_height, restitution=e),
                             args.restitutions, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="restitution", fixed={"release_height": args.release_height})
         png_name = "restitution.png"
