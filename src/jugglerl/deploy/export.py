@@ -32,11 +32,11 @@ import torch
 
 from jugglerl.task.bounce_memory import observation_names
 from jugglerl.task.config import TaskConfig
+from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
 INPUT_NAME = "obs"
 OUTPUT_NAME = "action"
-ACTION_DIM = 4
 
 
 @dataclass(frozen=True)
@@ -147,9 +147,10 @@ class OnnxPolicy:
         if len(inputs) != 1 or inputs[0].name != INPUT_NAME:
             raise ValueError(f"{path}: expected one input named {INPUT_NAME!r}, got {[i.name for i in inputs]}")
         width = inputs[0].shape[-1]
-        if width not in (24, 26):
+        widths = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
+        if width not in widths:
             raise ValueError(f"{path}: input {INPUT_NAME!r} has width {width}; "
-                             f"this runtime builds 24-d or 26-d observations")
+                             f"this runtime builds {widths[0]}-d or {widths[1]}-d observations")
         if len(outputs) != 1 or outputs[0].name != OUTPUT_NAME or outputs[0].shape[-1] != ACTION_DIM:
             raise ValueError(f"{path}: expected one output {OUTPUT_NAME!r} of width {ACTION_DIM}, got "
                              f"{[(o.name, o.shape) for o in outputs]}")
@@ -157,7 +158,7 @@ class OnnxPolicy:
         if self.meta.get("jugglerl_format") != EXPORT_FORMAT:
             raise ValueError(f"{path}: not exported by `jugglerl export` (format "
                              f"{self.meta.get('jugglerl_format')!r}, expected {EXPORT_FORMAT!r})")
-        if json.loads(self.meta.get("obs_layout", "[]")) != observation_names(width == 26):
+        if json.loads(self.meta.get("obs_layout", "[]")) != observation_names(width > POLICY_OBS_DIM):
             raise ValueError(f"{path}: observation layout differs from this version's {width}-d layout")
         self.path = path
         self.obs_dim = int(width)
@@ -165,7 +166,7 @@ class OnnxPolicy:
     @property
     def bounce_features(self) -> bool:
         """The policy needs the bounce-memory features (26-d observation)."""
-        return self.obs_dim == 26
+        return self.obs_dim == POLICY_OBS_DIM + BOUNCE_FEATURE_DIM
 
     @property
     def preset(self) -> str:

@@ -33,12 +33,15 @@ from dataclasses import dataclass
 
 import torch
 
-BOUNCE_FEATURE_NAMES = ("bounce_seen", "bounce_restitution")
-"""Names of the bounce features, in order (appended after the 24 observation entries)."""
-BOUNCE_FEATURE_DIM = len(BOUNCE_FEATURE_NAMES)
+from jugglerl.task.interface import BOUNCE_FEATURE_DIM, BOUNCE_FEATURE_NAMES, OBS_NAMES, OBS_SLICES, POLICY_OBS_DIM
 
-# columns of the 24-d policy observation used here (task/observations.py)
-_QUAD_VZ, _BALL_VZ, _REL_Z = 14, 20, 23
+__all__ = ["BOUNCE_FEATURE_DIM", "BOUNCE_FEATURE_NAMES", "BounceMemory", "BounceMemoryConfig", "StreamObservation",
+           "observation_names", "update_bounce_memory"]
+
+# columns of the 24-d policy observation used here (the layout is task/interface.py's)
+_QUAD_VZ = OBS_SLICES["quad_vel"].start + 2
+_BALL_VZ = OBS_SLICES["ball_vel"].start + 2
+_REL_Z = OBS_SLICES["rel_pos"].start + 2
 
 
 @dataclass(frozen=True)
@@ -95,8 +98,6 @@ def update_bounce_memory(mem: BounceMemory, prev_obs: torch.Tensor, obs: torch.T
 
 def observation_names(bounce_features: bool) -> list[str]:
     """Names of the policy observation entries, in order (24, or 26 with the bounce features)."""
-    from jugglerl.task.observations import OBS_NAMES
-
     return list(OBS_NAMES) + (list(BOUNCE_FEATURE_NAMES) if bounce_features else [])
 
 
@@ -115,7 +116,7 @@ class StreamObservation:
 
     @property
     def width(self) -> int:
-        return 24 + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
+        return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
 
     def reset(self) -> None:
         self.memory = BounceMemory.initial(self.num)

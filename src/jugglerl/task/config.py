@@ -142,10 +142,9 @@ class TaskConfig:
     @property
     def policy_obs_dim(self) -> int:
         """Width of the policy observation: 24 (the paper's), + 2 with ``bounce_features``."""
-        from jugglerl.task.bounce_memory import BOUNCE_FEATURE_DIM
-        from jugglerl.task.observations import POLICY_OBS_DIM
+        from jugglerl.task.interface import policy_obs_dim
 
-        return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
+        return policy_obs_dim(self)
 
     @property
     def incoming_speed_gate(self) -> float:

@@ -16,8 +16,7 @@ import torch
 from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
-from jugglerl.task.bounce_memory import BOUNCE_FEATURE_DIM
-from jugglerl.task.observations import POLICY_OBS_DIM
+from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
 
 OBS_DIMS = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
 """Observation widths a policy file may declare: the paper's 24, or 26 with the bounce features."""
@@ -35,7 +34,7 @@ class Policy(torch.nn.Module):
                  meta: dict | None = None) -> None:
         super().__init__()
         dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
-        self.actor = MLPModel(dummy, {"actor": ["policy"]}, "actor", 4, hidden_dims=hidden_dims,
+        self.actor = MLPModel(dummy, {"actor": ["policy"]}, "actor", ACTION_DIM, hidden_dims=hidden_dims,
                               activation=activation, obs_normalization=True,
                               distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0})
         self.obs_dim = obs_dim
@@ -62,7 +61,7 @@ class Policy(torch.nn.Module):
         return {"bounce_features": self.bounce_features}
 
 
-def save_policy(path: Path, runner, env, cfg, task, info: dict) -> None:
+def save_policy(path: Path, runner, cfg, task, info: dict) -> None:
     """Write a policy file from a trained runner (see module docstring)."""
     from jugglerl.params import to_dict
 
