@@ -162,8 +162,8 @@ def _run_train(args: argparse.Namespace) -> int:
 
     import torch
 
-    from jugglerl.commands.train import parse_overrides
     from jugglerl.devices import resolve_device
+    from jugglerl.overrides import parse_fields
     from jugglerl.training.config import PROFILES, TrainConfig
     from jugglerl.training.throughput import Variant, baseline_variant, measure_training
 
@@ -171,7 +171,7 @@ def _run_train(args: argparse.Namespace) -> int:
         raise ValueError(f"--profile {args.profile!r}: valid profiles: {', '.join(PROFILES)}")
     if args.envs is not None and len(args.envs) != 1:
         raise ValueError(f"--train takes one --envs value (got {args.envs})")
-    overrides = parse_overrides(args.set)
+    overrides = parse_fields(TrainConfig, args.set, "--set")
     if args.envs is not None:
         overrides["num_envs"] = args.envs[0]
     if args.threads is not None:
@@ -181,7 +181,7 @@ def _run_train(args: argparse.Namespace) -> int:
     variants = ([baseline_variant(cfg)] if args.baseline else []) + [Variant("default", cfg)]
     for spec in args.variant:
         items = [x for x in spec.split(";") if x]
-        variants.append(Variant(";".join(items), replace(cfg, **parse_overrides(items))))
+        variants.append(Variant(";".join(items), replace(cfg, **parse_fields(TrainConfig, items, "--variant"))))
     _log(f"jugglerl bench --train: device {device}, {cfg.num_envs} envs x {cfg.steps_per_env} steps, "
          f"{cfg.threads} thread(s), {args.repeats} round(s) of {args.iterations} iteration(s) after "
          f"{args.warmup_iterations} warm-up, torch {torch.__version__}")

@@ -25,7 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     g.add_argument("--iterations", type=int, default=None, help="PPO iterations")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads of the rollout (default 1; the PPO update uses two streams)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads of the rollout (default 1; the PPO update runs two streams)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<preset>-s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from model_latest.pt")
     p.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
