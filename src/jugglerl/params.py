@@ -57,12 +57,16 @@ class QuadParams:
     """Distance of each rotor from the CoG, m (X layout, rotors at 45, 135, 225, 315 deg)."""
     gravity: float = 9.81
     """Gravity magnitude, m/s^2 (world z is up)."""
+    rotor_thrust_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Per-rotor factor on k_f and k_m (motor-to-motor spread); the mixer assumes 1 (the twin sets it)."""
 
     def __post_init__(self) -> None:
         if len(self.inertia) != 3:
             raise ValueError(f"QuadParams.inertia must have 3 entries (got {self.inertia!r})")
+        if len(self.rotor_thrust_scale) != 4:
+            raise ValueError(f"QuadParams.rotor_thrust_scale must have 4 entries (got {self.rotor_thrust_scale!r})")
         _check_positive(self, "mass", "inertia", "k_f", "k_m", "omega_max", "motor_time_constant",
-                        "arm_length")
+                        "arm_length", "rotor_thrust_scale")
         _check_nonneg(self, "gravity")
 
     @property

@@ -11,6 +11,7 @@ quad:  # Quadrotor parameters.
   motor_time_constant: 0.0272  # First-order rotor-speed lag T_m, s.
   arm_length: 0.125  # Distance of each rotor from the CoG, m (X layout, rotors at 45, 135, 225, 315 deg).
   gravity: 9.81  # Gravity magnitude, m/s^2 (world z is up).
+  rotor_thrust_scale: [1.0, 1.0, 1.0, 1.0]  # Per-rotor factor on k_f and k_m (motor-to-motor spread); the mixer assumes 1 (the twin sets it).
 ball:  # Ball parameters.
   mass: 0.0472  # Ball mass, kg (the paper's generalisation test uses 0.005).
   radius: 0.02  # Ball radius, m (the reference code used 0.04).

@@ -108,6 +108,8 @@ def consts(params: SimParams, device: torch.device, dtype: torch.dtype) -> Const
     wrench = a * quad.k_f
     wrench[0] /= quad.mass
     wrench[1:] /= j.unsqueeze(-1)
+    nominal_wrench = wrench.clone()
+    wrench = wrench * torch.tensor(quad.rotor_thrust_scale, dtype=torch.float64)  # the mixer keeps a_inv
     b = torch.zeros(9, 4, 4, dtype=torch.float64)
     w, x, y, z = range(4)
     for (r, cc), terms in {
@@ -123,7 +125,7 @@ def consts(params: SimParams, device: torch.device, dtype: torch.dtype) -> Const
     }.items():
         for p, q, coef in terms:
             b[3 * r + cc, p, q] += coef
-    x_layout = _x_layout(a_inv, wrench, y0, quad.k_f)
+    x_layout = _x_layout(a_inv, nominal_wrench, y0, quad.k_f)
     kw = {"device": device, "dtype": dtype}
     return Consts(
         pid_mix=LinearMap(m.to(**kw)),

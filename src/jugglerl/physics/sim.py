@@ -203,7 +203,7 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
     on-disk cache makes later processes faster). The compiled path runs :mod:`jugglerl.physics.fused`
     (the same equations written per component, which Inductor fuses into one loop) unless the racket
-    has friction, which only the rows implementation has.
+    has friction or the rotors a thrust spread, which only the rows implementation has.
     """
     if not compiled:
         return lambda state, command: step(state, command, params)
@@ -215,11 +215,11 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
         if fn is None:
             c = consts(params, state.device, state.dtype)
 
-            if params.racket.friction == 0:
+            if params.racket.friction == 0 and params.quad.rotor_thrust_scale == (1.0, 1.0, 1.0, 1.0):
 
                 def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
                     return step_components(params, c, rows, per_env, cmd)[:2]
-            else:  # friction is only in the rows implementation
+            else:  # friction and a per-rotor thrust spread are only in the rows implementation
 
                 def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
                     return _step_rows(params, c, rows, per_env, cmd, False)[:2]
