@@ -40,12 +40,31 @@ class StateEstimator:
 
     def state(self, t: float) -> StateMsg | None:
         """The estimated state at time ``t`` (ball extrapolated to ``t``), or None before both have data."""
+        snap = self.snapshot(t)
+        return None if snap is None else snap.msg()
+
+    def snapshot(self, t: float) -> StateSnapshot | None:
+        """The estimate at time ``t`` as a :class:`StateSnapshot` (the ball extrapolation deferred until
+        ``msg()``), or None before both estimators have data."""
         if not self.ready:
             return None
-        bp, bv = self.ball.estimate(t)
+        d = self.drone
+        return StateSnapshot(t, (d.pos, d.quat, d.vel, d.omega), self.ball,
+                             self.ball.snapshot())
+
+
+class StateSnapshot:
+    """A published estimate: the drone filter's state at ``t`` and the ball tracker's last filtered state."""
+
+    def __init__(self, t: float, drone: tuple[np.ndarray, ...], tracker: BallTracker, ball: tuple) -> None:
+        self.t, self._drone, self._tracker, self._ball = t, drone, tracker, ball
+
+    def msg(self) -> StateMsg:
+        """The ``StateMsg`` (ball extrapolated to ``t``)."""
+        bp, bv = self._tracker.extrapolate(self._ball, self.t)
 
         def tup(a):
             return tuple(float(x) for x in a)
 
-        return StateMsg(tup(self.drone.pos), tup(self.drone.quat), tup(self.drone.vel), tup(self.drone.omega),
-                        tup(bp), tup(bv))
+        pos, quat, vel, omega = self._drone
+        return StateMsg(tup(pos), tup(quat), tup(vel), tup(omega), tup(bp), tup(bv))

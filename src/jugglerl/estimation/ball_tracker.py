@@ -64,15 +64,26 @@ class BallTracker:
         self.t = t
         self._last = (t, np.asarray(pos, float).copy())
 
+    def snapshot(self) -> tuple[float, torch.Tensor, torch.Tensor]:
+        """(time of the last marker s, filtered position (1, 3), velocity (1, 3)), copied: a state that
+        :meth:`extrapolate` can publish later (the twin defers the extrapolation to when it is read)."""
+        if self.t is None:
+            raise ValueError("BallTracker.snapshot: no marker received yet")
+        return self.t, self.kf.pos.clone(), self.kf.vel.clone()
+
+    def extrapolate(self, snap: tuple[float, torch.Tensor, torch.Tensor], t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), velocity (3,)) of a :meth:`snapshot` extrapolated to time ``t`` (s)."""
+        t0, p, v = snap
+        if t > t0:
+            c = self.cfg.filter
+            p, v = ball_flight(p, v, t - t0, c.drag_k, c.gravity, c.max_substep)
+        return p[0].numpy().copy(), v[0].numpy().copy()
+
     def estimate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(position (3,), velocity (3,)) extrapolated to time ``t`` (s) with the flight model."""
         if self.t is None:
             raise ValueError("BallTracker.estimate: no marker received yet")
-        p, v = self.kf.pos, self.kf.vel
-        if t > self.t:
-            c = self.cfg.filter
-            p, v = ball_flight(p, v, t - self.t, c.drag_k, c.gravity, c.max_substep)
-        return p[0].numpy().copy(), v[0].numpy().copy()
+        return self.extrapolate((self.t, self.kf.pos, self.kf.vel), t)
 
 
 def with_noise(cfg: BallTrackerConfig, meas_sigma: float) -> BallTrackerConfig:

@@ -86,9 +86,9 @@ class VehicleEffects:
     """Relative std of the mass (paper 1.090 kg vs the reference code's 1.0975 kg: 0.7 %)."""
     inertia_rel_sigma: float = 0.10
     """Relative std of each diagonal inertia entry."""
-    motor_time_constant_rel_sigma: float = 0.15
-    """Relative std of the rotor lag T_m (REFERENCE: 25-50 ms in other models, 15 ms effective in the
-    reference code)."""
+    motor_time_constant_rel_sigma: float = 0.05
+    """Relative std of the rotor lag T_m (the paper identified T_m = 27.2 ms by SysID; other models use
+    25-50 ms). The shipped policy is sensitive to it: +9 % already drops trials (docs/twin.md)."""
     thrust_spread_rel_sigma: float = 0.03
     """Relative std of each rotor's thrust coefficient (motor-to-motor spread; the mixer uses nominal)."""
 
