@@ -1,0 +1,103 @@
+"""``jugglerl experiment NAME``: the paper's real-world experiments in the lockstep twin."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from jugglerl.twin.config import TWIN_PRESETS
+    from jugglerl.twin.experiments import EXPERIMENTS
+
+    p = sub.add_parser("experiment", help="the paper's real-world experiments in the sim-to-real twin",
+                       description="Run NAME's settings in the lockstep twin (trials until failure through the "
+                                   "deployment runtime, estimators and transport model); write NAME.json, NAME.md "
+                                   "and plots to --out. See docs/twin.md.")
+    p.add_argument("name", choices=EXPERIMENTS,
+                   help="real-world (fixed 1.65 m / varying U[1.5, 1.95] m), baseline (MBPP), light-ball (5 g), "
+                        "lcp (LCP vs baseline transport), behaviour (plots of the longest trial)")
+    p.add_argument("--trials", type=int, default=10, help="trials per setting (default 10, as the paper)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same trials")
+    p.add_argument("--policy", default="default",
+                   help="'default' (the shipped policy), a policy.pt / model_*.pt, or a policy.onnx")
+    p.add_argument("--twin", default="paper",
+                   help=f"twin preset ({', '.join(sorted(TWIN_PRESETS))}) or a YAML twin config file (default paper)")
+    p.add_argument("--cap", type=float, default=None,
+                   help="trial cap in s of simulated flight (default: the twin config's, 600 s; the battery "
+                        "ends trials at 360 s)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/experiments/NAME)")
+    p.add_argument("--json", type=Path, default=None, help="also write the JSON result here")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def load_twin(spec: str):
+    """A twin preset name or a YAML file -> TwinConfig."""
+    from jugglerl.twin.config import TWIN_PRESETS, load_twin_config, twin_preset
+
+    if spec in TWIN_PRESETS:
+        return twin_preset(spec)
+    if spec.endswith((".yaml", ".yml")) or Path(spec).exists():
+        return load_twin_config(spec)
+    raise ValueError(f"--twin: unknown preset {spec!r}; valid: {', '.join(sorted(TWIN_PRESETS))} or a YAML file")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    import torch
+
+    from jugglerl.twin.experiments import ExperimentConfig, markdown, run_experiment
+    from jugglerl.twin.plots import behaviour_stats, plot_behaviour, plot_trials
+
+    torch.set_num_threads(1)
+    twin = load_twin(args.twin)
+    if args.cap is not None:
+        if not args.cap > 0:
+            raise ValueError(f"--cap must be > 0 s (got {args.cap})")
+        twin = replace(twin, trial_cap_s=args.cap)
+    cfg = ExperimentConfig(trials=args.trials, seed=args.seed, policy=args.policy)
+    out = args.out or Path("runs/experiments") / args.name
+    out.mkdir(parents=True, exist_ok=True)
+
+    def progress(setting: str, e: dict) -> None:
+        if args.quiet:
+            return
+        if e["event"] == "trial_end":
+            msg = (f"[{args.name}/{setting}] trial {e['trial'] + 1} ended: {e['hits']} hits ({e['end']} at "
+                   f"{e['seconds']:.1f} s); {e['finished']}/{e['n']} done, hits so far {e['hits_so_far']}")
+        else:
+            msg = (f"[{args.name}/{setting}] t = {e['t']:.0f} s simulated, {e['finished']}/{e['n']} trials done, "
+                   f"hits so far {e['hits_so_far']} ({e['wall_s']:.0f} s wall)")
+        print(msg, file=sys.stderr, flush=True)
+
+    print(f"experiment {args.name}: {args.trials} trials per setting, twin {twin.name}, seed {args.seed}, "
+          f"trial limit {twin.trial_limit_s():g} s", file=sys.stderr, flush=True)
+    result, trials = run_experiment(args.name, twin, cfg, progress)
+    files = [plot_trials(result, out / f"{args.name}_trials.png")]
+    if args.name == "behaviour":
+        from jugglerl.task.config import TaskConfig
+
+        res = trials["fixed"]
+        longest = max(res, key=lambda r: r.successful_hits)
+        apex = TaskConfig.preset(twin.task_preset).apex_window
+        r = twin.racket
+        sweet, outer = (r.sweet_radius, r.outer_radius) if r.enabled else (
+            TaskConfig.preset(twin.task_preset).sim.racket.sweet_radius, TaskConfig.preset(twin.task_preset).sim.racket.outer_radius)
+        result["behaviour"] = {"trial": res.index(longest), **behaviour_stats(longest, sweet, apex),
+                               "paper_mean_ball_xy_m": 0.129}
+        result["behaviour"]["trajectory"] = longest.trajectory
+        files += plot_behaviour(longest, out, sweet, outer, apex)
+    text = json.dumps(result, indent=1)
+    (out / f"{args.name}.json").write_text(text + "\n")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    md = markdown(result)
+    (out / f"{args.name}.md").write_text(md)
+    print(md)
+    print(f"wrote {out / (args.name + '.json')}, {out / (args.name + '.md')}, " + ", ".join(str(f) for f in files))
+    return 0

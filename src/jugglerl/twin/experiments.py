@@ -1,0 +1,209 @@
+"""The paper's real-world experiments, reproduced in the lockstep twin (``jugglerl experiment NAME``).
+
+Protocol (paper Sec. IV-D/E): each setting runs ``trials`` consecutive trials of juggling until
+failure, with the apex window [1.6, 1.85] m of the ``real`` task. The count is the paper's metric,
+successful hits (a counted hit whose next apex lies in the window). A trial ends on the task's
+termination rules, an empty battery (``BatteryEffects``), or the trial cap (``TwinConfig.trial_cap_s``).
+All trials of an experiment fly one airframe (``VehicleEffects``, drawn from the seed), each trial
+on a fresh battery; the same seed gives the same results.
+
+=========== ====================================================================================
+experiment  settings
+=========== ====================================================================================
+real-world  ``fixed`` (release 1.65 m), ``varying`` (release U[1.5, 1.95] m)
+baseline    ``mbpp``: the model-based baseline through the same twin, fixed release height
+light-ball  ``5g``: a 5 g ball, zero-shot, fixed release height
+lcp         ``lcp`` and ``baseline``: LCP vs the baseline JSON/TCP state transport, fixed height
+behaviour   ``fixed`` with the trajectory recorded; plots of the longest trial
+=========== ====================================================================================
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from jugglerl.params import to_dict
+from jugglerl.task.config import TaskConfig
+from jugglerl.twin.config import TwinConfig, with_changes
+from jugglerl.twin.lockstep import ControllerPolicy, TrialResult, run_lockstep
+
+FIXED_RELEASE_M = 1.65
+"""The paper's fixed release height, m."""
+VARYING_RELEASE_M = (1.5, 1.95)
+"""The paper's varying release range, m."""
+LIGHT_BALL_KG = 0.005
+"""The paper's light ball, kg."""
+
+PAPER = {
+    "real-world": {"fixed": {"trials": [301, 290, 325, 410, 401, 165, 217, 414, 232, 355]},
+                   "varying": {"trials": [454, 400, 460, 432, 460, 307, 355, 423, 462, 283]}},
+    "baseline": {"mbpp": {"mean": 3.1, "max": 14.0}},
+    "light-ball": {"5g": {"trials": [162, 23, 252, 494, 79, 92, 219, 77, 19, 42]}},
+    "lcp": {"lcp": {"mean": 311.0, "std": 86.7}, "baseline": {"mean": 200.2, "std": 186.8}},
+    "behaviour": {"fixed": {"max": 462.0, "mean_ball_xy_m": 0.129}},
+}
+"""The paper's real-world numbers (Tab. IV-VII, Sec. IV-E), per experiment and setting."""
+
+EXPERIMENTS = ("real-world", "baseline", "light-ball", "lcp", "behaviour")
+"""Experiment names, in the paper's order."""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What an experiment runs on."""
+
+    trials: int = 10
+    """Trials per setting (the paper: 10 consecutive trials)."""
+    seed: int = 0
+    """Seed of initial states, sensors, latencies and the airframe."""
+    policy: str = "default"
+    """Policy: 'default' (shipped for the twin's task preset), a policy.pt / model_*.pt, or a policy.onnx."""
+
+    def __post_init__(self) -> None:
+        if self.trials < 1:
+            raise ValueError(f"ExperimentConfig.trials must be >= 1 (got {self.trials})")
+
+
+def _task(twin: TwinConfig, release: float | tuple[float, float], ball_mass: float | None = None) -> TaskConfig:
+    task = TaskConfig.preset(twin.task_preset)
+    if isinstance(release, tuple):
+        task = replace(task, dr=replace(task.dr, ball_z=release))
+    else:
+        task = replace(task, release_height=release, dr=replace(task.dr, ball_z=()))
+    if ball_mass is not None:
+        task = replace(task, sim=replace(task.sim, ball=replace(task.sim.ball, mass=ball_mass)))
+    return task
+
+
+def _settings(name: str, twin: TwinConfig) -> list[tuple[str, TwinConfig, TaskConfig, bool]]:
+    """(setting, twin config, task, uses MBPP) for experiment ``name``."""
+    fixed = _task(twin, FIXED_RELEASE_M)
+    if name == "real-world":
+        return [("fixed", twin, fixed, False), ("varying", twin, _task(twin, VARYING_RELEASE_M), False)]
+    if name == "baseline":
+        return [("mbpp", twin, fixed, True)]
+    if name == "light-ball":
+        return [("5g", twin, _task(twin, FIXED_RELEASE_M, LIGHT_BALL_KG), False)]
+    if name == "lcp":
+        return [("lcp", with_changes(twin, transport={"kind": "lcp"}), fixed, False),
+                ("baseline", with_changes(twin, transport={"kind": "baseline"}), fixed, False)]
+    if name == "behaviour":
+        return [("fixed", twin, fixed, False)]
+    raise ValueError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
+
+
+def onnx_policy_file(policy: str, preset: str, folder: Path) -> Path:
+    """The policy as an ONNX file the runtime loads: ``policy`` itself if it is one, else exported
+    (``deploy.export.export_onnx``, as ``jugglerl export`` does) into ``folder``."""
+    from jugglerl.deploy.export import export_onnx
+
+    if str(policy).endswith(".onnx"):
+        return Path(policy)
+    out = folder / "policy.onnx"
+    export_onnx(policy, out, preset=preset)
+    return out
+
+
+def stats(trials: list[float]) -> dict[str, float]:
+    """mean / std (population) / max / min of a list of hit counts."""
+    a = np.asarray(trials, float)
+    return {"mean": float(a.mean()), "std": float(a.std()), "max": float(a.max()), "min": float(a.min())}
+
+
+def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = None,
+                   progress: Callable[[str, dict], None] | None = None) -> tuple[dict, dict[str, list[TrialResult]]]:
+    """Run experiment ``name``; returns (the JSON-able result, trial results per setting)."""
+    from jugglerl.baseline import MBPPConfig, MBPPController
+    from jugglerl.deploy.export import OnnxPolicy
+
+    cfg = cfg or ExperimentConfig()
+    settings = _settings(name, twin)
+    out: dict = {"experiment": name, "settings": {}, "paper": PAPER[name]}
+    trials_by_setting: dict[str, list[TrialResult]] = {}
+    t_start = time.time()
+    with tempfile.TemporaryDirectory() as tmp:
+        onnx = None
+        for setting, tw, task, mbpp in settings:
+            if mbpp:
+                def make(i: int, task: TaskConfig = task):
+                    return ControllerPolicy(MBPPController(task, 1, MBPPConfig(mocap_sigma=0.0, seed=cfg.seed + i)))
+                controller = "mbpp"
+            else:
+                onnx = onnx or OnnxPolicy(onnx_policy_file(cfg.policy, twin.task_preset, Path(tmp)))
+
+                def make(i: int, pol=onnx):
+                    return pol
+                controller = str(cfg.policy)
+            t0 = time.time()
+            res = run_lockstep(tw, task, make, cfg.trials, seed=cfg.seed, vehicle_seed=cfg.seed,
+                               record=name == "behaviour",
+                               progress=None if progress is None else (lambda e, s=setting: progress(s, e)))
+            trials_by_setting[setting] = res
+            hits = [r.successful_hits for r in res]
+            out["settings"][setting] = {
+                "trials": hits, **stats(hits), "controller": controller,
+                "transport": tw.transport.kind if tw.transport.enabled else "none",
+                "release_m": list(task.dr.ball_z) if task.dr.ball_z else task.release_height,
+                "ball_mass_kg": task.sim.ball.mass, "wall_s": time.time() - t0,
+                "trial_seconds": [r.seconds for r in res], "ends": [r.end for r in res],
+                "mean_ball_xy_m": float(np.mean([r.mean_ball_xy_m for r in res])),
+                "details": [r.summary() for r in res]}
+    out["protocol"] = protocol(twin, cfg)
+    out["wall_s"] = time.time() - t_start
+    return out, trials_by_setting
+
+
+def protocol(twin: TwinConfig, cfg: ExperimentConfig) -> dict:
+    """The stated protocol: trials, cap, battery model, apex window, seed, the twin config."""
+    task = TaskConfig.preset(twin.task_preset)
+    b = twin.battery
+    battery = (f"fresh pack per trial; thrust per command falls linearly to {1 - b.thrust_sag:.2f} over "
+               f"{b.flight_time_s:g} s, then the trial ends (battery_empty)") if b.enabled else "off (no flight-time limit)"
+    return {"trials_per_setting": cfg.trials, "seed": cfg.seed, "policy": cfg.policy,
+            "trial_cap_s": twin.trial_cap_s, "trial_limit_s": twin.trial_limit_s(), "battery": battery,
+            "apex_window_m": list(task.apex_window), "contact_window_m": list(task.contact_window),
+            "metric": "successful hits until failure (counted hit whose next apex is in the apex window)",
+            "twin": to_dict(twin)}
+
+
+def _fmt(x: float) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.1f}"
+
+
+def markdown(result: dict) -> str:
+    """The result as a Markdown table with the paper's numbers beside ours."""
+    name, p = result["experiment"], result["protocol"]
+    lines = [f"# `jugglerl experiment {name}` (lockstep twin `{p['twin']['name']}`)", "",
+             f"{p['trials_per_setting']} trials per setting until failure, seed {p['seed']}, policy `{p['policy']}`; "
+             f"apex window {p['apex_window_m']} m; trial cap {p['trial_cap_s']:g} s; battery: {p['battery']}.", "",
+             "| setting | our trials (successful hits) | mean | std | max | min | paper trials | paper mean | paper std | paper max | paper min |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for s, r in result["settings"].items():
+        pp = result["paper"].get(s, {})
+        pt = pp.get("trials")
+        ps = stats(pt) if pt else {k: pp.get(k) for k in ("mean", "std", "max", "min")}
+        lines.append(f"| {s} | {', '.join(str(h) for h in r['trials'])} | {r['mean']:.1f} | {r['std']:.1f} | "
+                     f"{r['max']:.0f} | {r['min']:.0f} | {', '.join(str(h) for h in pt) if pt else '—'} | "
+                     f"{_fmt(ps.get('mean'))} | {_fmt(ps.get('std'))} | {_fmt(ps.get('max'))} | {_fmt(ps.get('min'))} |")
+    lines += ["", "| setting | trial ends | mean trial length (s) | mean ball horizontal distance (m) | wall (s) |",
+              "|---|---|---|---|---|"]
+    for s, r in result["settings"].items():
+        ends: dict[str, int] = {}
+        for e in r["ends"]:
+            ends[e] = ends.get(e, 0) + 1
+        lines.append(f"| {s} | {', '.join(f'{k} {v}' for k, v in ends.items())} | {np.mean(r['trial_seconds']):.1f} | "
+                     f"{r['mean_ball_xy_m']:.3f} | {r['wall_s']:.0f} |")
+    if name == "behaviour":
+        b = result.get("behaviour", {})
+        lines += ["", f"Longest trial: {b.get('hits')} successful hits over {b.get('seconds', 0):.1f} s (paper: 462); "
+                  f"mean horizontal distance of the ball from the origin {b.get('mean_ball_xy_m', math.nan):.3f} m "
+                  f"(paper: 0.129 m); {100 * b.get('sweet_spot_fraction', math.nan):.0f} % of its hits in the sweet spot; "
+                  f"{100 * b.get('apex_in_window_fraction', math.nan):.0f} % of its apexes in the window."]
+    return "\n".join(lines) + "\n"

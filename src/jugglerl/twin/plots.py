@@ -1,0 +1,140 @@
+"""Plots of the twin experiments (matplotlib Agg, no display needed).
+
+* ``plot_trials``: per setting, our trials' hits and the paper's, side by side, with the means.
+* ``plot_behaviour``: for one (the longest) trial, like the paper's Fig. 6-8: x/y/z of drone and ball
+  over the first ``window_s`` seconds, z over the whole trial, the contact heat map on the racket with
+  the sweet spot and the racket edge drawn, and the apex histogram against the apex window.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from jugglerl.twin.lockstep import TrialResult
+
+DRONE, BALL, PAPER_C = "#1f4e9c", "#e8731a", "#7a7a7a"
+
+
+def _fig(w: float, h: float) -> Figure:
+    fig = Figure(figsize=(w, h), dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_trials(result: dict, path: Path) -> Path:
+    """Our trials (dots, bar = mean) and the paper's, per setting."""
+    settings = list(result["settings"])
+    fig = _fig(1.8 + 1.9 * len(settings), 4.0)
+    ax = fig.subplots()
+    for k, s in enumerate(settings):
+        ours = result["settings"][s]["trials"]
+        ax.bar(k - 0.18, np.mean(ours), 0.34, color=DRONE, alpha=0.35)
+        ax.scatter(np.full(len(ours), k - 0.18), ours, color=DRONE, s=14, zorder=3, label="twin" if k == 0 else None)
+        pp = result["paper"].get(s, {})
+        if "trials" in pp:
+            ax.bar(k + 0.18, np.mean(pp["trials"]), 0.34, color=PAPER_C, alpha=0.35)
+            ax.scatter(np.full(len(pp["trials"]), k + 0.18), pp["trials"], color=PAPER_C, s=14, zorder=3,
+                       label="paper (real world)" if k == 0 else None)
+        elif "mean" in pp:
+            ax.bar(k + 0.18, pp["mean"], 0.34, color=PAPER_C, alpha=0.35, label="paper mean" if k == 0 else None)
+            if "max" in pp:
+                ax.scatter([k + 0.18], [pp["max"]], color=PAPER_C, marker="^", s=20, zorder=3)
+    ax.set_xticks(range(len(settings)), settings)
+    ax.set_ylabel("successful hits until failure")
+    ax.set_title(f"jugglerl experiment {result['experiment']}")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
+
+
+def behaviour_stats(trial: TrialResult, sweet_radius: float, apex_window: tuple[float, float]) -> dict:
+    """Hits, length, mean ball displacement, fraction of hits in the sweet spot and of apexes in the window."""
+    xy = np.asarray(trial.contact_xy, float).reshape(-1, 2)
+    apex = np.asarray(trial.apex_z, float)
+    return {"hits": trial.successful_hits, "seconds": trial.seconds, "end": trial.end,
+            "mean_ball_xy_m": trial.mean_ball_xy_m,
+            "sweet_spot_fraction": float((np.hypot(xy[:, 0], xy[:, 1]) <= sweet_radius).mean()) if len(xy) else float("nan"),
+            "apex_in_window_fraction": float(((apex >= apex_window[0]) & (apex <= apex_window[1])).mean())
+            if apex.size else float("nan")}
+
+
+def plot_behaviour(trial: TrialResult, folder: Path, sweet_radius: float, outer_radius: float,
+                   apex_window: tuple[float, float], window_s: float = 20.0) -> list[Path]:
+    """Write behaviour_xyz.png, behaviour_z.png, behaviour_contacts.png, behaviour_apex.png to ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tr = trial.trajectory or {"t": [], "drone": [], "ball": []}
+    t = np.asarray(tr["t"], float)
+    d = np.asarray(tr["drone"], float).reshape(-1, 3)
+    b = np.asarray(tr["ball"], float).reshape(-1, 3)
+    paths = []
+
+    fig = _fig(9.0, 6.5)
+    axes = fig.subplots(3, 1, sharex=True)
+    m = t <= window_s
+    for k, (ax, lab) in enumerate(zip(axes, "xyz", strict=True)):
+        ax.plot(t[m], d[m, k], color=DRONE, lw=1.0, label="drone")
+        ax.plot(t[m], b[m, k], color=BALL, lw=1.0, label="ball")
+        ax.set_ylabel(f"{lab} (m)")
+        if lab == "z":
+            ax.axhspan(*apex_window, color="purple", alpha=0.12, label="apex window")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(f"longest trial: {trial.successful_hits} hits, first {window_s:g} s")
+    fig.tight_layout()
+    paths.append(folder / "behaviour_xyz.png")
+    fig.savefig(paths[-1])
+
+    fig = _fig(10.0, 3.5)
+    ax = fig.subplots()
+    ax.plot(t, b[:, 2], color=BALL, lw=0.5, label="ball")
+    ax.plot(t, d[:, 2], color=DRONE, lw=0.8, label="drone")
+    ax.axhspan(*apex_window, color="purple", alpha=0.12, label="apex window")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("z (m)")
+    ax.set_title(f"z over the whole trial ({trial.seconds:.0f} s, ended: {trial.end})")
+    ax.legend(loc="lower left", fontsize=8, ncol=3)
+    fig.tight_layout()
+    paths.append(folder / "behaviour_z.png")
+    fig.savefig(paths[-1])
+
+    fig = _fig(5.0, 4.4)
+    ax = fig.subplots()
+    xy = np.asarray(trial.contact_xy, float).reshape(-1, 2)
+    lim = outer_radius * 1.05
+    if len(xy):
+        h = ax.hist2d(xy[:, 0], xy[:, 1], bins=24, range=[[-lim, lim], [-lim, lim]], cmap="viridis", cmin=1)
+        fig.colorbar(h[3], ax=ax, label="hits")
+    ax.add_patch(Circle((0, 0), sweet_radius, fill=False, color="red", lw=1.5, label=f"sweet spot r = {sweet_radius * 100:.1f} cm"))
+    ax.add_patch(Circle((0, 0), outer_radius, fill=False, color="black", lw=1.0, ls="--", label="racket edge"))
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("racket x (m)")
+    ax.set_ylabel("racket y (m)")
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title("contact points of counted hits")
+    fig.tight_layout()
+    paths.append(folder / "behaviour_contacts.png")
+    fig.savefig(paths[-1])
+
+    fig = _fig(6.0, 3.6)
+    ax = fig.subplots()
+    apex = np.asarray(trial.apex_z, float)
+    if apex.size:
+        ax.hist(apex, bins=30, color=BALL, alpha=0.8)
+    for z in apex_window:
+        ax.axvline(z, color="purple", ls="--")
+    ax.set_xlabel("apex height after a hit (m)")
+    ax.set_ylabel("count")
+    ax.set_title(f"apex heights ({apex.size} apexes), window {apex_window[0]}-{apex_window[1]} m")
+    fig.tight_layout()
+    paths.append(folder / "behaviour_apex.png")
+    fig.savefig(paths[-1])
+    return paths
