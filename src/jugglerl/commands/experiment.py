@@ -85,8 +85,8 @@ def run(args: argparse.Namespace) -> int:
         longest = max(res, key=lambda r: r.successful_hits)
         apex = TaskConfig.preset(twin.task_preset).apex_window
         r = twin.racket
-        sweet, outer = (r.sweet_radius, r.outer_radius) if r.enabled else (
-            TaskConfig.preset(twin.task_preset).sim.racket.sweet_radius, TaskConfig.preset(twin.task_preset).sim.racket.outer_radius)
+        ideal = TaskConfig.preset(twin.task_preset).sim.racket
+        sweet, outer = (r.sweet_radius, r.outer_radius) if r.enabled else (ideal.sweet_radius, ideal.outer_radius)
         result["behaviour"] = {"trial": res.index(longest), **behaviour_stats(longest, sweet, apex),
                                "paper_mean_ball_xy_m": 0.129}
         result["behaviour"]["trajectory"] = longest.trajectory

@@ -164,8 +164,10 @@ def protocol(twin: TwinConfig, cfg: ExperimentConfig) -> dict:
     """The stated protocol: trials, cap, battery model, apex window, seed, the twin config."""
     task = TaskConfig.preset(twin.task_preset)
     b = twin.battery
-    battery = (f"fresh pack per trial; thrust per command falls linearly to {1 - b.thrust_sag:.2f} over "
-               f"{b.flight_time_s:g} s, then the trial ends (battery_empty)") if b.enabled else "off (no flight-time limit)"
+    battery = "off (no flight-time limit)"
+    if b.enabled:
+        battery = (f"fresh pack per trial; thrust per command falls linearly to {1 - b.thrust_sag:.2f} over "
+                   f"{b.flight_time_s:g} s, then the trial ends (battery_empty)")
     return {"trials_per_setting": cfg.trials, "seed": cfg.seed, "policy": cfg.policy,
             "trial_cap_s": twin.trial_cap_s, "trial_limit_s": twin.trial_limit_s(), "battery": battery,
             "apex_window_m": list(task.apex_window), "contact_window_m": list(task.contact_window),
@@ -183,14 +185,16 @@ def markdown(result: dict) -> str:
     lines = [f"# `jugglerl experiment {name}` (lockstep twin `{p['twin']['name']}`)", "",
              f"{p['trials_per_setting']} trials per setting until failure, seed {p['seed']}, policy `{p['policy']}`; "
              f"apex window {p['apex_window_m']} m; trial cap {p['trial_cap_s']:g} s; battery: {p['battery']}.", "",
-             "| setting | our trials (successful hits) | mean | std | max | min | paper trials | paper mean | paper std | paper max | paper min |",
+             "| setting | our trials (successful hits) | mean | std | max | min | paper trials | paper mean "
+             "| paper std | paper max | paper min |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s, r in result["settings"].items():
         pp = result["paper"].get(s, {})
         pt = pp.get("trials")
         ps = stats(pt) if pt else {k: pp.get(k) for k in ("mean", "std", "max", "min")}
-        lines.append(f"| {s} | {', '.join(str(h) for h in r['trials'])} | {r['mean']:.1f} | {r['std']:.1f} | "
-                     f"{r['max']:.0f} | {r['min']:.0f} | {', '.join(str(h) for h in pt) if pt else '—'} | "
+        ours = ", ".join(str(h) for h in r["trials"])
+        theirs = ", ".join(str(h) for h in pt) if pt else "—"
+        lines.append(f"| {s} | {ours} | {r['mean']:.1f} | {r['std']:.1f} | {r['max']:.0f} | {r['min']:.0f} | {theirs} | "
                      f"{_fmt(ps.get('mean'))} | {_fmt(ps.get('std'))} | {_fmt(ps.get('max'))} | {_fmt(ps.get('min'))} |")
     lines += ["", "| setting | trial ends | mean trial length (s) | mean ball horizontal distance (m) | wall (s) |",
               "|---|---|---|---|---|"]
@@ -198,8 +202,9 @@ def markdown(result: dict) -> str:
         ends: dict[str, int] = {}
         for e in r["ends"]:
             ends[e] = ends.get(e, 0) + 1
-        lines.append(f"| {s} | {', '.join(f'{k} {v}' for k, v in ends.items())} | {np.mean(r['trial_seconds']):.1f} | "
-                     f"{r['mean_ball_xy_m']:.3f} | {r['wall_s']:.0f} |")
+        ends_text = ", ".join(f"{k} {v}" for k, v in ends.items())
+        lines.append(f"| {s} | {ends_text} | {np.mean(r['trial_seconds']):.1f} | {r['mean_ball_xy_m']:.3f} | "
+                     f"{r['wall_s']:.0f} |")
     if name == "behaviour":
         b = result.get("behaviour", {})
         lines += ["", f"Longest trial: {b.get('hits')} successful hits over {b.get('seconds', 0):.1f} s (paper: 462); "

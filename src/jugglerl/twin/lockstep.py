@@ -9,6 +9,8 @@ times), its own estimators and its own state channel; the physics of all trials 
 * the runtime ticks every 20 ms at a random clock phase, on the newest state that has arrived;
 * its command reaches the flight controller after ``compute_s + command_latency_s`` and is flown from
   the next sub-step boundary (``twin.plant.flight_controller_command``; hover mode holds attitude).
+  With the transport off, ticks lie on the sub-step grid and commands are flown at once (the
+  simulator env's timing, so the ``ideal`` twin is the simulator behind the runtime).
 
 Before the ball is released the world is frozen for ``sensing.warmup_s`` (ball held, drone hovering)
 while the filters settle and the runtime starts, as the real-time twin does. A trial ends on the
@@ -130,8 +132,12 @@ def run_lockstep(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, 
     pending: list[deque] = [deque() for _ in range(n)]
     warm = int(round(cfg.sensing.warmup_s / dt)) if cfg.sensing.enabled else 0
     sensors = SensorSuite(cfg.sensing, n, seeds, dt, task.sim.quad.gravity, t_start=-warm * dt)
-    next_tick = [-warm * dt + float(p) for p in rng.uniform(0.0, CONTROL_PERIOD_S, n)]
-    delay = cfg.transport.compute_s + cfg.transport.command_latency_s
+    phases = rng.uniform(0.0, CONTROL_PERIOD_S, n)
+    if cfg.transport.enabled:
+        delay = cfg.transport.compute_s + cfg.transport.command_latency_s
+    else:  # no transport: ticks on the sub-step grid and commands flown at once, as in the simulator's env
+        delay, phases = 0.0, np.zeros(n)
+    next_tick = [-warm * dt + float(p) for p in phases]
     ages: list[list[float]] = [[] for _ in range(n)]
     release = plant.state.ball_pos[:, 2].tolist()
     xy_sum, xy_cnt = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64)
@@ -140,10 +146,22 @@ def run_lockstep(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, 
     traj = [{"t": [], "drone": [], "ball": []} for _ in range(n)] if record else None
     rate_max = task.rate_max
     j = -warm
+    if not cfg.sensing.enabled:  # the true initial state is there at once
+        for i, p in enumerate(sensors.step(j * dt - dt, plant.state, plant.state, list(range(n)))):
+            channels[i].send(j * dt, p)
     wall0, last_report = time.time(), 0.0
     active = list(range(n))
     while active:
         t0 = j * dt
+        for i in active:
+            while next_tick[i] <= t0 + 1e-12:
+                tick = next_tick[i]
+                channels[i].deliver(tick)
+                cmd, row = runtimes[i].cycle(now_ns=int(round(tick * 1e9)))
+                if row["state_age_s"] is not None:
+                    ages[i].append(row["state_age_s"])
+                pending[i].append((math.ceil((tick + delay) / dt - 1e-9), cmd))
+                next_tick[i] = tick + CONTROL_PERIOD_S
         quats = None
         for i in active:
             q = pending[i]
@@ -194,15 +212,6 @@ def run_lockstep(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, 
         published = sensors.step(t0, prev, state, active)
         for i, p in zip(active, published, strict=True):
             channels[i].send(t1, p)
-        for i in active:
-            while next_tick[i] <= t1 + 1e-12:
-                tick = next_tick[i]
-                channels[i].deliver(tick)
-                cmd, row = runtimes[i].cycle(now_ns=int(round(tick * 1e9)))
-                if row["state_age_s"] is not None:
-                    ages[i].append(row["state_age_s"])
-                pending[i].append((math.ceil((tick + delay) / dt - 1e-9), cmd))
-                next_tick[i] = tick + CONTROL_PERIOD_S
         j += 1
         if progress is not None and plant.t - last_report >= 30.0:
             last_report = plant.t
@@ -215,7 +224,8 @@ def run_lockstep(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, 
             successful_hits=int(plant.successful_hits[i]), hits=int(plant.hits[i]),
             contacts=int(plant.contacts[i]), seconds=float(plant.end_t[i]), end=plant.end[i],
             release_height=float(release[i]), mean_ball_xy_m=float(xy_sum[i] / max(float(xy_cnt[i]), 1.0)),
-            apex_z=apexes[i], contact_xy=hits_xy[i], failsafe={k: v for k, v in runtimes[i].failsafe_counts.items() if v},
+            apex_z=apexes[i], contact_xy=hits_xy[i],
+            failsafe={k: v for k, v in runtimes[i].failsafe_counts.items() if v},
             state_age_ms_p50=float(np.percentile(a, 50)) if a.size else math.nan,
             state_age_ms_p99=float(np.percentile(a, 99)) if a.size else math.nan,
             trajectory=traj[i] if record else None))

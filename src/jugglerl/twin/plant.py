@@ -52,7 +52,8 @@ def perturbed_vehicle(cfg: TwinConfig, quad: QuadParams, seed: int) -> QuadParam
 
     spread = factor(v.thrust_spread_rel_sigma, 4)
     return replace(quad, mass=quad.mass * float(factor(v.mass_rel_sigma)),
-                   inertia=tuple(float(j * f) for j, f in zip(quad.inertia, factor(v.inertia_rel_sigma, 3), strict=True)),
+                   inertia=tuple(float(j * f) for j, f in zip(quad.inertia, factor(v.inertia_rel_sigma, 3),
+                                                              strict=True)),
                    motor_time_constant=quad.motor_time_constant * float(factor(v.motor_time_constant_rel_sigma)),
                    rotor_thrust_scale=tuple(float(f) for f in spread))
 

@@ -60,7 +60,8 @@ def behaviour_stats(trial: TrialResult, sweet_radius: float, apex_window: tuple[
     apex = np.asarray(trial.apex_z, float)
     return {"hits": trial.successful_hits, "seconds": trial.seconds, "end": trial.end,
             "mean_ball_xy_m": trial.mean_ball_xy_m,
-            "sweet_spot_fraction": float((np.hypot(xy[:, 0], xy[:, 1]) <= sweet_radius).mean()) if len(xy) else float("nan"),
+            "sweet_spot_fraction": float((np.hypot(xy[:, 0], xy[:, 1]) <= sweet_radius).mean())
+            if len(xy) else float("nan"),
             "apex_in_window_fraction": float(((apex >= apex_window[0]) & (apex <= apex_window[1])).mean())
             if apex.size else float("nan")}
 
@@ -111,7 +112,8 @@ def plot_behaviour(trial: TrialResult, folder: Path, sweet_radius: float, outer_
     if len(xy):
         h = ax.hist2d(xy[:, 0], xy[:, 1], bins=24, range=[[-lim, lim], [-lim, lim]], cmap="viridis", cmin=1)
         fig.colorbar(h[3], ax=ax, label="hits")
-    ax.add_patch(Circle((0, 0), sweet_radius, fill=False, color="red", lw=1.5, label=f"sweet spot r = {sweet_radius * 100:.1f} cm"))
+    ax.add_patch(Circle((0, 0), sweet_radius, fill=False, color="red", lw=1.5,
+                        label=f"sweet spot r = {sweet_radius * 100:.1f} cm"))
     ax.add_patch(Circle((0, 0), outer_radius, fill=False, color="black", lw=1.0, ls="--", label="racket edge"))
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)

@@ -1,0 +1,68 @@
+import pytest
+
+from jugglerl.twin.config import (
+    BASELINE_LATENCY_QUANTILES_S,
+    LCP_LATENCY_QUANTILES_S,
+    TwinConfig,
+    dump_twin_config,
+    intrinsic_restitution,
+    load_twin_config,
+    sample_latency,
+    twin_preset,
+)
+
+
+def test_presets_and_switches():
+    paper, ideal = twin_preset("paper"), twin_preset("ideal")
+    assert paper == TwinConfig()
+    for g in ("racket", "vehicle", "battery", "sensing", "transport"):
+        assert getattr(paper, g).enabled and not getattr(ideal, g).enabled
+    with pytest.raises(ValueError, match="valid: ideal, paper"):
+        twin_preset("nope")
+
+
+def test_yaml_round_trip_and_overrides(tmp_path):
+    f = tmp_path / "t.yaml"
+    f.write_text(dump_twin_config(twin_preset("paper")))
+    assert load_twin_config(f) == twin_preset("paper")
+    f.write_text("preset: ideal\nbattery: {enabled: true, flight_time_s: 100}\ntransport:\n  kind: baseline\n")
+    cfg = load_twin_config(f)
+    assert cfg.battery.enabled and cfg.battery.flight_time_s == 100 and not cfg.sensing.enabled
+    assert cfg.transport.quantiles() == BASELINE_LATENCY_QUANTILES_S
+    assert cfg.trial_limit_s() == 100
+
+
+@pytest.mark.parametrize("text, match", [("racket: {sweet_radiuss: 0.1}\n", "sweet_radiuss"),
+                                         ("transport: {kind: tcp}\n", "TransportEffects.kind"),
+                                         ("battery: {thrust_sag: 0.9}\n", "thrust_sag")])
+def test_yaml_errors_name_the_field(tmp_path, text, match):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        load_twin_config(f)
+
+
+def test_intrinsic_restitution_inverts_the_drop_test():
+    mb, m = 0.0472, 1.09
+    e = intrinsic_restitution(0.82, mb, m)
+    mu = mb / m
+    assert (e - mu) / (1 + mu) == pytest.approx(0.82)
+    assert e == pytest.approx(0.899, abs=2e-3)  # REFERENCE audit: ~0.898
+
+
+def test_latency_samples_follow_the_table():
+    import numpy as np
+
+    u = np.random.default_rng(0).random(20000)
+    for table in (LCP_LATENCY_QUANTILES_S, BASELINE_LATENCY_QUANTILES_S):
+        s = np.array([sample_latency(table, float(x)) for x in u])
+        assert np.percentile(s, 50) == pytest.approx(table[1][1], rel=0.1)
+        assert np.percentile(s, 99) == pytest.approx(table[2][1], rel=0.15)
+        assert s.max() <= table[-1][1]
+
+
+def test_battery_model():
+    b = TwinConfig().battery
+    assert b.thrust_scale(0.0) == 1.0
+    assert b.thrust_scale(b.flight_time_s) == pytest.approx(1.0 - b.thrust_sag)
+    assert b.thrust_scale(b.flight_time_s / 2) == pytest.approx(1.0 - b.thrust_sag / 2)

@@ -1,0 +1,33 @@
+import json
+
+import pytest
+
+from jugglerl.cli import main
+from jugglerl.twin.experiments import EXPERIMENTS, PAPER
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_on_a_tiny_budget(tmp_path, name, capsys):
+    out = tmp_path / name
+    rc = main(["experiment", name, "--trials", "2", "--cap", "1.0", "--out", str(out),
+               "--json", str(tmp_path / "r.json"), "--seed", "2"])
+    assert rc == 0
+    res = json.loads((tmp_path / "r.json").read_text())
+    assert set(res["settings"]) == set(PAPER[name])
+    for s in res["settings"].values():
+        assert len(s["trials"]) == 2
+        assert s["max"] == max(s["trials"]) and s["min"] == min(s["trials"])
+        assert s["mean"] == pytest.approx(sum(s["trials"]) / 2)
+        assert all(t <= 1.0 + 1e-6 for t in s["trial_seconds"])
+    assert res["protocol"]["trial_cap_s"] == 1.0 and "battery" in res["protocol"]
+    md = (out / f"{name}.md").read_text()
+    assert "paper" in md and (out / f"{name}_trials.png").exists()
+    if name == "behaviour":
+        for f in ("xyz", "z", "contacts", "apex"):
+            assert (out / f"behaviour_{f}.png").exists()
+    assert "trial 2 ended" in capsys.readouterr().err or "trial 1 ended" in capsys.readouterr().err
+
+
+def test_unknown_twin_is_a_one_line_error(capsys):
+    assert main(["experiment", "lcp", "--twin", "nope"]) == 2
+    assert "valid: ideal, paper" in capsys.readouterr().err

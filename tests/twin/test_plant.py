@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+import torch
+
+from jugglerl.params import QuadParams
+from jugglerl.task.config import TaskConfig
+from jugglerl.twin.config import TransportEffects, twin_preset, with_changes
+from jugglerl.twin.plant import Plant, perturbed_vehicle
+from jugglerl.twin.sensing import Channel
+
+
+def _drop_test(cfg, radius: float = 0.0) -> float:
+    """Ball dropped from 0.5 m onto the hovering twin's racket; rebound speed / impact speed."""
+    from dataclasses import replace
+
+    task = TaskConfig.preset("real")
+    task = replace(task, dr=replace(task.dr, quad_xy=(), quad_z=(), ball_xy=(), ball_z=()), release_height=1.6)
+    plant = Plant(cfg, task, 1, seed=0)
+    plant.state = plant.state.replace(ball_pos=torch.tensor([[radius, 0.0, 1.0 + 0.055 + 0.02 + 0.5]]))
+    hover = torch.tensor([[plant.sim.quad.mass * 9.81, 0.0, 0.0, 0.0]])
+    v_in = None
+    for _ in range(200):
+        before = plant.state.ball_vel[0, 2].item()
+        plant.step(hover)
+        if plant.last_events.contact[0]:
+            v_in = before
+            break
+    assert v_in is not None
+    plant.step(hover)
+    return plant.state.ball_vel[0, 2].item() / -v_in
+
+
+def test_drop_test_on_the_twin_reproduces_the_measured_restitution():
+    cfg = with_changes(twin_preset("ideal"), racket={"enabled": True, "normal_tilt_deg": 0.0})
+    assert _drop_test(cfg) == pytest.approx(0.82, abs=0.015)
+    plain = with_changes(twin_preset("ideal"), racket={"enabled": True, "normal_tilt_deg": 0.0,
+                                                       "measured_on_free_drone": False})
+    assert _drop_test(plain) < 0.78  # taking 0.82 as intrinsic loses ~7 % on the free drone
+
+
+def test_vehicle_is_one_draw_per_seed():
+    cfg = twin_preset("paper")
+    a, b = perturbed_vehicle(cfg, QuadParams(), 3), perturbed_vehicle(cfg, QuadParams(), 3)
+    assert a == b and a != QuadParams() and a != perturbed_vehicle(cfg, QuadParams(), 4)
+    assert perturbed_vehicle(twin_preset("ideal"), QuadParams(), 3) == QuadParams()
+
+
+def test_thrust_spread_torques_the_airframe():
+    from dataclasses import replace
+
+    from jugglerl.params import SimParams
+    from jugglerl.physics import make_step, reset
+
+    for scale, expect_roll in (((1.0, 1.0, 1.0, 1.0), False), ((1.05, 1.0, 1.0, 1.0), True)):
+        sim = SimParams(quad=replace(QuadParams(), rotor_thrust_scale=scale))
+        s = reset(sim, torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[0.0, 0.0, 3.0]]))
+        step = make_step(sim)
+        for _ in range(3):
+            s, _ = step(s, torch.tensor([[QuadParams().mass * 9.81, 0.0, 0.0, 0.0]]))
+        assert (s.omega.abs().max().item() > 1e-3) == expect_roll
+
+
+def test_baseline_channel_delivers_in_order_lcp_newest_wins():
+    rng = np.random.default_rng(0)
+    slow_first = TransportEffects(kind="baseline", latency_quantiles_s=((0.0, 1e-4), (1.0, 1e-4)))
+    ch = Channel(slow_first, rng)
+    ch.q = ((0.0, 0.03), (1.0, 0.03))
+    ch.send(0.0, "a")  # 30 ms late
+    ch.q = ((0.0, 1e-4), (1.0, 1e-4))
+    ch.send(0.005, "b")
+    ch.deliver(0.01)
+    assert ch.latest is None  # TCP: b waits behind a
+    ch.deliver(0.031)
+    assert ch.latest.seq == 2
+    lcp = Channel(TransportEffects(kind="lcp"), rng)
+    lcp.q = ((0.0, 0.03), (1.0, 0.03))
+    lcp.send(0.0, "a")
+    lcp.q = ((0.0, 1e-4), (1.0, 1e-4))
+    lcp.send(0.005, "b")
+    lcp.deliver(0.01)
+    assert lcp.latest.seq == 2  # UDP: b overtakes a
+    lcp.deliver(0.031)
+    assert lcp.latest.seq == 2 and lcp.filter.rejected["stale_seq"] == 1
