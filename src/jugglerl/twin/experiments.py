@@ -194,8 +194,9 @@ def markdown(result: dict) -> str:
         ps = stats(pt) if pt else {k: pp.get(k) for k in ("mean", "std", "max", "min")}
         ours = ", ".join(str(h) for h in r["trials"])
         theirs = ", ".join(str(h) for h in pt) if pt else "—"
+        paper = " | ".join(_fmt(ps.get(k)) for k in ("mean", "std", "max", "min"))
         lines.append(f"| {s} | {ours} | {r['mean']:.1f} | {r['std']:.1f} | {r['max']:.0f} | {r['min']:.0f} | {theirs} | "
-                     f"{_fmt(ps.get('mean'))} | {_fmt(ps.get('std'))} | {_fmt(ps.get('max'))} | {_fmt(ps.get('min'))} |")
+                     f"{paper} |")
     lines += ["", "| setting | trial ends | mean trial length (s) | mean ball horizontal distance (m) | wall (s) |",
               "|---|---|---|---|---|"]
     for s, r in result["settings"].items():
@@ -209,6 +210,7 @@ def markdown(result: dict) -> str:
         b = result.get("behaviour", {})
         lines += ["", f"Longest trial: {b.get('hits')} successful hits over {b.get('seconds', 0):.1f} s (paper: 462); "
                   f"mean horizontal distance of the ball from the origin {b.get('mean_ball_xy_m', math.nan):.3f} m "
-                  f"(paper: 0.129 m); {100 * b.get('sweet_spot_fraction', math.nan):.0f} % of its hits in the sweet spot; "
+                  f"(paper: 0.129 m); {100 * b.get('sweet_spot_fraction', math.nan):.0f} % of its hits in the "
+                  "sweet spot; "
                   f"{100 * b.get('apex_in_window_fraction', math.nan):.0f} % of its apexes in the window."]
     return "\n".join(lines) + "\n"
