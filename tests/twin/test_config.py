@@ -5,7 +5,6 @@ from jugglerl.twin.config import (
     LCP_LATENCY_QUANTILES_S,
     TwinConfig,
     dump_twin_config,
-    intrinsic_restitution,
     load_twin_config,
     sample_latency,
     twin_preset,
@@ -40,14 +39,6 @@ def test_yaml_errors_name_the_field(tmp_path, text, match):
     f.write_text(text)
     with pytest.raises(ValueError, match=match):
         load_twin_config(f)
-
-
-def test_intrinsic_restitution_inverts_the_drop_test():
-    mb, m = 0.0472, 1.09
-    e = intrinsic_restitution(0.82, mb, m)
-    mu = mb / m
-    assert (e - mu) / (1 + mu) == pytest.approx(0.82)
-    assert e == pytest.approx(0.899, abs=2e-3)  # REFERENCE audit: ~0.898
 
 
 def test_latency_samples_follow_the_table():

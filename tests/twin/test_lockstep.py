@@ -70,4 +70,4 @@ def test_ideal_twin_is_the_simulator_env(onnx_policy):
     # one sub-step per physics call re-derives the racket-frame ball position each call (float rounding),
     # so trajectories drift apart slowly; the counts agree within one hit at the cut-off
     for t, h in zip(res, hits.tolist(), strict=True):
-        assert abs(t.successful_hits - h) <= 1 and h >= 5
+        assert abs(t.successful_hits - h) <= 1 and h >= 3

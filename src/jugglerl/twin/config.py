@@ -61,8 +61,8 @@ class RacketEffects:
     e_outer_measured: float = 0.64
     """Outer-annulus restitution as measured by the same drop test (paper)."""
     measured_on_free_drone: bool = True
-    """Convert the measured values to the simulator's intrinsic restitution e = e'(1 + mu) + mu
-    (mu = m_ball x effective inverse mass of the drone at the contact; see ``intrinsic_restitution``)."""
+    """The values are drop-test values (``RacketParams.restitution_meaning = "drop_test"``: the physics
+    converts them at each contact point); False takes them as the impulse's intrinsic coefficient."""
     normal_tilt_deg: float = 1.0
     """Std of the random tilt of the contact normal per hit, per axis, deg (racket unevenness; our
     assumption: 1 deg deflects a 3.7 m/s rebound by ~0.13 m/s, the paper's 0.129 m mean displacement)."""
@@ -234,18 +234,6 @@ class TwinConfig:
         if self.battery.enabled:
             return min(self.trial_cap_s, self.battery.flight_time_s)
         return self.trial_cap_s
-
-
-def intrinsic_restitution(measured: float, ball_mass: float, drone_mass: float, radius: float = 0.0,
-                          inertia_xy: float = 5.29e-3) -> float:
-    """Intrinsic restitution e giving the drop-test value ``measured`` e' on a free drone.
-
-    A ball falling onto a resting free drone rebounds with e' = (e - mu) / (1 + mu), mu = m_ball *
-    (1 / m_drone + r^2 / J) the ball mass times the drone's effective inverse mass at contact radius r
-    (REFERENCE, audit notes). Clipped to 1.
-    """
-    mu = ball_mass * (1.0 / drone_mass + radius**2 / inertia_xy)
-    return min(measured * (1.0 + mu) + mu, 1.0)
 
 
 def _ideal() -> TwinConfig:

@@ -195,7 +195,8 @@ def markdown(result: dict) -> str:
         ours = ", ".join(str(h) for h in r["trials"])
         theirs = ", ".join(str(h) for h in pt) if pt else "—"
         paper = " | ".join(_fmt(ps.get(k)) for k in ("mean", "std", "max", "min"))
-        lines.append(f"| {s} | {ours} | {r['mean']:.1f} | {r['std']:.1f} | {r['max']:.0f} | {r['min']:.0f} | {theirs} | "
+        lines.append(f"| {s} | {ours} | {r['mean']:.1f} | {r['std']:.1f} | {r['max']:.0f} | {r['min']:.0f} | "
+                     f"{theirs} | "
                      f"{paper} |")
     lines += ["", "| setting | trial ends | mean trial length (s) | mean ball horizontal distance (m) | wall (s) |",
               "|---|---|---|---|---|"]

@@ -8,10 +8,12 @@ twin's parameters) -> racket-normal tilt of each new contact -> the task's hit/a
 
 Effects applied here (see ``twin.config``):
 
-* racket: sweet spot and annulus with the measured restitution converted to intrinsic values
-  (``intrinsic_restitution``); per contact a random normal tilt t (2-D, std ``normal_tilt_deg``)
-  kicks the ball by (1 + e) u_n / (1 + mu) * t (first-order change of reflecting about the tilted
-  normal; the drone's share of that tangential impulse, ~4 %, is neglected).
+* racket: sweet spot and annulus with the measured (drop-test) restitution, which the physics
+  converts at each contact point (``RacketParams.restitution_meaning = "drop_test"``); per contact a
+  random normal tilt t (2-D, std ``normal_tilt_deg``)
+  kicks the ball by dv_n * t, dv_n = (1 + e) u_n the ball's normal velocity change of a drop-test e
+  (first-order change of reflecting about the tilted normal; the drone's share of that tangential
+  impulse, ~4 %, is neglected).
 * vehicle: one airframe per experiment, ``perturbed_vehicle`` (mass, inertia, T_m, per-rotor k_f);
   the policy's action mapping keeps the nominal mass (the runtime does not know the true one).
 * battery: the commanded collective thrust is scaled by ``BatteryEffects.thrust_scale(t)``.
@@ -28,13 +30,13 @@ import torch
 
 from jugglerl.deploy.lcp import MODE_HOVER, CommandMsg
 from jugglerl.estimation.drone_filter import quat_conj, quat_log, quat_mul
-from jugglerl.params import BallParams, QuadParams, SimParams
+from jugglerl.params import QuadParams, SimParams
 from jugglerl.physics import make_step
 from jugglerl.physics.state import SimState
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv, sample_initial_state
 from jugglerl.task.events import HitTracker, StepEvents, update_events
-from jugglerl.twin.config import TwinConfig, intrinsic_restitution
+from jugglerl.twin.config import TwinConfig
 
 END_REASONS = ("ball_dropped", "ball_out", "drone_out", "wrong_hit", "non_finite", "battery_empty", "trial_cap")
 """Why a trial ended: the task's termination causes, the battery, or the trial cap."""
@@ -62,16 +64,11 @@ def twin_sim(cfg: TwinConfig, task: TaskConfig, seed: int) -> SimParams:
     """The true physics of the twin (racket + airframe), stepped one sub-step per call."""
     sim = task.sim
     r = cfg.racket
-    if r.enabled:
-        nominal_ball, drone = BallParams().mass, QuadParams().mass
-        e_s = r.e_sweet_measured
-        e_o = r.e_outer_measured
-        if r.measured_on_free_drone:
-            e_s = intrinsic_restitution(e_s, nominal_ball, drone, 0.0, QuadParams().inertia[0])
-            e_o = intrinsic_restitution(e_o, nominal_ball, drone, 0.5 * (r.sweet_radius + r.outer_radius),
-                                        QuadParams().inertia[0])
+    if r.enabled:  # the physics converts drop-test values itself (RacketParams.restitution_meaning)
+        meaning = "drop_test" if r.measured_on_free_drone else "intrinsic"
         sim = replace(sim, racket=replace(sim.racket, sweet_radius=r.sweet_radius, outer_radius=r.outer_radius,
-                                          e_sweet=e_s, e_outer=e_o))
+                                          e_sweet=r.e_sweet_measured, e_outer=r.e_outer_measured,
+                                          restitution_meaning=meaning))
     sim = replace(sim, quad=perturbed_vehicle(cfg, sim.quad, seed))
     return replace(sim, control_dt=sim.dt)
 
@@ -120,7 +117,10 @@ class Plant:
         self.counts = torch.zeros(3, n, dtype=torch.long)
         """(3, N): successful hits, hits, contacts of each trial."""
         self._tilt = math.radians(cfg.racket.normal_tilt_deg) if cfg.racket.enabled else 0.0
-        self._mu = BallParams().mass / self.sim.quad.mass
+        # the ball's normal velocity change per unit approach speed is (1 + e) for drop-test restitution
+        # (the physics picks the impulse so), (1 + e) / (1 + mu) for an intrinsic e
+        drop = self.sim.racket.restitution_meaning == "drop_test" or not self.sim.ball_reaction
+        self._mu = 0.0 if drop else self.sim.ball.mass / self.sim.quad.mass
         self.last_contacts = None
         self.last_events: StepEvents | None = None
 
