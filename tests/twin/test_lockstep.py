@@ -7,15 +7,6 @@ from jugglerl.twin.config import twin_preset
 from jugglerl.twin.lockstep import run_lockstep
 
 
-@pytest.fixture(scope="module")
-def onnx_policy(tmp_path_factory):
-    from jugglerl.deploy.export import OnnxPolicy, export_onnx
-
-    path = tmp_path_factory.mktemp("pol") / "policy.onnx"
-    export_onnx("default", path)
-    return OnnxPolicy(path)
-
-
 def _task():
     task = TaskConfig.preset("real")
     return replace(task, release_height=1.65, dr=replace(task.dr, ball_z=()))

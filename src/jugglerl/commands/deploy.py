@@ -49,6 +49,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
     t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
     t.add_argument("--json", type=Path, default=None, help="write the counts as JSON here")
+    t.add_argument("--twin", default=None, metavar="PRESET|FILE",
+                   help="run the sim-to-real twin (racket, airframe, battery, sensors + deployment estimators; "
+                        "docs/twin.md) from this twin preset (paper, ideal) or YAML file, and send the estimated "
+                        "state; default: the plain simulator sending the true state")
+    t.add_argument("--seed", type=int, default=0, help="--twin: seed of the trial (default 0)")
     t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     t.set_defaults(_deploy=_twin)
@@ -145,8 +150,21 @@ def _twin(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     set_realtime(args.realtime)
     st, cm = parse_endpoint(args.state, ("udp", "tcp")), parse_endpoint(args.command_url, ("udp",))
-    twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
-                (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
+    if args.twin is not None:
+        from dataclasses import replace
+
+        from jugglerl.commands.experiment import load_twin
+        from jugglerl.twin.realtime import RealtimeConfig, RealtimeTwin
+
+        effects = load_twin(args.twin)
+        if args.preset != "real":
+            effects = replace(effects, task_preset=args.preset)
+        twin = RealtimeTwin(effects, RealtimeConfig(seconds=args.seconds, release_height=args.release_height,
+                                                    seed=args.seed),
+                            (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
+    else:
+        twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
+                    (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
     print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
     try:
         result = twin.run()

@@ -19,6 +19,7 @@ task's termination rules, an empty battery, or the trial cap.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections import deque
@@ -112,6 +113,17 @@ def run_lockstep(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, 
                  vehicle_seed: int | None = None, record: bool = False,
                  progress: Callable[[dict], None] | None = None) -> list[TrialResult]:
     """Run ``n`` trials until failure (see module docstring); ``progress`` gets a dict per event."""
+    log = logging.getLogger("jugglerl.deploy")
+    level = log.level
+    log.setLevel(logging.ERROR)  # the runtimes' failsafe messages: counted per trial instead
+    try:
+        return _run(cfg, task, make_policy, n, seed, vehicle_seed, record, progress)
+    finally:
+        log.setLevel(level)
+
+
+def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, seed: int,
+         vehicle_seed: int | None, record: bool, progress: Callable[[dict], None] | None) -> list[TrialResult]:
     plant = Plant(cfg, task, n, seed, vehicle_seed)
     dt, sub = plant.dt, task.sim.substeps
     rng = np.random.default_rng([seed, 0x10C5])

@@ -1,0 +1,115 @@
+"""The twin in real time: the same plant and sensors as the lockstep runs, behind a real transport.
+
+``jugglerl deploy twin --twin PRESET|FILE`` runs :class:`RealtimeTwin`: one trial of the twin world
+(:class:`twin.plant.Plant`, the racket/airframe/battery effects) stepped every 5 ms sub-step on the
+monotonic clock with the newest LCP command (flown by ``twin.plant.flight_controller_command``), the
+sensors and deployment estimators of :class:`twin.sensing.SensorSuite` producing the state, sent at
+200 Hz over LCP/UDP (or the baseline JSON/TCP) to ``jugglerl deploy run``. The transport latency is
+the real one of the loopback socket, so ``TransportEffects`` is not used here. Before the first
+command the world is frozen (ball held, drone hovering) while the filters initialise on the static
+scene; the trial then runs until failure, an empty battery, the trial cap or ``seconds``.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from jugglerl.deploy.lcp import MSG_COMMAND, CommandMsg
+from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpReceiver, LcpUdpSender
+from jugglerl.task.config import TaskConfig
+from jugglerl.twin.config import TwinConfig
+from jugglerl.twin.plant import Plant, flight_controller_command
+from jugglerl.twin.sensing import SensorSuite
+
+
+@dataclass(frozen=True)
+class RealtimeConfig:
+    """One real-time trial."""
+
+    seconds: float = 20.0
+    """Longest run after the first command, s (the twin's trial limit also applies)."""
+    release_height: float | None = None
+    """Ball release height, m (None: the task's randomised release)."""
+    seed: int = 0
+    """Seed of the initial state, sensors and airframe."""
+    start_timeout: float = 30.0
+    """Give up if no command arrives within this many seconds."""
+
+    def __post_init__(self) -> None:
+        if not self.seconds > 0:
+            raise ValueError(f"RealtimeConfig.seconds must be > 0 (got {self.seconds})")
+
+
+class RealtimeTwin:
+    """Receives commands on ``command_bind``, sends estimated state to ``state_to`` (host, port)."""
+
+    def __init__(self, twin: TwinConfig, cfg: RealtimeConfig, state_to: tuple[str, int],
+                 command_bind: tuple[str, int], baseline_state: bool = False) -> None:
+        self.twin, self.cfg = twin, cfg
+        task = TaskConfig.preset(twin.task_preset)
+        if cfg.release_height is not None:
+            task = replace(task, release_height=cfg.release_height, dr=replace(task.dr, ball_z=()))
+        self.task = task
+        self.plant = Plant(twin, task, 1, cfg.seed, cfg.seed)
+        self.dt = self.plant.dt
+        self.sensors = SensorSuite(twin.sensing, 1, [cfg.seed], self.dt, task.sim.quad.gravity, t_start=0.0)
+        self.tx = BaselineTcpSender(*state_to, timeout=cfg.start_timeout) if baseline_state else LcpUdpSender(*state_to)
+        self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
+        self.late_steps = 0
+        self.apex_z: list[float] = []
+
+    def _publish(self, t0: float, prev, state) -> None:
+        (snap,) = self.sensors.step(t0, prev, state, [0])
+        if snap is not None:
+            self.tx.send(snap.msg())
+
+    def _command(self) -> torch.Tensor:
+        cmd: CommandMsg = self.rx.latest.msg
+        q = self.plant.state.quat[0].double().numpy()
+        return torch.tensor([flight_controller_command(cmd, q, self.twin.hover_gain, self.task.rate_max)])
+
+    def run(self) -> dict:
+        """Run one trial (see module docstring); returns its counts and why it ended."""
+        dt, p = self.dt, self.plant
+        give_up = time.monotonic() + self.cfg.start_timeout
+        t_sense = 0.0  # sensor clock; the physics clock p.t starts at the first command
+        while self.rx.latest is None:  # frozen world, filters initialising
+            self._publish(t_sense, p.state, p.state)
+            t_sense += dt
+            select.select([self.rx], [], [], dt)
+            self.rx.drain()
+            if time.monotonic() > give_up:
+                raise ValueError(f"twin: no command within {self.cfg.start_timeout} s")
+        steps = int(round(self.cfg.seconds / dt))
+        t0 = time.monotonic()
+        for k in range(1, steps + 1):
+            prev = p.state
+            ended = bool(p.step(self._command())[0])
+            ev = p.last_events
+            if bool(ev.scored_apex[0]):
+                self.apex_z.append(float(ev.apex_z[0]))
+            if ended:
+                break
+            self._publish(t_sense, prev, p.state)
+            t_sense += dt
+            deadline = t0 + k * dt
+            if time.monotonic() > deadline + dt:
+                self.late_steps += 1
+            while (timeout := deadline - time.monotonic()) > 0:
+                if select.select([self.rx], [], [], timeout)[0]:
+                    self.rx.drain()
+            self.rx.drain()
+        end = p.end[0] or "time_out"
+        return {"successful_hits": int(p.successful_hits[0]), "hits": int(p.hits[0]), "contacts": int(p.contacts[0]),
+                "seconds": p.t, "end": end, "late_steps": self.late_steps,
+                "mean_apex_m": float(np.mean(self.apex_z)) if self.apex_z else float("nan"),
+                "commands_rejected": self.rx.filter.rejected_total}
+
+    def close(self) -> None:
+        self.tx.close()
+        self.rx.close()
