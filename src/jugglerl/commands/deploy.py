@@ -44,7 +44,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="where to send state: udp://HOST:PORT (LCP) or tcp://HOST:PORT (baseline JSON); the "
                         "runtime's --state")
     t.add_argument("--command", dest="command_url", required=True,
-                   help="where to receive LCP commands: udp://BIND_HOST:PORT (the runtime's --command)")
+                   help="where to receive commands: udp://BIND_HOST:PORT (LCP, the runtime's --command); with "
+                        "--twin also mavlink://udp:BIND_HOST:PORT (SET_ATTITUDE_TARGET: the twin is the flight "
+                        "controller)")
     t.add_argument("--preset", default="real", help="task preset (default real)")
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
     t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
@@ -54,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "docs/twin.md) from this twin preset (paper, ideal) or YAML file, and send the estimated "
                         "state; default: the plain simulator sending the true state")
     t.add_argument("--seed", type=int, default=0, help="--twin: seed of the trial (default 0)")
+    t.add_argument("--time-scale", type=float, default=1.0,
+                   help="--twin: simulated s per wall-clock s (default 1, real time; e.g. 0.5 on a slow machine, "
+                        "with `deploy run --rate 25 --stale-ms 100`)")
     t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     t.set_defaults(_deploy=_twin)
@@ -149,7 +154,8 @@ def _twin(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     set_realtime(args.realtime)
-    st, cm = parse_endpoint(args.state, ("udp", "tcp")), parse_endpoint(args.command_url, ("udp",))
+    st = parse_endpoint(args.state, ("udp", "tcp"))
+    cm = parse_endpoint(args.command_url, ("udp", "mavlink") if args.twin is not None else ("udp",))
     if args.twin is not None:
         from dataclasses import replace
 
@@ -159,9 +165,11 @@ def _twin(args: argparse.Namespace) -> int:
         effects = load_twin(args.twin)
         if args.preset != "real":
             effects = replace(effects, task_preset=args.preset)
-        twin = RealtimeTwin(effects, RealtimeConfig(seconds=args.seconds, release_height=args.release_height,
-                                                    seed=args.seed),
-                            (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
+        rcfg = RealtimeConfig(seconds=args.seconds, release_height=args.release_height, seed=args.seed,
+                              time_scale=args.time_scale)
+        twin = RealtimeTwin(effects, rcfg,
+                            (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp",
+                            mavlink=cm.scheme == "mavlink")
     else:
         twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
                     (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")

@@ -4,7 +4,9 @@
 (:class:`twin.plant.Plant`, the racket/airframe/battery effects) stepped every 5 ms sub-step on the
 monotonic clock with the newest LCP command (flown by ``twin.plant.flight_controller_command``), the
 sensors and deployment estimators of :class:`twin.sensing.SensorSuite` producing the state, sent at
-200 Hz over LCP/UDP (or the baseline JSON/TCP) to ``jugglerl deploy run``. The transport latency is
+200 Hz over LCP/UDP (or the baseline JSON/TCP) to ``jugglerl deploy run``. Commands arrive as LCP
+COMMAND datagrams or, with ``mavlink``, as MAVLink SET_ATTITUDE_TARGET (``twin.mavlink_fc``: the twin
+acting as the flight controller). The transport latency is
 the real one of the loopback socket, so ``TransportEffects`` is not used here. Before the first
 command the world is frozen (ball held, drone hovering) while the filters initialise on the static
 scene; the trial then runs until failure, an empty battery, the trial cap or ``seconds``.
@@ -39,17 +41,23 @@ class RealtimeConfig:
     """Seed of the initial state, sensors and airframe."""
     start_timeout: float = 30.0
     """Give up if no command arrives within this many seconds."""
+    time_scale: float = 1.0
+    """Simulated seconds per wall-clock second (1: real time). Below 1 (slow motion, for a machine that
+    cannot step the twin in real time) run ``deploy run`` with ``--rate 50 * scale`` and
+    ``--stale-ms 50 / scale`` so it sees the same simulated timing."""
 
     def __post_init__(self) -> None:
         if not self.seconds > 0:
             raise ValueError(f"RealtimeConfig.seconds must be > 0 (got {self.seconds})")
+        if not 0 < self.time_scale <= 1:
+            raise ValueError(f"RealtimeConfig.time_scale must be in (0, 1] (got {self.time_scale})")
 
 
 class RealtimeTwin:
     """Receives commands on ``command_bind``, sends estimated state to ``state_to`` (host, port)."""
 
     def __init__(self, twin: TwinConfig, cfg: RealtimeConfig, state_to: tuple[str, int],
-                 command_bind: tuple[str, int], baseline_state: bool = False) -> None:
+                 command_bind: tuple[str, int], baseline_state: bool = False, mavlink: bool = False) -> None:
         self.twin, self.cfg = twin, cfg
         task = TaskConfig.preset(twin.task_preset)
         if cfg.release_height is not None:
@@ -59,7 +67,12 @@ class RealtimeTwin:
         self.dt = self.plant.dt
         self.sensors = SensorSuite(twin.sensing, 1, [cfg.seed], self.dt, task.sim.quad.gravity, t_start=0.0)
         self.tx = BaselineTcpSender(*state_to, timeout=cfg.start_timeout) if baseline_state else LcpUdpSender(*state_to)
-        self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
+        if mavlink:  # the twin as the flight controller: SET_ATTITUDE_TARGET from `deploy run --command mavlink://`
+            from jugglerl.twin.mavlink_fc import MavlinkCommandReceiver
+
+            self.rx = MavlinkCommandReceiver(*command_bind)
+        else:
+            self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
         self.late_steps = 0
         self.apex_z: list[float] = []
 
@@ -76,12 +89,13 @@ class RealtimeTwin:
     def run(self) -> dict:
         """Run one trial (see module docstring); returns its counts and why it ended."""
         dt, p = self.dt, self.plant
+        wall_dt = dt / self.cfg.time_scale
         give_up = time.monotonic() + self.cfg.start_timeout
         t_sense = 0.0  # sensor clock; the physics clock p.t starts at the first command
         while self.rx.latest is None:  # frozen world, filters initialising
             self._publish(t_sense, p.state, p.state)
             t_sense += dt
-            select.select([self.rx], [], [], dt)
+            select.select([self.rx], [], [], wall_dt)
             self.rx.drain()
             if time.monotonic() > give_up:
                 raise ValueError(f"twin: no command within {self.cfg.start_timeout} s")
@@ -97,8 +111,8 @@ class RealtimeTwin:
                 break
             self._publish(t_sense, prev, p.state)
             t_sense += dt
-            deadline = t0 + k * dt
-            if time.monotonic() > deadline + dt:
+            deadline = t0 + k * wall_dt
+            if time.monotonic() > deadline + wall_dt:
                 self.late_steps += 1
             while (timeout := deadline - time.monotonic()) > 0:
                 if select.select([self.rx], [], [], timeout)[0]:

@@ -1,0 +1,96 @@
+"""The twin as the flight controller on MAVLink: receives SET_ATTITUDE_TARGET, as PX4 offboard would.
+
+``jugglerl deploy run --command mavlink://udp:HOST:PORT`` sends body rates + normalised thrust
+(``deploy.mavlink_sink``); :class:`MavlinkCommandReceiver` binds that port, parses the datagrams with
+pymavlink, turns each SET_ATTITUDE_TARGET back into a ``CommandMsg`` in jugglerl's frames and keeps
+the newest one, with the receive interface the real-time twin uses (``fileno``, ``drain``, ``latest``,
+``filter``). Frames: NED/FRD -> z-up/FLU is a rotation of pi about x, so body rates (p, q, r) become
+(p, -q, -r) and a quaternion (w, x, y, z) becomes (w, x, -y, -z). Thrust = MAVLink thrust x
+``max_thrust`` (the sink's normalisation). Type mask 128 (attitude ignored) is flown as CTBR; 7 (rates
+ignored) as the attitude hold of the failsafe hover. Other messages (HEARTBEAT) are counted and ignored.
+"""
+
+from __future__ import annotations
+
+import socket
+from dataclasses import dataclass
+
+from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg
+from jugglerl.deploy.mavlink_sink import TYPE_MASK_ATTITUDE, TYPE_MASK_CTBR, MavlinkSinkConfig
+
+
+@dataclass
+class ReceivedCommand:
+    """The newest command (the ``latest`` of a receiver): ``msg`` and a running ``seq``."""
+
+    seq: int
+    msg: CommandMsg
+
+
+class _Counts:
+    def __init__(self) -> None:
+        self.accepted = 0
+        self.rejected = {"malformed": 0, "unsupported_type_mask": 0}
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+
+class MavlinkCommandReceiver:
+    """SET_ATTITUDE_TARGET on UDP ``host:port`` -> newest ``CommandMsg`` (see module docstring)."""
+
+    def __init__(self, host: str, port: int, max_thrust: float = MavlinkSinkConfig().max_thrust) -> None:
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self._parser = mavlink2.MAVLink(None)
+        self.max_thrust = max_thrust
+        self.latest: ReceivedCommand | None = None
+        self.filter = _Counts()
+        self.heartbeats = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def _to_command(self, m) -> CommandMsg | None:
+        thrust = float(m.thrust) * self.max_thrust
+        if m.type_mask == TYPE_MASK_CTBR:
+            return CommandMsg(thrust, (float(m.body_roll_rate), -float(m.body_pitch_rate), -float(m.body_yaw_rate)),
+                              (1.0, 0.0, 0.0, 0.0), MODE_CTBR)
+        if m.type_mask == TYPE_MASK_ATTITUDE:
+            w, x, y, z = (float(v) for v in m.q)
+            return CommandMsg(thrust, (0.0, 0.0, 0.0), (w, x, -y, -z), MODE_HOVER)
+        return None
+
+    def drain(self) -> int:
+        """Read every waiting datagram; returns how many commands were accepted."""
+        n = 0
+        while True:
+            try:
+                data = self.sock.recv(4096)
+            except BlockingIOError:
+                return n
+            try:
+                msgs = self._parser.parse_buffer(data) or []
+            except Exception:  # pymavlink raises its own error types on bad bytes
+                self.filter.rejected["malformed"] += 1
+                continue
+            for m in msgs:
+                kind = m.get_type()
+                if kind == "HEARTBEAT":
+                    self.heartbeats += 1
+                elif kind == "SET_ATTITUDE_TARGET":
+                    cmd = self._to_command(m)
+                    if cmd is None:
+                        self.filter.rejected["unsupported_type_mask"] += 1
+                        continue
+                    seq = 1 if self.latest is None else self.latest.seq + 1
+                    self.latest = ReceivedCommand(seq, cmd)
+                    self.filter.accepted += 1
+                    n += 1
+
+    def close(self) -> None:
+        self.sock.close()
