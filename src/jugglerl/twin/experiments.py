@@ -112,9 +112,10 @@ def onnx_policy_file(policy: str, preset: str, folder: Path) -> Path:
 
 
 def stats(trials: list[float]) -> dict[str, float]:
-    """mean / std (population) / max / min of a list of hit counts."""
+    """mean / std (sample, ddof 1, as the paper's 86.7 for its fixed-height trials) / max / min of hit counts."""
     a = np.asarray(trials, float)
-    return {"mean": float(a.mean()), "std": float(a.std()), "max": float(a.max()), "min": float(a.min())}
+    std = float(a.std(ddof=1)) if a.size > 1 else 0.0
+    return {"mean": float(a.mean()), "std": std, "max": float(a.max()), "min": float(a.min())}
 
 
 def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = None,
