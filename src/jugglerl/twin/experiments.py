@@ -199,15 +199,16 @@ def markdown(result: dict) -> str:
         lines.append(f"| {s} | {ours} | {r['mean']:.1f} | {r['std']:.1f} | {r['max']:.0f} | {r['min']:.0f} | "
                      f"{theirs} | "
                      f"{paper} |")
-    lines += ["", "| setting | trial ends | mean trial length (s) | mean ball horizontal distance (m) | wall (s) |",
-              "|---|---|---|---|---|"]
+    lines += ["", "| setting | controller | transport | trial ends | mean trial length (s) | mean ball horizontal "
+              "distance (m) | wall (s) |", "|---|---|---|---|---|---|---|"]
     for s, r in result["settings"].items():
         ends: dict[str, int] = {}
         for e in r["ends"]:
             ends[e] = ends.get(e, 0) + 1
         ends_text = ", ".join(f"{k} {v}" for k, v in ends.items())
-        lines.append(f"| {s} | {ends_text} | {np.mean(r['trial_seconds']):.1f} | {r['mean_ball_xy_m']:.3f} | "
-                     f"{r['wall_s']:.0f} |")
+        length = np.mean(r["trial_seconds"])
+        lines.append(f"| {s} | {r['controller']} | {r['transport']} | {ends_text} | {length:.1f} | "
+                     f"{r['mean_ball_xy_m']:.3f} | {r['wall_s']:.0f} |")
     if name == "behaviour":
         b = result.get("behaviour", {})
         lines += ["", f"Longest trial: {b.get('hits')} successful hits over {b.get('seconds', 0):.1f} s (paper: 462); "
