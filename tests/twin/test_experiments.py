@@ -31,3 +31,19 @@ def test_every_experiment_on_a_tiny_budget(tmp_path, name, capsys):
 def test_unknown_twin_is_a_one_line_error(capsys):
     assert main(["experiment", "lcp", "--twin", "nope"]) == 2
     assert "valid: ideal, paper" in capsys.readouterr().err
+
+
+def test_a_bounce_feature_policy_runs_in_the_twin(tmp_path):
+    """The twin builds whatever observation the loaded policy needs (here 26-d, via deploy's runtime)."""
+    from jugglerl.training.config import TrainConfig
+    from jugglerl.training.train import train
+
+    run = tmp_path / "run"
+    train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1), run, iterations=1, progress=False)
+    out = tmp_path / "exp"
+    assert main(["experiment", "lcp", "--trials", "1", "--cap", "0.5", "--policy", str(run / "policy.pt"),
+                 "--out", str(out), "--quiet"]) == 0
+    res = json.loads((out / "lcp.json").read_text())
+    for s in res["settings"].values():
+        assert s["details"][0]["failsafe"].get("non_finite_action", 0) == 0
+        assert s["trial_seconds"][0] > 0
