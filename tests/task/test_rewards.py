@@ -16,7 +16,7 @@ def events(hit: bool, success: bool, radius: float) -> StepEvents:
     t = torch.tensor
     return StepEvents(contact=t([hit]), hit=t([hit]), rewarded_hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
                       apex_z=t([1.7 if success else 0.0]), success=t([success]), scored_apex=t([success]),
-                      contact_radius=t([radius]), contact_z=t([1.05]))
+                      contact_radius=t([radius]), contact_z=t([1.05]), predicted_apex_z=t([0.0]))
 
 
 def test_terms_match_equation_6():
