@@ -8,13 +8,14 @@ last state of the episode, before the env's auto-reset).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 import torch
 
+from jugglerl.controllers import reset_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 
@@ -65,6 +66,9 @@ class Trajectory:
     preset: str = "real"
     cause: str = ""
     """Why the episode ended: a termination cause, 'time_out', or '' if it did not end."""
+    contact_radius: np.ndarray | None = None
+    """(T+1,) distance of the contact point from the racket centre where ``contact`` (else nan), m;
+    None in files written before this field existed."""
     meta: dict = field(default_factory=dict)
 
     @property
@@ -87,67 +91,129 @@ class Trajectory:
         """Write every field to an ``.npz`` file (scalars and tuples as 0-d/1-d arrays)."""
         path = Path(path)
         data = {k: np.asarray(v) for k, v in asdict(self).items() if k != "meta"}
+        if data["contact_radius"].ndim == 0:  # None
+            data.pop("contact_radius")
         np.savez_compressed(path, **data)
         return path
+
+    @classmethod
+    def load_npz(cls, path: Path | str) -> Trajectory:
+        """Read a file written by :meth:`save_npz`."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no trajectory file {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path} is not a trajectory .npz file ({exc})") from exc
+        names = {f.name for f in fields(cls)}
+        missing = [f.name for f in fields(cls) if f.name not in data and f.default is MISSING
+                   and f.default_factory is MISSING]
+        if missing:
+            raise ValueError(f"{path} is not a trajectory file: missing {', '.join(missing)}")
+        kw = {k: v for k, v in data.items() if k in names}
+        for k in ("contact_window", "apex_window"):
+            if k in kw:
+                kw[k] = tuple(float(x) for x in kw[k])
+        for k in ("dt",):
+            if k in kw:
+                kw[k] = float(kw[k])
+        for k in ("preset", "cause"):
+            if k in kw:
+                kw[k] = str(kw[k])
+        return cls(meta={"file": str(path)}, **kw)
 
 
 def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20.0, seed: int = 0,
             device: str | torch.device = "cpu") -> Trajectory:
     """Run one episode of at most ``seconds`` and record it (see module docstring)."""
+    return rollout_batch(controller, task_cfg, episodes=1, seconds=seconds, seed=seed, device=device)[0]
+
+
+_STATE_FIELDS = (("drone_pos", "pos"), ("drone_quat", "quat"), ("drone_vel", "vel"), ("ball_pos", "ball_pos"),
+                 ("ball_vel", "ball_vel"))
+
+
+@torch.no_grad()
+def rollout_batch(controller: ActController, task_cfg: TaskConfig, episodes: int, seconds: float = 20.0,
+                  seed: int = 0, device: str | torch.device = "cpu") -> list[Trajectory]:
+    """Run ``episodes`` envs in one batch, each until its first ``done`` (at most ``seconds``), and
+    record every one.
+
+    The loop is the one of :func:`jugglerl.evaluation.evaluate.evaluate` (same env, seed, step order
+    and controller resets), so episode ``i`` here is episode ``i`` of ``jugglerl eval`` with the same
+    preset, seed, episode count and length: its successful hits are the same. The controller must be
+    built for ``episodes`` envs. Memory: about 200 bytes per episode and step.
+    """
     if seconds <= 0:
         raise ValueError(f"seconds must be > 0 (got {seconds})")
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1 (got {episodes})")
     steps = max(1, round(seconds / task_cfg.control_dt))
     cfg = task_cfg.with_overrides(episode_length=steps)
-    env = JuggleEnv(cfg, 1, device=device, seed=seed)
+    env = JuggleEnv(cfg, episodes, device=device, seed=seed)
     reset = getattr(controller, "reset", None)
     if callable(reset):
-        reset(torch.ones(1, dtype=torch.bool, device=env.device))
+        reset(torch.ones(episodes, dtype=torch.bool, device=env.device))
 
-    n = steps + 1
-    rec = {
-        "drone_pos": np.zeros((n, 3)), "drone_quat": np.zeros((n, 4)), "drone_vel": np.zeros((n, 3)),
-        "ball_pos": np.zeros((n, 3)), "ball_vel": np.zeros((n, 3)), "action": np.zeros((n, 4)),
-        "reward": np.zeros(n), "contact": np.zeros(n, bool), "contact_z": np.full(n, np.nan),
-        "hit": np.zeros(n, bool), "apex": np.zeros(n, bool), "apex_z": np.full(n, np.nan),
-        "success": np.zeros(n, bool),
-    }
+    cols: dict[str, list[torch.Tensor]] = {k: [] for k in (
+        *(f for f, _ in _STATE_FIELDS), "action", "reward", "contact", "hit", "apex", "success", "contact_z",
+        "apex_z", "contact_radius")}
 
-    def put(k: int, s) -> None:
-        for name, value in (("drone_pos", s.pos), ("drone_quat", s.quat), ("drone_vel", s.vel),
-                            ("ball_pos", s.ball_pos), ("ball_vel", s.ball_vel)):
-            rec[name][k] = value[0].detach().cpu().numpy()
+    def put_state(s) -> None:
+        for name, attr in _STATE_FIELDS:
+            cols[name].append(getattr(s, attr).detach().double())
 
-    put(0, env.state)
+    put_state(env.state)
+    zeros = torch.zeros(episodes, device=env.device, dtype=torch.float64)
+    no = torch.zeros(episodes, device=env.device, dtype=torch.bool)
+    cols["action"].append(torch.zeros(episodes, 4, device=env.device, dtype=torch.float64))
+    cols["reward"].append(zeros)
+    for k in ("contact", "hit", "apex", "success"):
+        cols[k].append(no)
+    for k in ("contact_z", "apex_z", "contact_radius"):
+        cols[k].append(torch.full_like(zeros, float("nan")))
+    last = torch.full((episodes,), steps, dtype=torch.long, device=env.device)
+    finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
+    causes = [""] * episodes
     obs, _ = env.observations()
-    cause, last = "", steps
-    with torch.no_grad():
-        for k in range(1, n):
-            action = torch.as_tensor(controller.act(obs), dtype=torch.float32, device=env.device)
-            r = env.step(action.reshape(1, 4))
-            put(k, r.final_state)
-            ev = r.events
-            rec["action"][k] = action.reshape(4).clamp(-1, 1).cpu().numpy()
-            rec["reward"][k] = float(r.reward[0])
-            rec["contact"][k] = bool(ev.contact[0])
-            rec["hit"][k] = bool(ev.hit[0])
-            rec["apex"][k] = bool(ev.apex[0])
-            rec["success"][k] = bool(ev.success[0])
-            if rec["contact"][k]:
-                rec["contact_z"][k] = float(ev.contact_z[0])
-            if rec["apex"][k]:
-                rec["apex_z"][k] = float(ev.apex_z[0])
-            obs = r.obs
-            if bool(r.done[0]):
-                cause = next((c for c, m in r.causes.items() if bool(m[0])), "")
-                last = k
-                break
-    rec = {k: v[: last + 1] for k, v in rec.items()}
-    return Trajectory(
-        t=np.arange(last + 1) * cfg.control_dt,
-        hit_successful=_successful_hits(rec["hit"], rec["success"]),
-        contact_window=tuple(cfg.contact_window), apex_window=tuple(cfg.apex_window),
-        dt=cfg.control_dt, preset=cfg.name, cause=cause, meta={"seed": seed}, **rec,
-    )
+    for k in range(1, steps + 1):
+        action = torch.as_tensor(controller.act(obs), dtype=torch.float32, device=env.device).reshape(episodes, 4)
+        r = env.step(action)
+        put_state(r.final_state)
+        ev = r.events
+        nan = torch.full_like(zeros, float("nan"))
+        cols["action"].append(action.clamp(-1, 1).double())
+        cols["reward"].append(r.reward.double())
+        for name in ("contact", "hit", "apex", "success"):
+            cols[name].append(getattr(ev, name).bool())
+        cols["contact_z"].append(torch.where(ev.contact, ev.contact_z.double(), nan))
+        cols["contact_radius"].append(torch.where(ev.contact, ev.contact_radius.double(), nan))
+        cols["apex_z"].append(torch.where(ev.apex, ev.apex_z.double(), nan))
+        obs = r.obs
+        new = r.done & ~finished
+        if bool(new.any()):
+            last = torch.where(new, torch.full_like(last, k), last)
+            for c, m in r.causes.items():
+                for i in torch.nonzero(m & new).flatten().tolist():
+                    causes[i] = c
+            finished |= new
+            reset_controller(controller, r.done)
+        if bool(finished.all()):
+            break
+    data = {name: torch.stack(v, dim=1).cpu().numpy() for name, v in cols.items()}  # (N, T+1, ...)
+    out = []
+    for i, end in enumerate(last.tolist()):
+        rec = {name: v[i, : end + 1].copy() for name, v in data.items()}
+        out.append(Trajectory(
+            t=np.arange(end + 1) * cfg.control_dt,
+            hit_successful=_successful_hits(rec["hit"], rec["success"]),
+            contact_window=tuple(cfg.contact_window), apex_window=tuple(cfg.apex_window),
+            dt=cfg.control_dt, preset=cfg.name, cause=causes[i],
+            meta={"seed": seed, "episode": i, "episodes": episodes}, **rec,
+        ))
+    return out
 
 
 def _successful_hits(hit: np.ndarray, success: np.ndarray) -> np.ndarray:
