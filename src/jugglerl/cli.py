@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("bench", "train", "eval", "compare", "play", "curves", "export", "deploy", "sysid")
+COMMANDS = ("bench", "train", "eval", "compare", "play", "view", "curves", "report", "export", "deploy", "sysid")
 """Sub-command modules under jugglerl.commands, in --help order."""
 
 

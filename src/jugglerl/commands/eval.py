@@ -32,6 +32,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--by-start", action="store_true",
                    help="also print lost episodes by release condition (ball offset from the drone, drop height)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--html", type=Path, default=None, metavar="FILE",
+                   help="also write a 3-D replay page of the episodes chosen by --pick (re-runs the same "
+                        "episodes with recording: about twice the time)")
+    p.add_argument("--pick", nargs="+", default=["best", "failed"], metavar="WHICH",
+                   help="episodes for --html: best, worst, failed, median or episode numbers (default: best failed)")
     return p
 
 
@@ -113,4 +118,26 @@ def run(args: argparse.Namespace) -> int:
         out["checkpoint"] = name if args.controller == "policy" else None
         args.json.write_text(json.dumps(out, indent=2))
         print(f"wrote {args.json}")
+    if args.html is not None:
+        write_eval_viewer(args, task, device, result, name)
     return 0
+
+
+def write_eval_viewer(args: argparse.Namespace, task, device, result, name: str) -> None:
+    """Record the evaluated episodes again (same env, seed and loop) and write the --pick ones as a page."""
+    from jugglerl.viz.html_viewer import ViewerGeometry, default_label, pick_episodes, write_viewer
+    from jugglerl.viz.trajectory import rollout_batch
+
+    if args.html.is_dir():
+        raise ValueError(f"--html {args.html} is a folder; give an .html file name")
+    controller, _ = build_controller(args, task, args.episodes, device)
+    trajs = rollout_batch(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed, device=device)
+    recorded = [float(t.successful_hits) for t in trajs]
+    if recorded != result.successful_hits:
+        print("warning: the recorded episodes differ from the evaluated ones (a non-deterministic controller?)")
+    picks = pick_episodes(trajs, args.pick)
+    labels = [f"{which}: {default_label(t, i)}" for i, (which, t) in enumerate(picks)]
+    title = f"jugglerl eval: {name}, preset {args.preset}, seed {args.seed}"
+    page = write_viewer([t for _, t in picks], args.html, labels=labels, title=title,
+                        geometry=ViewerGeometry.from_params(task.sim))
+    print(f"3-D replay of {', '.join(labels)}: {page}")

@@ -12,12 +12,16 @@ from jugglerl.commands import add_policy_args
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("play", help="watch a policy juggle: one episode -> MP4/GIF + trajectory PNG",
                        description="Run one episode with a policy (deterministic), print successful hits, "
-                                   "and write DIR/play.mp4 (GIF if ffmpeg fails) and DIR/trajectory.png.")
+                                   "and write DIR/play.mp4 (GIF if ffmpeg fails), DIR/trajectory.png and "
+                                   "DIR/trajectory.npz (replay it with 'jugglerl view'); --html FILE adds a 3-D "
+                                   "replay page.")
     add_policy_args(p)
     p.add_argument("--seconds", type=float, default=20.0, help="episode length in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode's randomisation (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/play"), help="output folder (default out/play)")
     p.add_argument("--no-video", action="store_true", help="skip the video (plot only)")
+    p.add_argument("--html", type=Path, default=None, metavar="FILE",
+                   help="also write a self-contained 3-D replay page (three.js, opens offline) to FILE")
     p.add_argument("--fps", type=int, default=25, help="video frame rate (default 25)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     return p
@@ -38,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--fps must be in 1..50 (got {args.fps})")
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"--out {args.out} exists and is not a folder")
+    if args.html is not None and args.html.is_dir():
+        raise ValueError(f"--html {args.html} is a folder; give an .html file name")
     torch.set_num_threads(min(2, torch.get_num_threads()))
     device = resolve_device(args.device)
     task = task_from_args(args.preset, args.params)
@@ -52,6 +58,13 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     png = plot_trajectory(traj, args.out / "trajectory.png")
     print(f"trajectory plot: {png}")
+    print(f"trajectory data: {traj.save_npz(args.out / 'trajectory.npz')}")
+    if args.html is not None:
+        from jugglerl.viz.html_viewer import ViewerGeometry, write_viewer
+
+        title = f"jugglerl play: {args.preset}, seed {args.seed}, {traj.successful_hits} successful hits"
+        page = write_viewer([traj], args.html, title=title, geometry=ViewerGeometry.from_params(task.sim))
+        print(f"3-D replay: {page} (open it in a browser)")
     if not args.no_video:
         from jugglerl.viz.video import write_video
 

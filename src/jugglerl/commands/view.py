@@ -1,0 +1,47 @@
+"""``jugglerl view``: turn saved episodes (``trajectory.npz`` from ``jugglerl play``) into a 3-D replay page."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser("view", help="3-D replay page (HTML, offline) of saved episodes (trajectory .npz files)",
+                       description="Write one self-contained HTML page (three.js inlined, no network needed) that "
+                                   "replays the given episodes in 3-D: timeline, play/pause, speed, orbit/zoom, "
+                                   "an episode picker when several files are given.")
+    p.add_argument("trajectories", type=Path, nargs="+", metavar="TRAJECTORY.npz",
+                   help="episode files written by 'jugglerl play' (DIR/trajectory.npz) or Trajectory.save_npz")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="page to write (default: the first file with .html)")
+    p.add_argument("--preset", default=None,
+                   help="preset whose racket/ball sizes are drawn (default: the preset stored in the first file)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="YAML parameter file whose racket/ball sizes are drawn (as for play)")
+    p.add_argument("--title", default=None, help="page title (default: the file names)")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from jugglerl.commands import task_from_args
+    from jugglerl.task.config import PRESETS
+    from jugglerl.viz.html_viewer import ViewerGeometry, default_label, write_viewer
+    from jugglerl.viz.trajectory import Trajectory
+
+    trajs = [Trajectory.load_npz(p) for p in args.trajectories]
+    if args.preset is not None and args.preset not in PRESETS:
+        raise ValueError(f"--preset {args.preset!r} is not one of {', '.join(sorted(PRESETS))}")
+    preset = args.preset or trajs[0].preset
+    if preset in PRESETS or args.params is not None:
+        geometry = ViewerGeometry.from_params(task_from_args(preset if preset in PRESETS else "real", args.params).sim)
+    else:  # a file from a custom task: default sizes
+        geometry = ViewerGeometry()
+    out = args.out or args.trajectories[0].with_suffix(".html")
+    labels = [f"{p.name}: {default_label(t, i)}" for i, (p, t) in enumerate(zip(args.trajectories, trajs, strict=True))]
+    title = args.title or "jugglerl replay: " + ", ".join(p.name for p in args.trajectories)
+    page = write_viewer(trajs, out, labels=labels, title=title, geometry=geometry)
+    for lab in labels:
+        print(lab)
+    print(f"3-D replay: {page} (open it in a browser)")
+    return 0
