@@ -1,0 +1,285 @@
+"""The project's experiments in the report. Each runs the project's own CLI command in-process (so
+the report's numbers are exactly what a user gets from the ``command`` printed beside them) and
+reads the command's JSON; full configs are the ones behind BENCHMARKS.md, quick configs take
+seconds (``jugglerl report --quick``, run in CI)."""
+
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+import platform
+from pathlib import Path
+
+from jugglerl.report import paper
+from jugglerl.report.registry import Experiment, RunContext, register
+from jugglerl.report.runner import run_cli
+
+
+def _cmd(argv: list[str]) -> str:
+    return "jugglerl " + " ".join(argv)
+
+
+def _f(x: float, fmt: str = ".1f") -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
+
+
+def machine() -> str:
+    """'4 CPUs, torch 2.13.0, Linux x86_64' (where a timing was measured)."""
+    import torch
+
+    return f"{os.cpu_count()} CPUs, torch {torch.__version__}, {platform.system()} {platform.machine()}"
+
+
+# --- the paper's metric on the shipped policies --------------------------------------------------
+def run_eval(cfg: dict, ctx: RunContext) -> dict:
+    rows, cmds = [], []
+    for preset in cfg["presets"]:
+        js = ctx.folder / f"eval-{preset}.json"
+        argv = ["eval", "--preset", preset, "--episodes", str(cfg["episodes"]), "--seconds", str(cfg["seconds"]),
+                "--seed", str(cfg["seed"]), "--threads", str(ctx.threads), "--device", ctx.device]
+        run_cli([*argv, "--json", str(js)])
+        cmds.append(_cmd(argv))
+        r = json.loads(js.read_text())
+        rows.append([preset, f"{r['mean_successful_hits']:.1f} ± {r['std_successful_hits']:.1f}",
+                     f"{r['min_successful_hits']:.0f}-{r['max_successful_hits']:.0f}",
+                     f"{100 * r['survival_rate']:.0f}%",
+                     f"{r['cycle_limited_max_hits']:.1f}", _f(r["mean_apex_error_m"] * 100),
+                     paper.SIM_RL_HITS if preset == "paper-sim" else paper.REAL_RL_HITS if preset == "real" else "—"])
+        ctx.tick(preset)
+    return {
+        "command": " ; ".join(cmds), "seed": cfg["seed"],
+        "summary": f"Shipped policies, deterministic, {cfg['episodes']} episodes x {cfg['seconds']} s per preset. "
+                   "The cycle limit is the most successful hits the windows allow in that time.",
+        "tables": [{"title": "Successful hits per episode", "columns": [
+            "preset", "successful hits (mean ± std)", "min-max", "survival", "cycle-limited max", "apex error (cm)",
+            "paper"], "rows": rows}],
+    }
+
+
+register(Experiment(
+    name="eval", title="The paper's metric on the shipped policies", run=run_eval,
+    full={"presets": ["real", "paper-sim", "twin"], "episodes": 100, "seconds": 60.0, "seed": 0},
+    quick={"presets": ["real"], "episodes": 4, "seconds": 4.0, "seed": 0},
+    description="`jugglerl eval` per preset: successful hits in 60 s episodes, averaged over 100 (paper Sec. V-A).",
+    units=lambda c: len(c["presets"])))
+
+
+# --- 3-D replays of the best and a failed episode ------------------------------------------------
+def run_replays(cfg: dict, ctx: RunContext) -> dict:
+    argv = ["eval", "--preset", cfg["preset"], "--episodes", str(cfg["episodes"]), "--seconds", str(cfg["seconds"]),
+            "--seed", str(cfg["seed"]), "--threads", str(ctx.threads), "--device", ctx.device,
+            "--html", str(ctx.folder / "viewer.html"), "--pick", *cfg["pick"]]
+    run_cli(argv)
+    ctx.tick("recorded")
+    return {"command": _cmd(argv), "seed": cfg["seed"],
+            "summary": f"Picked from {cfg['episodes']} episodes of {cfg['seconds']:g} s: {', '.join(cfg['pick'])} "
+                       "('failed' = the worst episode that ended early; left out if none did).",
+            "viewer": {"title": f"Best and failed episode of {cfg['episodes']} ({cfg['preset']} preset)",
+                       "file": "viewer.html"}}
+
+
+register(Experiment(
+    name="replays", title="3-D replays: the best and a failed episode", run=run_replays,
+    full={"preset": "real", "episodes": 20, "seconds": 60.0, "seed": 0, "pick": ["best", "failed", "worst"]},
+    quick={"preset": "real", "episodes": 3, "seconds": 3.0, "seed": 0, "pick": ["best", "failed", "worst"]},
+    description="`jugglerl eval --html`: the episodes are recorded in the same loop as the metric and replayed "
+                "with three.js (drag to orbit, scrub the timeline)."))
+
+
+# --- release heights: RL vs MBPP (paper Fig. 3) --------------------------------------------------
+def run_heights(cfg: dict, ctx: RunContext) -> dict:
+    from jugglerl.evaluation.compare import load_comparison
+
+    argv = ["compare", "heights", "--heights", *[str(h) for h in cfg["heights"]], "--episodes", str(cfg["episodes"]),
+            "--seconds", str(cfg["seconds"]), "--seed", str(cfg["seed"]), "--threads", str(ctx.threads),
+            "--device", ctx.device]
+    run_cli([*argv, "--out", str(ctx.folder)])
+    ctx.tick("done")
+    cmp = load_comparison(json.loads((ctx.folder / "results.json").read_text()))
+    names = list(cmp.cells)
+    rows = []
+    for i, h in enumerate(cmp.heights):
+        row: list = [f"{h:g}"]
+        for n in names:
+            r = cmp.cells[n][i]
+            row += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%"]
+        row += [paper.SIM_RL_HITS if "policy" in names else "",
+                paper.SIM_MBPP_4_TO_4_5M if h >= 4.0 else paper.SIM_MBPP_BELOW_4M]
+        rows.append(row)
+    cols = ["release height (m)"] + [f"{n}: {k}" for n in names for k in ("hits", "survival")]
+    limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits
+    return {"command": _cmd(argv), "seed": cfg["seed"],
+            "summary": f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}; the windows allow "
+                       f"at most {limit:.1f} successful hits per episode.",
+            "tables": [{"title": "Successful hits by release height", "columns": cols + ["paper: RL", "paper: MBPP"],
+                        "rows": rows}],
+            "figures": [{"title": "Successful hits vs release height", "file": "heights.png"}]}
+
+
+register(Experiment(
+    name="heights", title="RL vs MBPP across release heights (paper Fig. 3)", run=run_heights,
+    full={"heights": [1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5], "episodes": 100, "seconds": 60.0, "seed": 0},
+    quick={"heights": [2.0, 4.0], "episodes": 2, "seconds": 3.0, "seed": 0},
+    description="`jugglerl compare heights`: the trained policy and the MBPP baseline, release height fixed per cell."))
+
+
+# --- restitution sweep (issue 11; only where `jugglerl compare restitution` exists) ----------------
+def _compare_choices() -> tuple[str, ...]:
+    import argparse
+
+    from jugglerl.cli import build_parser
+
+    for action in build_parser()._actions:
+        if isinstance(action, argparse._SubParsersAction) and "compare" in action.choices:
+            for a in action.choices["compare"]._actions:
+                if a.dest == "what":
+                    return tuple(a.choices or ())
+    return ()
+
+
+def run_restitution(cfg: dict, ctx: RunContext) -> dict:
+    argv = ["compare", "restitution", "--episodes", str(cfg["episodes"]), "--seconds", str(cfg["seconds"]),
+            "--seed", str(cfg["seed"]), "--threads", str(ctx.threads), "--device", ctx.device]
+    out = run_cli([*argv, "--out", str(ctx.folder)])
+    ctx.tick("done")
+    table = ctx.folder / "table.md"
+    return {"command": _cmd(argv), "seed": cfg["seed"],
+            "markdown": table.read_text() if table.is_file() else out,
+            "figures": [{"title": p.stem, "file": p.name} for p in sorted(ctx.folder.glob("*.png"))]}
+
+
+register(Experiment(
+    name="restitution", title="Success across racket restitution", run=run_restitution,
+    full={"episodes": 100, "seconds": 60.0, "seed": 0}, quick={"episodes": 2, "seconds": 3.0, "seed": 0},
+    description="`jugglerl compare restitution`: the policy and MBPP at fixed restitution values.",
+    available=lambda: None if "restitution" in _compare_choices() else
+    "`jugglerl compare restitution` is not in this version yet (issue 11)"))
+
+
+# --- learning curves -----------------------------------------------------------------------------
+def _run_dirs(cfg: dict) -> list[Path]:
+    return sorted({Path(p).parent for pat in cfg.get("runs", []) for p in glob.glob(str(Path(pat) / "curve.csv"))})
+
+
+def run_curves(cfg: dict, ctx: RunContext) -> dict:
+    cmds, dirs = [], _run_dirs(cfg)
+    if cfg.get("train"):
+        t = cfg["train"]
+        run_dir = ctx.folder / "run-quick"
+        argv = ["train", "--iterations", str(t["iterations"]), "--envs", str(t["envs"]), "--seed", str(t["seed"]),
+                "--threads", str(ctx.threads), "--device", ctx.device, "--no-progress"]
+        run_cli([*argv, "--out", str(run_dir)])
+        cmds.append(_cmd(argv))
+        dirs.append(run_dir)
+    ctx.tick("runs read")
+    if not dirs:
+        return {"missing": f"no run folders with a curve.csv under {', '.join(cfg.get('runs', []))} "
+                           "(make one with: jugglerl train --out runs/NAME)"}
+    from jugglerl.viz.curves import plot_curves, read_curve
+
+    plot_curves(dirs, ctx.folder / "curves.png")
+    cmds.append("jugglerl curves " + " ".join(str(d) for d in dirs))
+    rows = []
+    for d in dirs:
+        c = read_curve(d)
+        rate = c.env_steps[-1] / max(c.minutes[-1] * 60.0, 1e-9)
+        rows.append([c.name, f"{c.env_steps[-1] / 1e6:.1f} M", f"{c.minutes[-1]:.1f}", f"{rate / 1e3:.0f}k",
+                     _f(float(c.hits[-1])), paper.TRAINING])
+    return {"command": " ; ".join(cmds), "seed": None,
+            "summary": "Successful hits per training episode (10 s, stochastic policy) as logged by jugglerl train.",
+            "tables": [{"title": "Training runs", "columns": ["run", "env steps", "minutes", "env-steps/s",
+                                                              "final smoothed hits", "paper"], "rows": rows}],
+            "figures": [{"title": "Learning curves", "file": "curves.png"}]}
+
+
+def _curve_fingerprint(cfg: dict) -> list:
+    return [(str(d), (d / "curve.csv").stat().st_size, int((d / "curve.csv").stat().st_mtime)) for d in _run_dirs(cfg)]
+
+
+register(Experiment(
+    name="curves", title="Learning curves", run=run_curves, fingerprint=_curve_fingerprint,
+    full={"runs": ["runs/*"], "train": None},
+    quick={"runs": [], "train": {"iterations": 2, "envs": 64, "seed": 0}},
+    description="Every run folder's curve.csv (full report: runs/*/; --quick trains a 2-iteration run to show the "
+                "pipeline, not a result)."))
+
+
+# --- simulator throughput ------------------------------------------------------------------------
+def run_bench(cfg: dict, ctx: RunContext) -> dict:
+    js = ctx.folder / "bench.json"
+    argv = ["bench", "--envs", *[str(n) for n in cfg["envs"]], "--mode", *cfg["mode"], "--repeats",
+            str(cfg["repeats"]), "--threads", str(cfg["threads"]), "--device", ctx.device]
+    if cfg.get("steps"):
+        argv += ["--steps", str(cfg["steps"])]
+    run_cli([*argv, "--json", str(js)])
+    ctx.tick("done")
+    rows = [[str(r["envs"]), r["mode"], f"{r['env_steps_per_s'] / 1e3:.0f}k", _f(r.get("peak_mem_mb"), ".0f"),
+             paper.TRAINING] for r in json.loads(js.read_text())]
+    return {"command": _cmd(argv), "seed": 0,
+            "summary": f"One env-step = one 50 Hz control step with its physics sub-steps; median of repeats. "
+                       f"Measured on {machine()} (a shared machine: see BENCHMARKS.md for quiet-machine numbers).",
+            "tables": [{"title": "Simulator throughput", "columns": ["envs", "mode", "env-steps/s", "peak MB", "paper"],
+                        "rows": rows}]}
+
+
+register(Experiment(
+    name="bench", title="Simulator throughput", run=run_bench,
+    full={"envs": [1024, 4096, 16384], "mode": ["eager", "compiled"], "repeats": 5, "threads": 1},
+    quick={"envs": [256], "mode": ["eager"], "repeats": 1, "threads": 1, "steps": 20},
+    description="`jugglerl bench`: env-steps/s of the batched simulator (no policy, no PPO)."))
+
+
+# --- deployment timings --------------------------------------------------------------------------
+def run_deploy(cfg: dict, ctx: RunContext) -> dict:
+    cmds, rows = [], []
+    on = ["deploy", "bench", "onnx", "--iters", str(cfg["iters"])]
+    run_cli([*on, "--json", str(ctx.folder / "onnx.json")])
+    cmds.append(_cmd(on))
+    ctx.tick("onnx")
+    o = json.loads((ctx.folder / "onnx.json").read_text())
+    for k in ("inference_us", "cycle_compute_us"):
+        rows.append([f"{k.removesuffix('_us').replace('_', ' ')} (us)", f"p50 {o[k]['p50']:.1f}, p99 {o[k]['p99']:.1f}",
+                     paper.DEPLOY_RATE])
+    es = ["deploy", "bench", "estimation", "--seconds", str(cfg["seconds"])]
+    run_cli([*es, "--json", str(ctx.folder / "estimation.json")])
+    cmds.append(_cmd(es))
+    ctx.tick("estimation")
+    e = json.loads((ctx.folder / "estimation.json").read_text())
+    rows.append(["drone velocity RMSE, filter (m/s)", f"{e['drone']['filter']['rmse']:.3f}", paper.ESTIMATION])
+    rows.append(["drone velocity RMSE, mocap finite difference (m/s)",
+                 f"{e['drone']['mocap_finite_difference']['rmse']:.3f}", "—"])
+    rows.append(["ball velocity RMSE away from hits (m/s)", f"{e['ball']['away_from_hits']['rmse']:.3f}", "—"])
+    return {"command": " ; ".join(cmds), "seed": None,
+            "summary": f"ONNX policy latency at batch 1 and the state estimators on simulated sensor streams; "
+                       f"measured on {machine()}.",
+            "tables": [{"title": "Deployment", "columns": ["quantity", "ours", "paper"], "rows": rows}]}
+
+
+register(Experiment(
+    name="deploy", title="Deployment stack timings and estimation", run=run_deploy,
+    full={"iters": 20000, "seconds": 60.0}, quick={"iters": 200, "seconds": 2.0},
+    description="`jugglerl deploy bench onnx|estimation` (docs/deploy.md).", units=lambda c: 2))
+
+
+# --- SysID recovery accuracy ---------------------------------------------------------------------
+def run_sysid(cfg: dict, ctx: RunContext) -> dict:
+    js = ctx.folder / "sysid.json"
+    argv = ["sysid", "accuracy", "--seeds", str(cfg["seeds"])]
+    run_cli([*argv, "--json", str(js)])
+    ctx.tick("done")
+    r = json.loads(js.read_text())
+    rows = [[k, f"{r['worst'][k]:.4f}", f"{r['targets'][k]:.4f}", "yes" if r["worst"][k] <= r["targets"][k] else "NO",
+             paper.SYSID_VALUES.get(k, "—")] for k in r["targets"]]
+    return {"command": _cmd(argv), "seed": None,
+            "summary": f"Logs simulated with known parameters (twin preset), seeds 0..{cfg['seeds'] - 1}, fitted back.",
+            "tables": [{"title": "SysID recovery (worst |error| over seeds)",
+                        "columns": ["parameter error", "worst", "target", "met", "paper's measured value"],
+                        "rows": rows}]}
+
+
+register(Experiment(
+    name="sysid", title="SysID recovery accuracy", run=run_sysid,
+    full={"seeds": 10}, quick={"seeds": 1},
+    description="`jugglerl sysid accuracy`: how well the fitting tools recover k_f, T_m, restitution zones and C_d."))

@@ -1,0 +1,125 @@
+"""Run the report's experiments with a result cache keyed by a hash of their config, and show progress.
+
+Cache layout: ``OUT/cache/<experiment>/<key>/`` holds the files the experiment wrote and, written
+last, ``result.json`` (the result dict plus ``_meta``: key, config, date, seconds); a folder without
+it (an interrupted or failed run, whose error is in ``error.json``) is recomputed. ``key`` is the first 16 hex digits
+of the SHA-256 of the JSON of (name, version, jugglerl version, config, input fingerprint), so a
+rerun recomputes only experiments whose config, version or inputs changed; other keys of the same
+experiment stay, so switching between ``--quick`` and a full run reuses both.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+import sys
+import time
+from collections.abc import Sequence
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from tqdm import tqdm
+
+from jugglerl.report.registry import Experiment, RunContext
+
+
+@dataclass
+class Outcome:
+    """One experiment's part of the report."""
+
+    experiment: Experiment
+    result: dict
+    folder: Path
+    """Folder holding the result's files (figures, viewer)."""
+    cached: bool
+    seconds: float
+    """Wall time of the run that made the result (from the cache when cached)."""
+
+
+def config_key(exp: Experiment, config: dict) -> str:
+    """Cache key of ``exp`` run with ``config`` (see module docstring)."""
+    from jugglerl import __version__
+
+    blob = json.dumps({"experiment": exp.name, "version": exp.version, "jugglerl": __version__, "config": config,
+                       "inputs": exp.fingerprint(config)}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def run_cli(argv: Sequence[str]) -> str:
+    """Run ``jugglerl ARGV`` in this process; returns its stdout. Raises RuntimeError on a non-zero exit
+    (with the command's stderr), so an experiment built on a command reports the command's own error."""
+    from jugglerl.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = main(list(argv))
+        except SystemExit as exc:  # argparse errors
+            code = exc.code if isinstance(exc.code, int) else 2
+    if code != 0:
+        tail = (err.getvalue().strip().splitlines() or ["(no message)"])[-1]
+        raise RuntimeError(f"'jugglerl {' '.join(argv)}' exited {code}: {tail}")
+    return out.getvalue()
+
+
+def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: Sequence[str] = (),
+                    device: str = "cpu", threads: int = 1, show_progress: bool = True) -> list[Outcome]:
+    """Run (or reuse) every experiment; ``rerun`` names experiments to recompute even if cached
+    ('all' for every one). Progress over the whole report goes to stderr."""
+    configs = [e.config(quick) for e in exps]
+    total = sum(max(1, e.units(c)) for e, c in zip(exps, configs, strict=True))
+    outcomes: list[Outcome] = []
+    bar = tqdm(total=total, desc="report", unit="step", disable=not show_progress, file=sys.stderr,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}] {postfix}")
+    try:
+        for exp, cfg in zip(exps, configs, strict=True):
+            units = max(1, exp.units(cfg))
+            key = config_key(exp, cfg)
+            folder = out / "cache" / exp.name / key
+            result_file = folder / "result.json"
+            bar.set_postfix_str(exp.name)
+            reason = exp.available()
+            if reason is not None:
+                outcomes.append(Outcome(exp, {"missing": reason}, folder, False, 0.0))
+                bar.update(units)
+                continue
+            if result_file.is_file() and exp.name not in rerun and "all" not in rerun:
+                result = json.loads(result_file.read_text())
+                outcomes.append(Outcome(exp, result, folder, True, float(result.get("_meta", {}).get("seconds", 0.0))))
+                bar.set_postfix_str(f"{exp.name} (cached)")
+                bar.update(units)
+                continue
+            if folder.exists():  # a stale, failed or forced entry
+                shutil.rmtree(folder)
+            folder.mkdir(parents=True)
+            done = 0
+
+            def tick(msg: str, _exp: Experiment = exp, _units: int = units) -> None:
+                nonlocal done
+                if done < _units:
+                    done += 1
+                    bar.update(1)
+                bar.set_postfix_str(f"{_exp.name}: {msg}")
+
+            ctx = RunContext(folder=folder, quick=quick, device=device, threads=threads, tick=tick)
+            t0 = time.perf_counter()
+            try:
+                result = exp.run(dict(cfg), ctx)
+            except Exception as exc:  # one failing experiment must not lose the rest of the report
+                result = {"error": f"{type(exc).__name__}: {exc}"}
+            seconds = time.perf_counter() - t0
+            bar.update(units - done)
+            result["_meta"] = {"key": key, "config": cfg, "seconds": round(seconds, 2),
+                               "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
+            # result.json is written last: its presence marks a finished entry. A failure is kept as
+            # error.json and not reused: the next run tries again.
+            name = "error.json" if "error" in result else "result.json"
+            (folder / name).write_text(json.dumps(result, indent=2, default=float) + "\n")
+            outcomes.append(Outcome(exp, result, folder, False, seconds))
+    finally:
+        bar.close()
+    return outcomes

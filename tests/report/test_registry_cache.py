@@ -1,0 +1,100 @@
+"""The report's registry, config-hash cache, failure handling, plug-in hook and rendering (fake experiments)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from jugglerl.report import registry
+from jugglerl.report.registry import Experiment, RunContext
+from jugglerl.report.render import markdown_table_to_html, write_report
+from jugglerl.report.runner import config_key, run_experiments
+
+
+def make(calls: list, name: str = "toy", fail: bool = False, **kw) -> Experiment:
+    def run(cfg: dict, ctx: RunContext) -> dict:
+        calls.append(dict(cfg))
+        if fail:
+            raise RuntimeError("boom")
+        ctx.tick("half")
+        Image.fromarray(np.full((8, 8, 3), 200, np.uint8)).save(ctx.folder / "fig.png")
+        return {"command": f"jugglerl toy --n {cfg['n']}", "seed": cfg["n"], "summary": "s",
+                "tables": [{"title": "T", "columns": ["x", "paper"], "rows": [[cfg["n"] * 2, "p <b>"]]}],
+                "figures": [{"title": "F", "file": "fig.png"}]}
+
+    return Experiment(name=name, title=name.title(), run=run, full={"n": 3}, quick={"n": 1}, units=lambda c: 2, **kw)
+
+
+def test_cache_reuses_and_recomputes_on_change(tmp_path):
+    calls: list = []
+    exp = make(calls)
+    first = run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    again = run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    assert calls == [{"n": 1}] and not first[0].cached and again[0].cached
+    assert again[0].result["tables"] == first[0].result["tables"]
+    full = run_experiments([exp], tmp_path, quick=False, show_progress=False)  # another config: computed
+    assert calls[-1] == {"n": 3} and not full[0].cached and full[0].result["tables"][0]["rows"] == [[6, "p <b>"]]
+    run_experiments([exp], tmp_path, quick=True, rerun=["toy"], show_progress=False)
+    assert len(calls) == 3
+    # the key follows config, version and the input fingerprint
+    k = config_key(exp, {"n": 1})
+    assert k != config_key(exp, {"n": 2})
+    assert k != config_key(make([], version=2), {"n": 1})
+    assert k != config_key(make([], fingerprint=lambda c: ["runs/a", 10]), {"n": 1})
+    assert (tmp_path / "cache" / "toy" / k / "result.json").is_file()
+
+
+def test_failure_is_reported_and_not_cached(tmp_path):
+    calls: list = []
+    exp = make(calls, fail=True)
+    out = run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    assert out[0].result["error"] == "RuntimeError: boom"
+    run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    assert len(calls) == 2  # tried again
+
+
+def test_unavailable_experiment_is_skipped(tmp_path):
+    calls: list = []
+    exp = make(calls, available=lambda: "not built yet")
+    out = run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    assert calls == [] and out[0].result == {"missing": "not built yet"}
+
+
+def test_plugin_module_hook(monkeypatch):
+    mod = types.ModuleType("jugglerl_test_plugin")
+    mod.report_experiments = lambda: [make([], name="twin_toy")]
+    monkeypatch.setitem(sys.modules, "jugglerl_test_plugin", mod)
+    monkeypatch.setattr(registry, "PLUGIN_MODULES", ("jugglerl_test_plugin", "jugglerl_no_such_module"))
+    names = list(registry.experiments())
+    assert names[:3] == ["eval", "replays", "heights"] and names[-1] == "twin_toy"
+    registry._REGISTRY.pop("twin_toy")
+
+
+def test_names_are_checked():
+    with pytest.raises(ValueError, match="name"):
+        make([], name="bad name")
+    with pytest.raises(ValueError, match="already registered"):
+        registry.register(make([], name="eval"))
+
+
+def test_render_html_and_markdown(tmp_path):
+    calls: list = []
+    outs = run_experiments([make(calls), make(calls, name="gone", available=lambda: "absent")], tmp_path / "r",
+                           quick=True, show_progress=False)
+    html_path, md_path = write_report(outs, tmp_path / "r", quick=True, header={"commit": "abc"})
+    page = html_path.read_text()
+    assert "data:image/png;base64," in page and "<img" in page and 'src="assets' not in page
+    assert "p &lt;b&gt;" in page and "jugglerl toy --n 1" in page and "Not in this report: absent" in page
+    md = md_path.read_text()
+    assert "| 2 | p <b> |" in md and "![F](assets/toy-fig.png)" in md and (tmp_path / "r/assets/toy-fig.png").is_file()
+    assert json.loads((tmp_path / "r/report.json").read_text())["toy"]["seed"] == 1
+
+
+def test_markdown_table_to_html():
+    out = markdown_table_to_html("| a | b |\n|---|---|\n| 1 | 2 |\n\nnote")
+    assert "<th>a</th>" in out and "<td>2</td>" in out and "<p>note</p>" in out
