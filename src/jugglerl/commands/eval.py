@@ -34,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--html", type=Path, default=None, metavar="FILE",
                    help="also write a 3-D replay page of the episodes chosen by --pick (re-runs the same "
-                        "episodes with recording: about twice the time)")
+                        "episodes with recording: about twice the time; default: none)")
     p.add_argument("--pick", nargs="+", default=["best", "failed"], metavar="WHICH",
                    help="episodes for --html: best, worst, failed, median or episode numbers (default: best failed)")
     return p

@@ -21,7 +21,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("out/play"), help="output folder (default out/play)")
     p.add_argument("--no-video", action="store_true", help="skip the video (plot only)")
     p.add_argument("--html", type=Path, default=None, metavar="FILE",
-                   help="also write a self-contained 3-D replay page (three.js, opens offline) to FILE")
+                   help="also write a self-contained 3-D replay page (three.js, opens offline) to FILE "
+                        "(default: none)")
     p.add_argument("--fps", type=int, default=25, help="video frame rate (default 25)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     return p

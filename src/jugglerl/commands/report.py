@@ -14,14 +14,15 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "of the project: the paper's metric, 3-D replays, release heights, restitution, "
                                    "learning curves, simulator/deployment benchmarks, SysID accuracy, and plug-ins "
                                    "(docs/report.md). Writes OUT/report.html (self-contained) and OUT/report.md.")
-    p.add_argument("--out", type=Path, default=Path("report"), help="output folder (default report/)")
+    p.add_argument("--out", type=Path, default=Path("report"), help="output FOLDER (default report/)")
     p.add_argument("--quick", action="store_true",
                    help="tiny budgets (seconds per experiment): checks the pipeline, numbers are not results")
-    p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="run only these experiments")
+    p.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                   help="run only these experiments (default: all; see --list)")
     p.add_argument("--rerun", nargs="+", default=[], metavar="NAME",
-                   help="recompute these experiments even if cached ('all' for every one)")
+                   help="recompute these experiments even if cached, 'all' for every one (default: none)")
     p.add_argument("--list", action="store_true", help="list the experiments and exit")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N or auto (default cpu)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p

@@ -14,11 +14,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("trajectories", type=Path, nargs="+", metavar="TRAJECTORY.npz",
                    help="episode files written by 'jugglerl play' (DIR/trajectory.npz) or Trajectory.save_npz")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="page to write (default: the first file with .html)")
-    p.add_argument("--preset", default=None,
+                   help="page to write, a FILE (default: the first trajectory file with .html)")
+    from jugglerl.task.config import PRESETS
+
+    p.add_argument("--preset", default=None, choices=sorted(PRESETS),
                    help="preset whose racket/ball sizes are drawn (default: the preset stored in the first file)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="YAML parameter file whose racket/ball sizes are drawn (as for play)")
+                   help="YAML parameter file whose racket/ball sizes are drawn, as for play (default: none)")
     p.add_argument("--title", default=None, help="page title (default: the file names)")
     return p
 
@@ -30,8 +32,6 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.viz.trajectory import Trajectory
 
     trajs = [Trajectory.load_npz(p) for p in args.trajectories]
-    if args.preset is not None and args.preset not in PRESETS:
-        raise ValueError(f"--preset {args.preset!r} is not one of {', '.join(sorted(PRESETS))}")
     preset = args.preset or trajs[0].preset
     if preset in PRESETS or args.params is not None:
         geometry = ViewerGeometry.from_params(task_from_args(preset if preset in PRESETS else "real", args.params).sim)

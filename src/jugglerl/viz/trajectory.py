@@ -3,27 +3,21 @@
 ``rollout(controller, task_cfg, seconds, seed, device)`` runs :class:`~jugglerl.task.env.JuggleEnv`
 with one env and ``episode_length = seconds / control_dt`` and stops at the first ``done``. Sample
 0 is the initial state (t = 0); sample k is the state after control step k (the final sample is the
-last state of the episode, before the env's auto-reset).
+last state of the episode, before the env's auto-reset). ``rollout_batch`` records a batch of
+episodes in the loop of ``jugglerl eval`` (episode i there is episode i of the metric).
 """
 
 from __future__ import annotations
 
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 import torch
 
-from jugglerl.controllers import reset_controller
+from jugglerl.controllers import Controller, reset_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
-
-
-class ActController(Protocol):
-    def act(self, obs: torch.Tensor) -> torch.Tensor:
-        """(N, 24) observations -> (N, 4) actions in [-1, 1]."""
-        ...
 
 
 @dataclass
@@ -125,7 +119,7 @@ class Trajectory:
         return cls(meta={"file": str(path)}, **kw)
 
 
-def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20.0, seed: int = 0,
+def rollout(controller: Controller, task_cfg: TaskConfig, seconds: float = 20.0, seed: int = 0,
             device: str | torch.device = "cpu") -> Trajectory:
     """Run one episode of at most ``seconds`` and record it (see module docstring)."""
     return rollout_batch(controller, task_cfg, episodes=1, seconds=seconds, seed=seed, device=device)[0]
@@ -136,7 +130,7 @@ _STATE_FIELDS = (("drone_pos", "pos"), ("drone_quat", "quat"), ("drone_vel", "ve
 
 
 @torch.no_grad()
-def rollout_batch(controller: ActController, task_cfg: TaskConfig, episodes: int, seconds: float = 20.0,
+def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, seconds: float = 20.0,
                   seed: int = 0, device: str | torch.device = "cpu") -> list[Trajectory]:
     """Run ``episodes`` envs in one batch, each until its first ``done`` (at most ``seconds``), and
     record every one.
@@ -153,9 +147,7 @@ def rollout_batch(controller: ActController, task_cfg: TaskConfig, episodes: int
     steps = max(1, round(seconds / task_cfg.control_dt))
     cfg = task_cfg.with_overrides(episode_length=steps)
     env = JuggleEnv(cfg, episodes, device=device, seed=seed)
-    reset = getattr(controller, "reset", None)
-    if callable(reset):
-        reset(torch.ones(episodes, dtype=torch.bool, device=env.device))
+    reset_controller(controller, torch.ones(episodes, dtype=torch.bool, device=env.device))
 
     cols: dict[str, list[torch.Tensor]] = {k: [] for k in (
         *(f for f, _ in _STATE_FIELDS), "action", "reward", "contact", "hit", "apex", "success", "contact_z",
