@@ -249,6 +249,8 @@
     dronePosition: () => [drone.position.x, drone.position.y, drone.position.z],
     contactMarks: () => marks.children.length,
     readout: () => $("readout").textContent,
+    view: (eye, target) => { camera.position.set(...eye); controls.target.set(...target); controls.update();
+      renderer.render(scene, camera); },
     three: THREE.REVISION,
     ready: true,
   };
