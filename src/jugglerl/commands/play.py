@@ -23,6 +23,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--html", type=Path, default=None, metavar="FILE",
                    help="also write a self-contained 3-D replay page (three.js, opens offline) to FILE "
                         "(default: none)")
+    p.add_argument("--rerun", type=Path, default=None, metavar="FILE",
+                   help="also write a Rerun recording (.rrd) to FILE; needs pip install 'jugglerl[rerun]' "
+                        "(default: none)")
     p.add_argument("--fps", type=int, default=25, help="video frame rate (default 25)")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     return p
@@ -66,6 +69,12 @@ def run(args: argparse.Namespace) -> int:
         title = f"jugglerl play: {args.preset}, seed {args.seed}, {traj.successful_hits} successful hits"
         page = write_viewer([traj], args.html, title=title, geometry=ViewerGeometry.from_params(task.sim))
         print(f"3-D replay: {page} (open it in a browser)")
+    if args.rerun is not None:
+        from jugglerl.viz.html_viewer import ViewerGeometry
+        from jugglerl.viz.rerun_export import write_rrd
+
+        print(f"Rerun recording: {write_rrd(traj, args.rerun, ViewerGeometry.from_params(task.sim))} "
+              "(open it with: rerun FILE)")
     if not args.no_video:
         from jugglerl.viz.video import write_video
 

@@ -21,6 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="preset whose racket/ball sizes are drawn (default: the preset stored in the first file)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="YAML parameter file whose racket/ball sizes are drawn, as for play (default: none)")
+    p.add_argument("--rerun", type=Path, default=None, metavar="FILE",
+                   help="also write the first episode as a Rerun recording (.rrd); needs pip install "
+                        "'jugglerl[rerun]' (default: none)")
     p.add_argument("--title", default=None, help="page title (default: the file names)")
     return p
 
@@ -44,4 +47,8 @@ def run(args: argparse.Namespace) -> int:
     for lab in labels:
         print(lab)
     print(f"3-D replay: {page} (open it in a browser)")
+    if args.rerun is not None:
+        from jugglerl.viz.rerun_export import write_rrd
+
+        print(f"Rerun recording: {write_rrd(trajs[0], args.rerun, geometry)} (open it with: rerun FILE)")
     return 0
