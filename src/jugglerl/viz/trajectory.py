@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from jugglerl.controllers import Controller, reset_controller
+from jugglerl.controllers import Controller, reset_controller, task_for_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 
@@ -145,7 +145,7 @@ def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, s
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     steps = max(1, round(seconds / task_cfg.control_dt))
-    cfg = task_cfg.with_overrides(episode_length=steps)
+    cfg = task_for_controller(controller, task_cfg).with_overrides(episode_length=steps)
     env = JuggleEnv(cfg, episodes, device=device, seed=seed)
     reset_controller(controller, torch.ones(episodes, dtype=torch.bool, device=env.device))
 
