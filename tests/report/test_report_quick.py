@@ -27,7 +27,7 @@ def test_quick_report_has_every_experiment(report, capsys):
             continue
         assert r["command"].startswith("jugglerl "), name
         assert r.get("tables") or r.get("figures") or r.get("viewer") or r.get("markdown"), name
-    for name in ("eval", "heights", "bench", "deploy", "sysid", "curves"):
+    for name in ("eval", "heights", "restitution", "bench", "deploy", "sysid", "curves"):
         assert "missing" not in data[name], name
         assert all("paper" in t["columns"][-1] for t in data[name]["tables"]), name
     md = (report / "report.md").read_text()

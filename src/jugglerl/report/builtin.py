@@ -88,34 +88,40 @@ register(Experiment(
                 "with three.js (drag to orbit, scrub the timeline)."))
 
 
-# --- release heights: RL vs MBPP (paper Fig. 3) --------------------------------------------------
-def run_heights(cfg: dict, ctx: RunContext) -> dict:
+# --- sweeps: release heights (paper Fig. 3) and sweet-spot restitution ---------------------------
+def _sweep_result(ctx: RunContext, argv: list[str], cfg: dict, label: str, paper_cols: dict, png: str) -> dict:
+    """Run ``jugglerl compare ...`` into ctx.folder and tabulate its results.json; paper_cols maps a
+    column name to value -> the paper's statement."""
     from jugglerl.evaluation.compare import load_comparison
 
-    argv = ["compare", "heights", "--heights", *[str(h) for h in cfg["heights"]], "--episodes", str(cfg["episodes"]),
-            "--seconds", str(cfg["seconds"]), "--seed", str(cfg["seed"]), "--threads", str(ctx.threads),
-            "--device", ctx.device]
     run_cli([*argv, "--out", str(ctx.folder)])
     ctx.tick("done")
     cmp = load_comparison(json.loads((ctx.folder / "results.json").read_text()))
     names = list(cmp.cells)
     rows = []
-    for i, h in enumerate(cmp.heights):
-        row: list = [f"{h:g}"]
+    for i, v in enumerate(cmp.values):
+        row: list = [f"{v:g}"]
         for n in names:
             r = cmp.cells[n][i]
             row += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%"]
-        row += [paper.SIM_RL_HITS if "policy" in names else "",
-                paper.SIM_MBPP_4_TO_4_5M if h >= 4.0 else paper.SIM_MBPP_BELOW_4M]
-        rows.append(row)
-    cols = ["release height (m)"] + [f"{n}: {k}" for n in names for k in ("hits", "survival")]
+        rows.append(row + [fn(v) for fn in paper_cols.values()])
+    cols = [label] + [f"{n}: {k}" for n in names for k in ("hits", "survival")] + list(paper_cols)
     limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits
+    fixed = "".join(f", {k.replace('_', ' ')} {v:g}" for k, v in cmp.fixed.items())
     return {"command": _cmd(argv), "seed": cfg["seed"],
-            "summary": f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}; the windows allow "
-                       f"at most {limit:.1f} successful hits per episode.",
-            "tables": [{"title": "Successful hits by release height", "columns": cols + ["paper: RL", "paper: MBPP"],
-                        "rows": rows}],
-            "figures": [{"title": "Successful hits vs release height", "file": "heights.png"}]}
+            "summary": f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}{fixed}; the "
+                       f"windows allow at most {limit:.1f} successful hits per episode.",
+            "tables": [{"title": f"Successful hits by {label}", "columns": cols, "rows": rows}],
+            "figures": [{"title": f"Successful hits vs {label}", "file": png}]}
+
+
+def run_heights(cfg: dict, ctx: RunContext) -> dict:
+    argv = ["compare", "heights", "--heights", *[str(h) for h in cfg["heights"]], "--episodes", str(cfg["episodes"]),
+            "--seconds", str(cfg["seconds"]), "--seed", str(cfg["seed"]), "--threads", str(ctx.threads),
+            "--device", ctx.device]
+    return _sweep_result(ctx, argv, cfg, "release height (m)", {
+        "paper: RL": lambda h: paper.SIM_RL_HITS,
+        "paper: MBPP": lambda h: paper.SIM_MBPP_4_TO_4_5M if h >= 4.0 else paper.SIM_MBPP_BELOW_4M}, "heights.png")
 
 
 register(Experiment(
@@ -125,7 +131,6 @@ register(Experiment(
     description="`jugglerl compare heights`: the trained policy and the MBPP baseline, release height fixed per cell."))
 
 
-# --- restitution sweep (issue 11; only where `jugglerl compare restitution` exists) ----------------
 def _compare_choices() -> tuple[str, ...]:
     import argparse
 
@@ -140,22 +145,25 @@ def _compare_choices() -> tuple[str, ...]:
 
 
 def run_restitution(cfg: dict, ctx: RunContext) -> dict:
-    argv = ["compare", "restitution", "--episodes", str(cfg["episodes"]), "--seconds", str(cfg["seconds"]),
-            "--seed", str(cfg["seed"]), "--threads", str(ctx.threads), "--device", ctx.device]
-    out = run_cli([*argv, "--out", str(ctx.folder)])
-    ctx.tick("done")
-    table = ctx.folder / "table.md"
-    return {"command": _cmd(argv), "seed": cfg["seed"],
-            "markdown": table.read_text() if table.is_file() else out,
-            "figures": [{"title": p.stem, "file": p.name} for p in sorted(ctx.folder.glob("*.png"))]}
+    argv = ["compare", "restitution", "--restitutions", *[str(e) for e in cfg["restitutions"]],
+            "--release-height", str(cfg["release_height"]), "--episodes", str(cfg["episodes"]),
+            "--seconds", str(cfg["seconds"]), "--seed", str(cfg["seed"]), "--threads", str(ctx.threads),
+            "--device", ctx.device]
+    lo, hi = paper.RESTITUTION_DR
+    return _sweep_result(ctx, argv, cfg, "sweet-spot restitution", {
+        "paper": lambda e: paper.RESTITUTION_INSIDE if lo - 1e-9 <= e <= hi + 1e-9 else paper.RESTITUTION_OUTSIDE},
+        "restitution.png")
 
 
 register(Experiment(
-    name="restitution", title="Success across racket restitution", run=run_restitution,
-    full={"episodes": 100, "seconds": 60.0, "seed": 0}, quick={"episodes": 2, "seconds": 3.0, "seed": 0},
-    description="`jugglerl compare restitution`: the policy and MBPP at fixed restitution values.",
+    name="restitution", title="RL vs MBPP across sweet-spot restitution", run=run_restitution,
+    full={"restitutions": [0.7, 0.75, 0.8, 0.85, 0.9, 0.95], "release_height": 3.5, "episodes": 100,
+          "seconds": 60.0, "seed": 0},
+    quick={"restitutions": [0.75, 0.9], "release_height": 3.5, "episodes": 2, "seconds": 3.0, "seed": 0},
+    description="`jugglerl compare restitution`: the policy and MBPP at fixed sweet-spot restitution (drop-test "
+                "meaning, as the paper measured it), release height fixed.",
     available=lambda: None if "restitution" in _compare_choices() else
-    "`jugglerl compare restitution` is not in this version yet (issue 11)"))
+    "`jugglerl compare restitution` is not in this version"))
 
 
 # --- learning curves -----------------------------------------------------------------------------

@@ -14,6 +14,11 @@ REAL_RL_HITS = "311 mean (fixed height), 403.6 (varying), max 462: real world, 1
 
 REAL_MBPP_HITS = "3.1 mean, max 14 (real world, from Mueller et al.)"
 
+RESTITUTION_DR = (0.75, 0.90)
+"""Tab. III: sweet-spot restitution randomised U[0.75, 0.90] in training (drop-test values)."""
+RESTITUTION_INSIDE = "inside the training range U[0.75, 0.90] (Tab. III); no per-value sim number"
+RESTITUTION_OUTSIDE = "outside the training range; w/o restitution DR the real-world mean fell to 6.8 hits"
+
 TRAINING = "2e9 frames in < 3 h on an RTX 4090 + i7-13700K (about 185k frames/s, Isaac Sim)"
 """Reference training script and paper Sec. IV: the simulator and PPO together."""
 
