@@ -24,8 +24,14 @@ code, pre { font: 12px ui-monospace, monospace; background: #f4f4f4; }
 pre { padding: 6px 8px; white-space: pre-wrap; }
 .meta { color: #666; font-size: 12px; } .warn { background: #fff3cd; padding: 8px 12px; border: 1px solid #e6d28a; }
 .missing { color: #8a6d00; } .error { color: #b00020; }
-img { max-width: 100%; border: 1px solid #eee; } iframe { width: 100%; height: 620px; border: 1px solid #ccc; }
+img { max-width: min(100%, 820px); border: 1px solid #eee; }
+iframe { width: 100%; height: 620px; border: 1px solid #ccc; }
 """
+
+
+def _inline(text: str) -> str:
+    """Escaped text with Markdown `code` spans as <code>."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text))
 
 
 def _md_cell(x: object) -> str:
@@ -116,10 +122,10 @@ def write_report(outcomes: Sequence[Outcome], out: Path, quick: bool, header: di
         h.append(f'<h2 id="{e.name}">{html.escape(e.title)}</h2>')
         md += [f'<a id="{e.name}"></a>', f"## {e.title}", ""]
         if e.description:
-            h.append(f"<p>{html.escape(e.description)}</p>")
+            h.append(f"<p>{_inline(e.description)}</p>")
             md += [e.description, ""]
         if "missing" in r:
-            h.append(f"<p class=missing>Not in this report: {html.escape(r['missing'])}</p>")
+            h.append(f"<p class=missing>Not in this report: {_inline(r['missing'])}</p>")
             md += [f"*Not in this report: {r['missing']}*", ""]
             continue
         if "error" in r:
@@ -127,7 +133,7 @@ def write_report(outcomes: Sequence[Outcome], out: Path, quick: bool, header: di
             md += [f"**Failed:** {r['error']}", ""]
             continue
         if r.get("summary"):
-            h.append(f"<p>{html.escape(r['summary'])}</p>")
+            h.append(f"<p>{_inline(r['summary'])}</p>")
             md += [r["summary"], ""]
         seed = "" if r.get("seed") is None else f" (seed {r['seed']})"
         h.append(f"<p class=meta>command{seed}: <code>{html.escape(r.get('command', ''))}</code><br>{_status(o)}</p>")
