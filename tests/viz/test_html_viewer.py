@@ -117,3 +117,14 @@ def test_viewer_in_headless_chromium(tmp_path, batch, task):
         driver.execute_script("jugglerlViewer.selectEpisode(1)")
         assert driver.execute_script("return jugglerlViewer.frames") == len(batch[0].t)
         assert browser_errors(driver) == []
+
+
+def test_vendored_three_is_the_documented_release():
+    from importlib import resources
+
+    from jugglerl.viz.html_viewer import THREE_VERSION
+
+    assets = resources.files("jugglerl.viz").joinpath("assets")
+    assert assets.joinpath("three.bundle.min.js").read_text().startswith(f"/*! three.js {THREE_VERSION} ")
+    assert THREE_VERSION in assets.joinpath("three.VERSION.txt").read_text()
+    assert "MIT License" in assets.joinpath("three.LICENSE.txt").read_text()
