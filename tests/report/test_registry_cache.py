@@ -98,3 +98,16 @@ def test_render_html_and_markdown(tmp_path):
 def test_markdown_table_to_html():
     out = markdown_table_to_html("| a | b |\n|---|---|\n| 1 | 2 |\n\nnote")
     assert "<th>a</th>" in out and "<td>2</td>" in out and "<p>note</p>" in out
+
+
+def test_run_cli_returns_stdout_and_raises_on_errors():
+    from jugglerl.report.runner import _LineTap, run_cli
+
+    assert "sysid" in run_cli(["report", "--list"])
+    with pytest.raises(RuntimeError, match="exited 2"):
+        run_cli(["report", "--only", "nope"])
+    seen: list[str] = []
+    tap = _LineTap(seen.append)
+    tap.write("a @ 1\rbar\nb @ ")
+    tap.write("2\n")
+    assert seen == ["bar", "b @ 2"]

@@ -94,8 +94,11 @@ def _sweep_result(ctx: RunContext, argv: list[str], cfg: dict, label: str, paper
     column name to value -> the paper's statement."""
     from jugglerl.evaluation.compare import load_comparison
 
-    run_cli([*argv, "--out", str(ctx.folder)])
-    ctx.tick("done")
+    def cell_done(line: str) -> None:  # compare prints "policy @ 2 m: 41.0 +- ..." per finished cell
+        if " @ " in line:
+            ctx.tick(line.split(":")[0])
+
+    run_cli([*argv, "--out", str(ctx.folder)], on_stderr_line=cell_done)
     cmp = load_comparison(json.loads((ctx.folder / "results.json").read_text()))
     names = list(cmp.cells)
     rows = []
@@ -128,7 +131,8 @@ register(Experiment(
     name="heights", title="RL vs MBPP across release heights (paper Fig. 3)", run=run_heights,
     full={"heights": [1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5], "episodes": 100, "seconds": 60.0, "seed": 0},
     quick={"heights": [2.0, 4.0], "episodes": 2, "seconds": 3.0, "seed": 0},
-    description="`jugglerl compare heights`: the trained policy and the MBPP baseline, release height fixed per cell."))
+    description="`jugglerl compare heights`: the trained policy and the MBPP baseline, release height fixed per cell.",
+    units=lambda c: 2 * len(c["heights"])))
 
 
 def _compare_choices() -> tuple[str, ...]:
@@ -162,6 +166,7 @@ register(Experiment(
     quick={"restitutions": [0.75, 0.9], "release_height": 3.5, "episodes": 2, "seconds": 3.0, "seed": 0},
     description="`jugglerl compare restitution`: the policy and MBPP at fixed sweet-spot restitution (drop-test "
                 "meaning, as the paper measured it), release height fixed.",
+    units=lambda c: 2 * len(c["restitutions"]),
     available=lambda: None if "restitution" in _compare_choices() else
     "`jugglerl compare restitution` is not in this version"))
 

@@ -16,7 +16,7 @@ import json
 import shutil
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -49,12 +49,29 @@ def config_key(exp: Experiment, config: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def run_cli(argv: Sequence[str]) -> str:
-    """Run ``jugglerl ARGV`` in this process; returns its stdout. Raises RuntimeError on a non-zero exit
-    (with the command's stderr), so an experiment built on a command reports the command's own error."""
+class _LineTap(io.StringIO):
+    """A text stream that also hands every complete line to ``on_line``."""
+
+    def __init__(self, on_line: Callable[[str], None] | None) -> None:
+        super().__init__()
+        self._on_line, self._part = on_line, ""
+
+    def write(self, text: str) -> int:
+        if self._on_line is not None:
+            self._part += text
+            *lines, self._part = self._part.split("\n")
+            for line in lines:
+                self._on_line(line.rsplit("\r", 1)[-1])
+        return super().write(text)
+
+
+def run_cli(argv: Sequence[str], on_stderr_line: Callable[[str], None] | None = None) -> str:
+    """Run ``jugglerl ARGV`` in this process; returns its stdout. ``on_stderr_line`` sees each line the
+    command writes to stderr (its progress messages). Raises RuntimeError on a non-zero exit (with the
+    command's last stderr line), so an experiment built on a command reports the command's own error."""
     from jugglerl.cli import main
 
-    out, err = io.StringIO(), io.StringIO()
+    out, err = io.StringIO(), _LineTap(on_stderr_line)
     with redirect_stdout(out), redirect_stderr(err):
         try:
             code = main(list(argv))
