@@ -32,6 +32,20 @@ def machine() -> str:
     return f"{os.cpu_count()} CPUs, torch {torch.__version__}, {platform.system()} {platform.machine()}"
 
 
+def _policies(presets: list[str]) -> dict[str, str]:
+    """SHA-256 (16 hex) of the shipped policy file of each preset: results that used a policy are
+    recomputed when the package ships a new one."""
+    import hashlib
+
+    from jugglerl.training.checkpoints import shipped_policy_path
+
+    out = {}
+    for p in presets:
+        path = shipped_policy_path(p)
+        out[p] = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else "missing"
+    return out
+
+
 # --- the paper's metric on the shipped policies --------------------------------------------------
 def run_eval(cfg: dict, ctx: RunContext) -> dict:
     rows, cmds = [], []
@@ -63,7 +77,7 @@ register(Experiment(
     full={"presets": ["real", "paper-sim", "twin"], "episodes": 100, "seconds": 60.0, "seed": 0},
     quick={"presets": ["real"], "episodes": 4, "seconds": 4.0, "seed": 0},
     description="`jugglerl eval` per preset: successful hits in 60 s episodes, averaged over 100 (paper Sec. V-A).",
-    units=lambda c: len(c["presets"])))
+    units=lambda c: len(c["presets"]), fingerprint=lambda c: _policies(c["presets"])))
 
 
 # --- 3-D replays of the best and a failed episode ------------------------------------------------
@@ -85,7 +99,8 @@ register(Experiment(
     full={"preset": "real", "episodes": 20, "seconds": 60.0, "seed": 0, "pick": ["best", "failed", "worst"]},
     quick={"preset": "real", "episodes": 3, "seconds": 3.0, "seed": 0, "pick": ["best", "failed", "worst"]},
     description="`jugglerl eval --html`: the episodes are recorded in the same loop as the metric and replayed "
-                "with three.js (drag to orbit, scrub the timeline)."))
+                "with three.js (drag to orbit, scrub the timeline).",
+    fingerprint=lambda c: _policies([c["preset"]])))
 
 
 # --- sweeps: release heights (paper Fig. 3) and sweet-spot restitution ---------------------------
@@ -132,7 +147,7 @@ register(Experiment(
     full={"heights": [1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5], "episodes": 100, "seconds": 60.0, "seed": 0},
     quick={"heights": [2.0, 4.0], "episodes": 2, "seconds": 3.0, "seed": 0},
     description="`jugglerl compare heights`: the trained policy and the MBPP baseline, release height fixed per cell.",
-    units=lambda c: 2 * len(c["heights"])))
+    units=lambda c: 2 * len(c["heights"]), fingerprint=lambda c: _policies(["paper-sim"])))
 
 
 def _compare_choices() -> tuple[str, ...]:
@@ -166,7 +181,7 @@ register(Experiment(
     quick={"restitutions": [0.75, 0.9], "release_height": 3.5, "episodes": 2, "seconds": 3.0, "seed": 0},
     description="`jugglerl compare restitution`: the policy and MBPP at fixed sweet-spot restitution (drop-test "
                 "meaning, as the paper measured it), release height fixed.",
-    units=lambda c: 2 * len(c["restitutions"]),
+    units=lambda c: 2 * len(c["restitutions"]), fingerprint=lambda c: _policies(["paper-sim"]),
     available=lambda: None if "restitution" in _compare_choices() else
     "`jugglerl compare restitution` is not in this version"))
 
@@ -273,7 +288,8 @@ def run_deploy(cfg: dict, ctx: RunContext) -> dict:
 register(Experiment(
     name="deploy", title="Deployment stack timings and estimation", run=run_deploy,
     full={"iters": 20000, "seconds": 60.0}, quick={"iters": 200, "seconds": 2.0},
-    description="`jugglerl deploy bench onnx|estimation` (docs/deploy.md).", units=lambda c: 2))
+    description="`jugglerl deploy bench onnx|estimation` (docs/deploy.md).", units=lambda c: 2,
+    fingerprint=lambda c: _policies(["real"])))
 
 
 # --- SysID recovery accuracy ---------------------------------------------------------------------
