@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from jugglerl.commands import task_from_args
+    from jugglerl.registry import make_task
     from jugglerl.task.config import PRESETS
     from jugglerl.viz.html_viewer import ViewerGeometry, default_label, write_viewer
     from jugglerl.viz.trajectory import Trajectory
@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     trajs = [Trajectory.load_npz(p) for p in args.trajectories]
     preset = args.preset or trajs[0].preset
     if preset in PRESETS or args.params is not None:
-        geometry = ViewerGeometry.from_params(task_from_args(preset if preset in PRESETS else "real", args.params).sim)
+        geometry = ViewerGeometry.from_params(make_task(preset if preset in PRESETS else "real", args.params).sim)
     else:  # a file from a custom task: default sizes
         geometry = ViewerGeometry()
     out = args.out or args.trajectories[0].with_suffix(".html")
