@@ -203,7 +203,8 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     shape gets its own compiled graph (``dynamic=False``, one graph without breaks) instead of
     recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
     on-disk cache makes later processes faster). The compiled path runs :mod:`jugglerl.physics.fused`
-    (the same equations written per component, which Inductor fuses into one loop).
+    (the same equations written per component, which Inductor fuses into one loop) unless the rotors
+    have a thrust spread (``QuadParams.rotor_thrust_scale``), which only the rows implementation has.
     """
     if not compiled:
         return lambda state, command: step(state, command, params)
@@ -215,8 +216,14 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
         if fn is None:
             c = consts(params, state.device, state.dtype)
 
-            def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                return step_components(params, c, rows, per_env, cmd)[:2]
+            if params.quad.rotor_thrust_scale == (1.0, 1.0, 1.0, 1.0):
+
+                def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
+                    return step_components(params, c, rows, per_env, cmd)[:2]
+            else:  # a per-rotor thrust spread is only in the rows implementation
+
+                def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
+                    return _step_rows(params, c, rows, per_env, cmd, False)[:2]
 
             options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
             keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
