@@ -27,9 +27,11 @@ def test_quick_report_has_every_experiment(report, capsys):
             continue
         assert r["command"].startswith("jugglerl "), name
         assert r.get("tables") or r.get("figures") or r.get("viewer") or r.get("markdown"), name
-    for name in ("eval", "heights", "restitution", "bench", "deploy", "sysid", "curves"):
+    for name in ("eval", "heights", "restitution", "bench", "deploy", "sysid", "curves", "twin-real-world"):
         assert "missing" not in data[name], name
-        assert all("paper" in t["columns"][-1] for t in data[name]["tables"]), name
+        tables = data[name].get("tables", [])
+        assert all("paper" in t["columns"][-1] for t in tables), name
+        assert tables or "paper" in data[name]["markdown"], name
     md = (report / "report.md").read_text()
     assert "## RL vs MBPP across release heights" in md and "(assets/heights-heights.png)" in md
     # a second run reuses every cached result and writes the same numbers

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if args.list:
         for e in exps.values():
             reason = e.available()
-            print(f"{e.name:12s} {e.title}" + (f"  [not available: {reason}]" if reason else ""))
+            print(f"{e.name:16s} {e.title}" + (f"  [not available: {reason}]" if reason else ""))
         return 0
     for name in [*(args.only or []), *[n for n in args.rerun if n != "all"]]:
         if name not in exps:
@@ -65,6 +65,6 @@ def run(args: argparse.Namespace) -> int:
     for o in outcomes:
         state = ("not available" if "missing" in o.result else "FAILED" if "error" in o.result
                  else "cached" if o.cached else f"{o.seconds:.0f} s")
-        print(f"{o.experiment.name:12s} {state}" + (f": {o.result['error']}" if "error" in o.result else ""))
+        print(f"{o.experiment.name:16s} {state}" + (f": {o.result['error']}" if "error" in o.result else ""))
     print(f"wrote {html_path} and {md_path}")
     return 1 if any("error" in o.result for o in outcomes) else 0

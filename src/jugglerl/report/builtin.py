@@ -312,3 +312,41 @@ register(Experiment(
     name="sysid", title="SysID recovery accuracy", run=run_sysid,
     full={"seeds": 10}, quick={"seeds": 1},
     description="`jugglerl sysid accuracy`: how well the fitting tools recover k_f, T_m, restitution zones and C_d."))
+
+
+# --- the twin's real-world experiments (issue 13: `jugglerl experiment NAME`) ----------------------
+def _twin_experiments() -> tuple[str, ...]:
+    try:
+        from jugglerl.twin.experiments import EXPERIMENTS
+    except ModuleNotFoundError:
+        return ()
+    return tuple(EXPERIMENTS)
+
+
+def _make_twin_run(name: str):
+    def run(cfg: dict, ctx: RunContext) -> dict:
+        if cfg.get("skip"):
+            return {"missing": f"left out of --quick (run `jugglerl report --only twin-{name}` for it)"}
+        argv = ["experiment", name, "--trials", str(cfg["trials"]), "--seed", str(cfg["seed"])]
+        if cfg.get("cap") is not None:
+            argv += ["--cap", str(cfg["cap"])]
+        run_cli([*argv, "--out", str(ctx.folder), "--quiet"])
+        ctx.tick("done")
+        md = ctx.folder / f"{name}.md"
+        return {"command": _cmd(argv), "seed": cfg["seed"],
+                "summary": "Trials until failure in the lockstep sim-to-real twin, through the deployment runtime "
+                           "(docs/twin.md); the table puts the paper's real-world trials beside ours.",
+                "markdown": md.read_text() if md.is_file() else "",
+                "figures": [{"title": p.stem.replace("_", " "), "file": p.name}
+                            for p in sorted(ctx.folder.glob("*.png"))]}
+
+    return run
+
+
+for _name in _twin_experiments():
+    register(Experiment(
+        name=f"twin-{_name}", title=f"Twin experiment: {_name} (the paper's real-world trials)",
+        run=_make_twin_run(_name),
+        full={"trials": 10, "seed": 0, "cap": None},
+        quick={"trials": 1, "seed": 0, "cap": 3.0, "skip": _name != "real-world"},
+        description=f"`jugglerl experiment {_name}` (issue 13).", fingerprint=lambda c: _policies(["real"])))

@@ -76,8 +76,10 @@ def markdown_table_to_html(text: str) -> str:
             rows.append(line)
             continue
         flush()
-        if line.strip():
-            out.append(f"<p>{html.escape(line)}</p>")
+        if line.strip().startswith("#"):  # a command's own heading: bold text under ours
+            out.append(f"<p><b>{_inline(line.strip().lstrip('#').strip())}</b></p>")
+        elif line.strip():
+            out.append(f"<p>{_inline(line)}</p>")
     flush()
     return "\n".join(out)
 
@@ -143,7 +145,7 @@ def write_report(outcomes: Sequence[Outcome], out: Path, quick: bool, header: di
             md.append(_table_md(t))
         if r.get("markdown"):
             h.append(markdown_table_to_html(r["markdown"]))
-            md += [r["markdown"], ""]
+            md += [re.sub(r"^#+\s*(.+)$", r"**\1**", r["markdown"], flags=re.M), ""]
         for f in r.get("figures", []):
             src = o.folder / f["file"]
             if not src.is_file():
