@@ -3,13 +3,20 @@
 Each sub-command lives in ``jugglerl/commands/<name>.py`` and exposes ``add_parser(subparsers)``
 and ``run(args) -> int``. Library code raises ``ValueError``/``FileNotFoundError`` with a clear
 message; this module turns them into a one-line error and exit code 2.
+
+Building the parser imports every command module but no torch: ``jugglerl --help`` and
+``jugglerl --version`` answer at once, torch loads when a command runs. With ``--json -`` the
+command's human-readable text goes to stderr and only the JSON to stdout.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
+
+from jugglerl import __version__
 
 COMMANDS = ("bench", "train", "eval", "compare", "play", "curves", "export", "deploy", "sysid")
 """Sub-command modules under jugglerl.commands, in --help order."""
@@ -19,7 +26,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jugglerl",
         description="Quadrotor ball juggling with deep RL: simulate, train, evaluate, watch.",
+        epilog="Every command has --help. Shared conventions: --json FILE|- (- : stdout), --no-progress on "
+               "long commands, --device cpu|cuda|cuda:N|auto, --threads (default 2), --seed.",
     )
+    parser.add_argument("--version", action="version", version=f"jugglerl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -39,7 +49,16 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    from jugglerl.commands.options import json_to_stdout, set_json_stream
+
     try:
+        if json_to_stdout(args):
+            set_json_stream(sys.stdout)
+            try:
+                with contextlib.redirect_stdout(sys.stderr):
+                    return int(args._run(args) or 0)
+            finally:
+                set_json_stream(None)
         return int(args._run(args) or 0)
     except (ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"jugglerl {args.command}: error: {exc}", file=sys.stderr)

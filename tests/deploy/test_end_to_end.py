@@ -111,7 +111,7 @@ def test_mavlink_sink_end_to_end(onnx_path):
 
     state_port, mav_rx = _free_udp_port(), _listener()
     proc = _start_runtime(onnx_path, state_port, f"mavlink://udp:127.0.0.1:{mav_rx.getsockname()[1]}",
-                          "--duration", "20")
+                          "--seconds", "20")
     vehicle = FakeVehicle(LcpUdpSender("127.0.0.1", state_port))
     try:
         vehicle.start()

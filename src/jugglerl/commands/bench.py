@@ -24,11 +24,18 @@ Python/torch baseline and only grows, so later configurations report the maximum
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
-from pathlib import Path
+
+from jugglerl.commands.options import (
+    add_device_arg,
+    add_json_arg,
+    add_no_progress_arg,
+    add_threads_arg,
+    progress_enabled,
+    write_json,
+)
 
 MODES = ("eager", "compiled")
 
@@ -45,14 +52,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
     p.add_argument("--steps", type=int, default=0,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
-    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: fastest for eager on 2 cores; try 2 for compiled)")
+    add_device_arg(p)
+    add_threads_arg(p)  # BENCHMARKS.md: --threads 1 is the fastest eager setting on a 2-core machine
     p.add_argument("--dtype", default="float32", choices=("float32", "float64"), help="default float32")
     p.add_argument("--seed", type=int, default=0, help="seed of the commands and drops (default 0)")
-    p.add_argument("--json", type=Path, default=None,
-                   help='write [{"envs", "mode", "env_steps_per_s", "peak_mem_mb"}, ...] here '
-                        '(with --mbpp: [{"envs", "plan_ms", "act_ms"}, ...])')
+    add_json_arg(p, '[{"envs", "mode", "env_steps_per_s", "peak_mem_mb"}, ...] (with --mbpp: '
+                    '[{"envs", "plan_ms", "act_ms"}, ...])')
+    add_no_progress_arg(p)
     p.add_argument("--mbpp", action="store_true",
                    help="benchmark MBPP planning time per batched call (median ms) instead of the simulator")
     p.add_argument("--warmup-steps", type=int, default=60,
@@ -105,8 +111,13 @@ def _peak_mem_mb(device) -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
 
 
+_quiet = False
+"""--no-progress: no per-repeat lines on stderr."""
+
+
 def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+    if not _quiet:
+        print(msg, file=sys.stderr, flush=True)
 
 
 class _Scenario:
@@ -227,6 +238,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
     if args.steps < 0:
         raise ValueError(f"--steps must be >= 0 (0: automatic) (got {args.steps})")
+    global _quiet
+    _quiet = not progress_enabled(args)
     device = resolve_device(args.device)
     dtype = getattr(torch, args.dtype)
     torch.set_num_threads(args.threads)
@@ -255,14 +268,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_json(path: Path | None, records: list[dict]) -> None:
-    """Write the records without their private ``_`` keys (no-op when ``path`` is None)."""
-    if path is None:
-        return
-    out = [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
-    _log(f"wrote {path}")
+def _write_json(path: str | None, records: list[dict]) -> None:
+    """Write the records without their private ``_`` keys (no-op when ``path`` is None; '-': stdout)."""
+    write_json(path, [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records])
 
 
 def _run_mbpp(args: argparse.Namespace, device) -> int:

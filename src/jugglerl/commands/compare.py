@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.commands.options import add_device_arg, add_no_progress_arg, add_threads_arg, progress_enabled
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -21,22 +22,19 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="release heights in m (default 1.5 2.0 2.5 3.0 3.5 4.0 4.5)")
     p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=("policy", "mbpp"),
                    help="controllers to compare (default: policy mbpp)")
-    add_policy_args(p)
-    p.set_defaults(preset="paper-sim")
-    for action in p._actions:
-        if action.dest == "preset":
-            action.help = "task preset (default paper-sim)"
+    add_policy_args(p, preset="paper-sim")
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell (default 100)")
     p.add_argument("--seconds", type=float, default=60.0, help="episode length in s (default 60)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    add_device_arg(p)
+    add_threads_arg(p)
+    add_no_progress_arg(p)
     p.add_argument("--mbpp-open-loop", action="store_true",
                    help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
     p.add_argument("--mocap-sigma", type=float, default=1e-3,
                    help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
     p.add_argument("--out", type=Path, default=Path("runs/compare_heights"),
-                   help="output folder for results.json, table.md, heights.png (default runs/compare_heights)")
+                   help="output FOLDER for results.json, table.md, heights.png (default runs/compare_heights)")
     return p
 
 
@@ -60,12 +58,14 @@ def run(args: argparse.Namespace) -> int:
         ns = argparse.Namespace(**{**vars(args), "controller": name})
         return build_controller(ns, task, n, device)
 
+    show = progress_enabled(args)
+
     def evaluate_fn(ctrl, task, **kw):
-        return evaluate(ctrl, task, device=device, **kw)
+        return evaluate(ctrl, task, device=device, progress=show, **kw)
 
     cmp = compare_heights(make, args.controllers, lambda h: build_task(args.preset, release_height=h), args.heights,
                           args.episodes, args.seconds, args.seed, evaluate_fn,
-                          progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+                          progress=(lambda msg: print(msg, file=sys.stderr, flush=True)) if show else None)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(cmp.to_dict(), indent=2) + "\n")
     table = heights_table(cmp)

@@ -13,11 +13,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                        description="Read RUN_DIR/curve.csv of each run and plot successful hits per episode "
                                    "vs env-steps and vs minutes; one line per run, the mean in bold.")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR", help="run folders of `jugglerl train`")
-    p.add_argument("--out", type=Path, default=Path("docs/learning_curve.png"),
-                   help="output PNG (default docs/learning_curve.png)")
+    p.add_argument("--out", type=Path, default=Path("out/learning_curve.png"),
+                   help="output PNG FILE (default out/learning_curve.png)")
     p.add_argument("--column", default=COLUMNS[0], choices=COLUMNS,
                    help="which curve.csv column to plot (default: smoothed_successful_hits)")
-    p.add_argument("--title", default=None, help="figure title")
+    p.add_argument("--title", default=None, help="figure title (default: none)")
     return p
 
 

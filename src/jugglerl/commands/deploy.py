@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from jugglerl.commands.options import add_json_arg, add_preset_arg, write_json
+
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("deploy", help="run the ONNX policy on a vehicle (LCP state in, CTBR out) or benchmark it",
@@ -13,10 +15,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     dsub = p.add_subparsers(dest="deploy_command", metavar="SUBCOMMAND", required=True)
 
     r = dsub.add_parser("run", help="50 Hz loop: newest LCP state -> policy -> CTBR command",
-                        description="Receive LCP state on --state, run the ONNX policy at --rate Hz and send CTBR "
+                        description="Receive LCP state on --state, run the ONNX policy at --control-hz and send CTBR "
                                     "commands to --command (LCP over UDP, or MAVLink SET_ATTITUDE_TARGET). Stale "
                                     "(> --stale-ms) or malformed state, or a non-finite action, sends a level hover. "
-                                    "Stops on SIGINT/SIGTERM or after --duration.")
+                                    "Stops on SIGINT/SIGTERM or after --seconds.")
     r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
     r.add_argument("--state", required=True,
                    help="where to receive state: udp://BIND_HOST:PORT (LCP), or tcp://BIND_HOST:PORT (the baseline "
@@ -24,13 +26,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.add_argument("--command", dest="command_url", required=True,
                    help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT "
                         "(SET_ATTITUDE_TARGET)")
-    r.add_argument("--preset", default=None,
-                   help="task preset for the action mapping (default: the one stored in the ONNX file)")
-    r.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (default 50)")
+    add_preset_arg(r, None, "the one stored in the ONNX file; sets the action mapping")
+    r.add_argument("--control-hz", type=float, default=50.0, help="control loop rate in Hz (default 50)")
     r.add_argument("--stale-ms", type=float, default=50.0, help="failsafe state-age threshold in ms (default 50)")
-    r.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run until "
-                                                                "SIGINT/SIGTERM)")
-    r.add_argument("--telemetry", type=Path, default=None, help="per-cycle CSV log (default: none)")
+    r.add_argument("--seconds", type=float, default=None,
+                   help="stop after this many seconds (default: run until SIGINT/SIGTERM)")
+    r.add_argument("--telemetry", type=Path, default=None, help="per-cycle CSV log FILE (default: none)")
     r.add_argument("--max-thrust", type=float, default=None,
                    help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed)")
     r.add_argument("--realtime", type=int, default=0, metavar="PRIO",
@@ -45,10 +46,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "runtime's --state")
     t.add_argument("--command", dest="command_url", required=True,
                    help="where to receive LCP commands: udp://BIND_HOST:PORT (the runtime's --command)")
-    t.add_argument("--preset", default="real", help="task preset (default real)")
+    add_preset_arg(t)
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
-    t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
-    t.add_argument("--json", type=Path, default=None, help="write the counts as JSON here")
+    t.add_argument("--release-height", type=float, default=None,
+                   help="ball release height in m (default: randomised as in the preset)")
+    add_json_arg(t, "the counts")
     t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     t.set_defaults(_deploy=_twin)
@@ -56,7 +58,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     pl = dsub.add_parser("plot", help="plot a runtime telemetry CSV (timing, state age, actions, commands)",
                          description="Four-panel PNG from `deploy run --telemetry` output.")
     pl.add_argument("telemetry", type=Path, help="telemetry CSV written by `jugglerl deploy run --telemetry`")
-    pl.add_argument("--out", type=Path, required=True, help="output PNG")
+    pl.add_argument("--out", type=Path, required=True, help="output PNG FILE")
     pl.set_defaults(_deploy=_plot)
 
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
@@ -69,11 +71,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     b.add_argument("--policy", type=Path, default=None,
                    help="policy.onnx (default: export the shipped policy to a temporary file)")
     b.add_argument("--seconds", type=float, default=60.0, help="duration of transport/loop runs in s (default 60)")
-    b.add_argument("--rate", type=float, default=200.0, help="state rate in Hz (default 200)")
+    b.add_argument("--state-hz", type=float, default=200.0,
+                   help="transport/loop: rate of the simulated state stream in Hz (default 200)")
     b.add_argument("--repeats", type=int, default=1, help="closed-loop: runs per transport (default 1)")
     b.add_argument("--iters", type=int, default=20000, help="onnx: inference calls (default 20000)")
-    b.add_argument("--plot", type=Path, default=None, help="transport: write the Fig. 5-style PNG here")
-    b.add_argument("--json", type=Path, default=None, help="write the numbers as JSON here")
+    b.add_argument("--plot", type=Path, default=None,
+                   help="transport: write the Fig. 5-style PNG FILE here (default: none)")
+    add_json_arg(b, "the numbers")
     b.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run the benchmark's processes (receiver, sender, runtime) under SCHED_FIFO at this "
                         "priority (default 0: off)")
@@ -101,7 +105,7 @@ def _run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     set_realtime(args.realtime)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    cfg = RuntimeConfig(rate_hz=args.rate, stale_after=args.stale_ms / 1000.0, duration=args.duration)
+    cfg = RuntimeConfig(rate_hz=args.control_hz, stale_after=args.stale_ms / 1000.0, duration=args.seconds)
     state_ep = parse_endpoint(args.state, ("udp", "tcp"))
     cmd_ep = parse_endpoint(args.command_url, ("udp", "mavlink"))
     policy = OnnxPolicy(args.policy)
@@ -126,7 +130,7 @@ def _run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     print(f"deploy: policy {args.policy} (preset {task.name}), state {args.state}, command {args.command_url}, "
-          f"{args.rate:g} Hz", flush=True)
+          f"{args.control_hz:g} Hz", flush=True)
     try:
         summary = runtime.run()
     finally:
@@ -153,9 +157,7 @@ def _twin(args: argparse.Namespace) -> int:
     finally:
         twin.close()
     print("twin:", json.dumps(result), flush=True)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
+    write_json(args.json, result)
     return 0
 
 
@@ -188,12 +190,12 @@ def _bench(args: argparse.Namespace) -> int:
         if args.what == "onnx":
             result = bench.bench_onnx(policy, iters=args.iters)
         elif args.what == "transport":
-            result = bench.bench_transport(seconds=args.seconds, rate_hz=args.rate, plot=args.plot,
+            result = bench.bench_transport(seconds=args.seconds, rate_hz=args.state_hz, plot=args.plot,
                                            realtime=args.realtime)
         elif args.what == "closed-loop":
             result = bench.bench_closed_loop(policy, seconds=args.seconds, repeats=args.repeats)
         elif args.what == "loop":
-            result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate, realtime=args.realtime)
+            result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.state_hz, realtime=args.realtime)
         else:
             from jugglerl.estimation.sensor_sim import evaluate_ball_tracker, evaluate_drone_filter
 
@@ -202,8 +204,5 @@ def _bench(args: argparse.Namespace) -> int:
     print(bench.format_result(result))
     if args.plot is not None and args.what == "transport":
         print(f"wrote {args.plot}")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
-        print(f"wrote {args.json}")
+    write_json(args.json, result)
     return 0

@@ -6,11 +6,18 @@ baseline (``jugglerl.baseline``) through the same loop."""
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.commands.options import (
+    add_device_arg,
+    add_json_arg,
+    add_no_progress_arg,
+    add_threads_arg,
+    progress_enabled,
+    write_json,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -22,16 +29,20 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seconds", type=float, default=60.0, help="episode length in seconds (default 60)")
     p.add_argument("--release-height", type=float, default=None,
-                   help="fixed ball release height in m (turns off release-height randomisation)")
+                   help="fixed ball release height in m (turns off release-height randomisation; default: "
+                        "randomised as in the preset)")
     p.add_argument("--restitution", type=float, default=None,
-                   help="fixed sweet-spot restitution (turns off restitution randomisation)")
-    p.add_argument("--ball-mass", type=float, default=None, help="ball mass in kg (e.g. 0.005)")
+                   help="fixed sweet-spot restitution (turns off restitution randomisation; default: "
+                        "randomised as in the preset)")
+    p.add_argument("--ball-mass", type=float, default=None,
+                   help="ball mass in kg, e.g. 0.005 (default: the preset's, randomised as in the preset)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    p.add_argument("--json", type=Path, default=None, help="write the result as JSON here")
+    add_device_arg(p)
+    add_json_arg(p)
     p.add_argument("--by-start", action="store_true",
                    help="also print lost episodes by release condition (ball offset from the drone, drop height)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    add_threads_arg(p)
+    add_no_progress_arg(p)
     return p
 
 
@@ -59,7 +70,7 @@ def build_controller(args: argparse.Namespace, task, num_envs: int, device, pres
     from jugglerl.training.checkpoints import load_policy
 
     policy = load_policy(args.checkpoint, preset=preset or args.preset, device=device)
-    return policy, policy.meta.get("path")
+    return policy, policy.meta.get("label")
 
 
 def build_task(preset: str, release_height: float | None = None, restitution: float | None = None,
@@ -99,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass, args.params)
     controller, name = build_controller(args, task, args.episodes, device)
     result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
-                      device=device, progress=True)
+                      device=device, progress=progress_enabled(args))
     print(f"controller: {name}")
     print(format_result(result))
     if args.by_start:
@@ -107,10 +118,8 @@ def run(args: argparse.Namespace) -> int:
         for off, drop, lost, n in losses_by_start(result):
             print(f"  offset {off:>10}  drop {drop:>10}: lost {lost:3d} / {n:3d}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         out = result.to_dict()
         out["controller"] = args.controller
         out["checkpoint"] = name if args.controller == "policy" else None
-        args.json.write_text(json.dumps(out, indent=2))
-        print(f"wrote {args.json}")
+        write_json(args.json, out)
     return 0

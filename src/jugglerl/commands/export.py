@@ -15,7 +15,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "observation normaliser and mean action inside, pinned opset, metadata "
                                    "(observation layout, action mapping, training config hash).")
     add_policy_args(p)
-    p.add_argument("--out", type=Path, required=True, help="output .onnx file")
+    p.add_argument("--out", type=Path, required=True, help="output .onnx FILE")
     p.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")
     p.add_argument("--check", type=int, default=1000,
                    help="compare onnxruntime with torch on this many random observations (0: skip; default 1000)")

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.commands.options import add_device_arg, add_threads_arg
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -16,10 +17,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_policy_args(p)
     p.add_argument("--seconds", type=float, default=20.0, help="episode length in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode's randomisation (default 0)")
-    p.add_argument("--out", type=Path, default=Path("out/play"), help="output folder (default out/play)")
+    p.add_argument("--out", type=Path, default=Path("out/play"),
+                   help="output FOLDER for play.mp4 and trajectory.png (default out/play)")
     p.add_argument("--no-video", action="store_true", help="skip the video (plot only)")
     p.add_argument("--fps", type=int, default=25, help="video frame rate (default 25)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    add_device_arg(p)
+    add_threads_arg(p)
     return p
 
 
@@ -38,14 +41,16 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--fps must be in 1..50 (got {args.fps})")
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"--out {args.out} exists and is not a folder")
-    torch.set_num_threads(min(2, torch.get_num_threads()))
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     task = task_from_args(args.preset, args.params)
     policy = load_policy(args.checkpoint, preset=args.preset, device=device)
 
     traj = rollout(policy, task, seconds=args.seconds, seed=args.seed, device=device)
     cause = traj.cause if traj.cause != "time_out" else "time limit reached (survived)"
-    print(f"policy: {policy.meta.get('path')}")
+    print(f"policy: {policy.meta.get('label')}")
     print(f"successful hits: {traj.successful_hits}   hits: {traj.hits}   duration: {traj.duration:.2f} s "
           f"of {args.seconds:g} s   ended: {cause or 'not ended'}")
 

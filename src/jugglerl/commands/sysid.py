@@ -4,20 +4,25 @@ write the default parameter file. See docs/sysid.md for the workflow."""
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import replace
 from pathlib import Path
+
+from jugglerl.commands.options import add_json_arg, add_preset_arg, write_json
+
+PARAMS_DEFAULT = "default: the twin preset's physics, the paper's values with the racket annulus to 10 cm"
+"""What every sysid tool uses when --params is not given (``_base``)."""
 
 
 def _common(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--log", type=Path, nargs="+", required=True, metavar="FILE",
                    help=f"CSV log(s) with {what} (format: docs/sysid.md); several are used together")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="parameter file with the measured values the fit needs (default: the paper's values)")
+                   help=f"parameter file with the measured values the fit needs ({PARAMS_DEFAULT})")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="write the --params file with the fitted values here (may be the --params file)")
-    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the result as JSON here")
+                   help="write the --params file with the fitted values to this YAML FILE (may be the --params "
+                        "file) (default: none, print only)")
+    add_json_arg(p)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -32,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                      "from throttle steps.")
     _common(t, "throttle, drone height and attitude while hovering")
     t.add_argument("--step-log", type=Path, nargs="+", default=None, metavar="FILE",
-                   help="log(s) with open-loop throttle steps to fit the motor time constant T_m")
+                   help="log(s) with open-loop throttle steps to fit the motor time constant T_m (default: none)")
     t.add_argument("--mass", type=float, default=None, help="measured total mass in kg (default: --params)")
     t.add_argument("--omega-max", type=float, default=None,
                    help="maximum rotor speed in rad/s (default: --params)")
@@ -44,8 +49,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     _common(r, "the ball marker and the drone pose during drop tests")
     r.add_argument("--outer-radius", type=float, default=None,
                    help="physical racket radius in m (default: --params racket.outer_radius)")
-    r.add_argument("--plot", type=Path, default=Path("out/sysid/restitution_heatmap.png"),
-                   help="heat-map PNG (default out/sysid/restitution_heatmap.png)")
+    r.add_argument("--plot", type=Path, default=None, metavar="FILE",
+                   help="heat-map PNG FILE (default: next to --out as <out>_heatmap.png; none without --out)")
     r.add_argument("--min-bounces", type=int, default=10, help="fewest usable bounces to accept (default 10)")
 
     d = tools.add_parser("drag", help="ball drag coefficient C_d from free-flight tracks",
@@ -59,37 +64,36 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                      "log with mocap noise, dropouts and the given rate.")
     s.add_argument("kind", choices=("hover", "step", "drop", "throw"), help="what the log records")
     s.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV log to write")
-    s.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="true parameters (default: the twin preset: paper values, racket annulus to 10 cm)")
+    s.add_argument("--params", type=Path, default=None, metavar="FILE", help=f"true parameters ({PARAMS_DEFAULT})")
     s.add_argument("--segments", type=int, default=None,
                    help="segments: drops, throws, step runs or hover runs (default hover 4, step 4, drop 80, "
                         "throw 8)")
     s.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     s.add_argument("--noise", type=float, default=0.001, help="mocap position noise std in m (default 0.001)")
-    s.add_argument("--rate", type=float, default=120.0, help="mocap sample rate in Hz (default 120)")
+    s.add_argument("--mocap-hz", type=float, default=120.0, help="mocap sample rate in Hz (default 120)")
     s.add_argument("--dropout", type=float, default=0.02, help="fraction of lost mocap samples (default 0.02)")
 
     a = tools.add_parser("accuracy", help="recovery errors of the tools on synthetic logs (several seeds)",
                          description="Simulate hover, step, drop and throw logs with known parameters for each "
                                      "seed, fit them, and print the errors against the truth and the targets.")
     a.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default 5)")
-    a.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="true parameters (default: the twin preset)")
+    a.add_argument("--params", type=Path, default=None, metavar="FILE", help=f"true parameters ({PARAMS_DEFAULT})")
     a.add_argument("--noise", type=float, default=0.001, help="mocap position noise std in m (default 0.001)")
-    a.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the errors as JSON here")
+    add_json_arg(a, "the errors")
 
     q = tools.add_parser("params", help="write a parameter file (the paper's values or a preset's)",
                          description="Write the physical parameters of a preset as a commented YAML file.")
-    q.add_argument("--out", type=Path, required=True, metavar="FILE", help="YAML file to write")
-    q.add_argument("--preset", default=None, help="take a task preset's physics (default: the paper's values)")
+    q.add_argument("--out", type=Path, required=True, metavar="FILE", help="YAML FILE to write")
+    add_preset_arg(q, None, "the paper's values")
     return p
 
 
 def _base(path: Path | None):
-    from jugglerl.params import SimParams
+    """The --params file, or (the same default for every sysid tool) the twin preset's physics."""
     from jugglerl.params_file import load_params
+    from jugglerl.task.config import TaskConfig
 
-    return SimParams() if path is None else load_params(path)
+    return TaskConfig.preset("twin").sim if path is None else load_params(path)
 
 
 def _logs(paths: list[Path]):
@@ -113,10 +117,7 @@ def _write(args: argparse.Namespace, sim, note: str, result: dict) -> None:
         header = "\n".join([*_history(args.params), f"sysid {args.tool} {stamp}: {note} (logs: {logs})"])
         save_params(args.out, sim, header)
         print(f"wrote {args.out}")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
-        print(f"wrote {args.json}")
+    write_json(args.json, result)
 
 
 def _thrust(args: argparse.Namespace) -> int:
@@ -165,8 +166,11 @@ def _restitution(args: argparse.Namespace) -> int:
     if fit.sweet_radius > sim.racket.outer_radius:
         raise ValueError(f"fitted sweet-spot radius {fit.sweet_radius:.4f} m exceeds racket.outer_radius "
                          f"{sim.racket.outer_radius} m: pass the physical racket radius with --outer-radius")
-    png = plot_restitution_heatmap(fit, sim.racket.outer_radius, args.plot)
-    print(f"heat map: {png}")
+    plot = args.plot
+    if plot is None and args.out is not None:
+        plot = args.out.with_name(f"{args.out.stem}_heatmap.png")
+    if plot is not None:
+        print(f"heat map: {plot_restitution_heatmap(fit, sim.racket.outer_radius, plot)}")
     racket = replace(sim.racket, sweet_radius=fit.sweet_radius, e_sweet=fit.e_sweet, e_outer=fit.e_outer)
     result = {"sweet_radius": fit.sweet_radius, "e_sweet": fit.e_sweet, "e_outer": fit.e_outer,
               "e_sweet_std": fit.e_sweet_std, "e_outer_std": fit.e_outer_std, "n_sweet": fit.n_sweet,
@@ -195,19 +199,17 @@ def _drag(args: argparse.Namespace) -> int:
 def _synth(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.params_file import load_params
     from jugglerl.sysid.log_format import write_log
     from jugglerl.sysid.synth import SynthConfig, synth_log
-    from jugglerl.task.config import TaskConfig
 
     torch.set_num_threads(1)
-    sim = TaskConfig.preset("twin").sim if args.params is None else load_params(args.params)
+    sim = _base(args.params)
     segments = args.segments or {"hover": 4, "step": 4, "drop": 80, "throw": 8}[args.kind]
-    cfg = SynthConfig(kind=args.kind, segments=segments, seed=args.seed, rate_hz=args.rate, noise_m=args.noise,
+    cfg = SynthConfig(kind=args.kind, segments=segments, seed=args.seed, rate_hz=args.mocap_hz, noise_m=args.noise,
                       dropout=args.dropout)
     log = synth_log(sim, cfg)
     write_log(args.out, log)
-    print(f"wrote {args.out}: {len(log)} rows, {segments} {args.kind} segments, {args.rate:g} Hz, "
+    print(f"wrote {args.out}: {len(log)} rows, {segments} {args.kind} segments, {args.mocap_hz:g} Hz, "
           f"noise {args.noise * 1000:g} mm")
     return 0
 
@@ -227,14 +229,12 @@ def _params(args: argparse.Namespace) -> int:
 def _accuracy(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.params_file import load_params
     from jugglerl.sysid.accuracy import TARGETS, recovery_errors
-    from jugglerl.task.config import TaskConfig
 
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1 (got {args.seeds})")
     torch.set_num_threads(1)
-    sim = TaskConfig.preset("twin").sim if args.params is None else load_params(args.params)
+    sim = _base(args.params)
     rows = []
     print("seed  " + "  ".join(f"{k:>18}" for k in TARGETS))
     for seed in range(args.seeds):
@@ -246,9 +246,7 @@ def _accuracy(args: argparse.Namespace) -> int:
     print("target" + "  ".join(f"{TARGETS[k]:18.4f}" for k in TARGETS))
     ok = all(worst[k] < TARGETS[k] for k in TARGETS)
     print("all targets met" if ok else "some targets missed")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"errors": rows, "worst": worst, "targets": TARGETS}, indent=2))
+    write_json(args.json, {"errors": rows, "worst": worst, "targets": TARGETS})
     return 0 if ok else 1
 
 

@@ -8,31 +8,48 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands import add_params_arg, task_from_args
-from jugglerl.task.config import PRESETS
-from jugglerl.training.config import PROFILES
+from jugglerl.commands.options import DEFAULT_THREADS, PRESET_NAMES, add_device_arg, add_no_progress_arg
+from jugglerl.training.config import LOGGERS, PROFILES
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a juggling policy with PPO (rsl_rl)",
                        description="Train a juggling policy with PPO (rsl_rl OnPolicyRunner, asymmetric critic).")
-    p.add_argument("--preset", default="real", choices=sorted(PRESETS), help="task preset (default: real)")
+    # preset, profile, envs, seed, threads: None here so that --config can set them; the help says
+    # the default that applies when neither the flag nor the config file does
+    p.add_argument("--config", type=Path, default=None, metavar="FILE",
+                   help="YAML file with 'train:' (TrainConfig fields, as --set) and 'task:' (task fields, as "
+                        "--task) sections; a run's config.yaml is one. Flags given on the command line win "
+                        "(default: none)")
+    p.add_argument("--preset", default=None, choices=PRESET_NAMES,
+                   help=f"task preset: {', '.join(PRESET_NAMES)} (default real)")
     add_params_arg(p)
-    p.add_argument("--profile", default="cpu", choices=sorted(PROFILES),
-                   help="hyper-parameter profile: cpu (64x64, 2-core laptop) or gpu (3x256, reference)")
-    p.add_argument("--envs", type=int, default=None, help="parallel envs (default: profile's, 4096)")
+    p.add_argument("--profile", default=None, choices=sorted(PROFILES),
+                   help="hyper-parameter profile: cpu (64x64, 2-core laptop) or gpu (3x256, reference) (default cpu)")
+    p.add_argument("--envs", type=int, default=None, help="parallel envs (default: the profile's, 4096)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--minutes", type=float, default=None, help="wall-clock budget in minutes")
-    g.add_argument("--iterations", type=int, default=None, help="PPO iterations")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N (default cpu)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default 2)")
-    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<preset>-s<seed>)")
+    g.add_argument("--minutes", type=float, default=None,
+                   help="wall-clock budget in minutes (default 10 when --iterations is not given)")
+    g.add_argument("--iterations", type=int, default=None, help="PPO iterations (default: use --minutes)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    add_device_arg(p)
+    p.add_argument("--threads", type=int, default=None, help=f"torch CPU threads (default {DEFAULT_THREADS})")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run FOLDER (checkpoints, policy.pt, config.yaml, curve.csv, logs) "
+                        "(default runs/<preset>-s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from model_latest.pt")
     p.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_no_progress_arg(p)
+    p.add_argument("--logger", default=None, choices=LOGGERS,
+                   help="experiment logger (rsl_rl's writers): tensorboard (event files in the run folder), "
+                        "wandb (pip install wandb; WANDB_MODE=offline works without an account) or neptune "
+                        "(pip install neptune; NEPTUNE_API_TOKEN, NEPTUNE_USERNAME); the last two also write "
+                        "TensorBoard files (default tensorboard)")
+    p.add_argument("--log-project", default=None, metavar="NAME",
+                   help="wandb / neptune project name (default jugglerl)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a TrainConfig field, e.g. --set entropy_coef=0.01 --set hidden_dims=128,128 "
-                        "(repeatable; see jugglerl/training/config.py)")
+                        "(repeatable; see jugglerl/training/config.py; default: none)")
     p.add_argument("--task", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a task field for training, dotted for nested ones, e.g. --task rewards.xy=0 "
                         "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; applied "
@@ -71,28 +88,34 @@ def parse_overrides(items: list[str]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
+    from jugglerl.task.overrides import apply_task_overrides
     from jugglerl.training.config import TrainConfig
+    from jugglerl.training.config_file import ConfigItems, read_config_file
     from jugglerl.training.runner import TrainingDiverged
     from jugglerl.training.train import train
 
     device = str(resolve_device(args.device))
-    overrides: dict = {"preset": args.preset, "seed": args.seed}
-    if args.envs is not None:
-        overrides["num_envs"] = args.envs
-    if args.threads is not None:
-        overrides["threads"] = args.threads
+    file = read_config_file(args.config) if args.config is not None else ConfigItems((), ())
+    # the config file first, then the flags given on the command line, then --set
+    overrides: dict = parse_overrides(list(file.train))
+    flags = {"preset": args.preset, "seed": args.seed, "num_envs": args.envs, "threads": args.threads,
+             "logger": args.logger, "log_project": args.log_project}
+    overrides.update({k: v for k, v in flags.items() if v is not None})
     overrides.update(parse_overrides(args.set))
+    profile = args.profile or overrides.pop("profile", "cpu")
+    overrides.pop("profile", None)
     if args.task:
-        base = overrides.get("task_overrides", TrainConfig.from_profile(args.profile).task_overrides)
+        base = overrides.get("task_overrides", TrainConfig.from_profile(profile).task_overrides)
         overrides["task_overrides"] = (*base, *args.task)
-    cfg = TrainConfig.from_profile(args.profile, **overrides)
-    # preset, then the parameter file; train() then applies cfg.task_overrides (the training defaults,
-    # then --task); the result is saved in the run's config.yaml and policy.pt
-    task = task_from_args(args.preset, args.params)
+    cfg = TrainConfig.from_profile(profile, **overrides)
+    # preset, then the parameter file, then the config file's task section; train() then applies
+    # cfg.task_overrides (the training defaults, then --task); the result is saved in the run's
+    # config.yaml and policy.pt
+    task = apply_task_overrides(task_from_args(cfg.preset, args.params), list(file.task))
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0
-    out = args.out or Path("runs") / f"{args.preset}-s{args.seed}"
+    out = args.out or Path("runs") / f"{cfg.preset}-s{cfg.seed}"
     command = "jugglerl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
     try:
         m = train(cfg, out, iterations=iterations, minutes=minutes, device=device, resume=args.resume,

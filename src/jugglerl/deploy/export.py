@@ -108,7 +108,7 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
         "action_mapping": json.dumps(action_mapping(task, policy.meta.get("task"))),
         "preset": str(task.name),
         "train_config_hash": config_hash(policy.meta),
-        "source": str(policy.meta.get("path")),
+        "source": str(policy.meta.get("label")),
     }
     model = onnx.load(str(out))
     del model.metadata_props[:]

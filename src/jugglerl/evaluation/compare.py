@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
-from jugglerl.evaluation.evaluate import EvalResult
+if TYPE_CHECKING:  # the CLI reads DEFAULT_HEIGHTS while building --help: no torch import here
+    from jugglerl.evaluation.evaluate import EvalResult
 
 DEFAULT_HEIGHTS = (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 """Release heights of the paper's Fig. 3, m."""
@@ -37,6 +39,8 @@ class HeightsComparison:
 
 def load_comparison(data: dict) -> HeightsComparison:
     """Rebuild a :class:`HeightsComparison` from its ``to_dict()`` JSON."""
+    from jugglerl.evaluation.evaluate import EvalResult
+
     cells = {c: [EvalResult(**r) for r in rs] for c, rs in data["cells"].items()}
     return HeightsComparison(preset=data["preset"], heights=list(data["heights"]), episodes=data["episodes"],
                              seconds=data["seconds"], seed=data["seed"], cells=cells, labels=data.get("labels", {}))

@@ -15,9 +15,9 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 
 import torch
-from tqdm import tqdm
 
 from jugglerl.controllers import Controller, reset_controller
+from jugglerl.progress import progress as show_progress
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
 
@@ -86,7 +86,7 @@ def evaluate(
     streak = torch.zeros(episodes, device=env.device)
     longest = torch.zeros(episodes, device=env.device)
     t0 = time.time()
-    for _ in tqdm(range(steps), disable=not progress, desc="eval", unit="step", leave=False):
+    for _ in show_progress(range(steps), enabled=progress, desc="eval", unit="step", leave=False):
         r = env.step(controller.act(obs))
         obs = r.obs
         ev = r.events

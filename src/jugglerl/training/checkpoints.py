@@ -109,6 +109,7 @@ def load_policy(spec: str | Path = "default", preset: str = "real", device: str 
         raise ValueError(f"{path} expects {blob['obs_dim']}-d observations; this version uses {POLICY_OBS_DIM}")
     policy = Policy(blob["hidden_dims"], blob["activation"], blob["obs_dim"],
                     meta={"preset": blob.get("preset"), "info": blob.get("info", {}), "path": str(path),
+                          "label": f"shipped {path.name}" if str(spec) == "default" else str(spec),
                           "task": blob.get("task")})
     try:
         policy.actor.load_state_dict(blob["actor_state_dict"], strict=True)

@@ -9,6 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+LOGGERS = ("tensorboard", "wandb", "neptune")
+"""Experiment loggers (rsl_rl's writers); wandb and neptune also write the TensorBoard files."""
+
+_WRITERS = {"wandb": "rsl_rl.utils.wandb_log_writer:WandbLogWriter",
+            "neptune": "rsl_rl.utils.neptune_log_writer:NeptuneLogWriter"}
+"""rsl_rl writer class for each non-default logger."""
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -65,6 +72,10 @@ class TrainConfig:
     """torch.set_num_threads for the run (CPU)."""
     save_interval: int = 25
     """Iterations between checkpoints."""
+    logger: str = "tensorboard"
+    """Experiment logger, one of LOGGERS (wandb: WANDB_MODE=offline logs without an account)."""
+    log_project: str = "jugglerl"
+    """wandb / neptune project name."""
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILES:
@@ -74,6 +85,8 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be >= 1 (got {getattr(self, name)})")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed' (got {self.schedule!r})")
+        if self.logger not in LOGGERS:
+            raise ValueError(f"TrainConfig.logger must be one of {', '.join(LOGGERS)} (got {self.logger!r})")
 
     @staticmethod
     def from_profile(name: str, **overrides: object) -> TrainConfig:
@@ -89,7 +102,8 @@ class TrainConfig:
             "num_steps_per_env": self.steps_per_env,
             "save_interval": self.save_interval,
             "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
-            "logger": "tensorboard",
+            "logger": ("tensorboard" if self.logger == "tensorboard" else
+                       {"class_name": _WRITERS[self.logger], "project_name": self.log_project}),
             "check_for_nan": False,  # jugglerl's runner does its own check that names the term
             "algorithm": {
                 "class_name": "PPO",

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
-from tqdm import tqdm
 
 from jugglerl.adapters.rsl_rl import RslRlVecEnv
+from jugglerl.progress import progress as show_progress
 from jugglerl.task.observations import OBS_NAMES
 
 
@@ -92,8 +92,7 @@ class JuggleRunner(OnPolicyRunner):
         self.logger.init_logging_writer()
         start_it = self.current_learning_iteration
         total = iterations if iterations is not None else None
-        bar = tqdm(total=total, disable=not progress or self.gpu_global_rank != 0, unit="it",
-                   dynamic_ncols=True, desc="train")
+        bar = show_progress(total=total, enabled=progress and self.gpu_global_rank == 0, unit="it", desc="train")
         t_start = time.time()
         hits_window: list[float] = []
         metrics: dict = {}

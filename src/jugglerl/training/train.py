@@ -51,6 +51,16 @@ def _init_thrust_bias(runner: JuggleRunner, hover_action: float) -> None:
         linears[-1].bias[0] = hover_action
 
 
+def check_logger(name: str) -> None:
+    """Raise ValueError (before anything is written) when the package of logger ``name`` is missing."""
+    import importlib.util
+
+    package = {"wandb": "wandb", "neptune": "neptune"}.get(name)
+    if package is not None and importlib.util.find_spec(package) is None:
+        raise ValueError(f"logger {name!r} needs the {package} package: pip install {package} "
+                         f"(or use the default logger, tensorboard)")
+
+
 def train(
     cfg: TrainConfig,
     out: Path,
@@ -71,7 +81,8 @@ def train(
     out = Path(out)
     latest = out / "model_latest.pt"
     rank = int(os.getenv("RANK", "0"))
-    # before the run folder is touched, so a bad override leaves nothing behind
+    # before the run folder is touched, so a bad override or a missing logger leaves nothing behind
+    check_logger(cfg.logger)
     task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
     world = int(os.getenv("WORLD_SIZE", "1"))
     if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)

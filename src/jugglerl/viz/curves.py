@@ -15,8 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 REQUIRED = ("env_steps", "wall_s", "mean_successful_hits")
 COLUMNS = ("smoothed_successful_hits", "mean_successful_hits")
@@ -93,6 +91,9 @@ def plot_curves(run_dirs: list[Path | str], out: Path | str, column: str = "smoo
     curves = [read_curve(d, column) for d in run_dirs]
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # here: the CLI imports COLUMNS for --help
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(11.0, 4.2), dpi=dpi)
     FigureCanvasAgg(fig)
     ax_steps, ax_min = fig.subplots(1, 2, sharey=True)
