@@ -34,6 +34,13 @@ def episode_log(result: StepResult) -> dict[str, torch.Tensor]:
     return log
 
 
+class ConfigDict(dict):
+    """The task config as a plain dict with the ``to_dict()`` that rsl_rl's wandb/neptune writers call."""
+
+    def to_dict(self) -> dict:
+        return dict(self)
+
+
 class RslRlVecEnv(VecEnv):
     """The juggling env as an rsl_rl VecEnv. Actions (N, 4) in [-1, 1]."""
 
@@ -43,7 +50,7 @@ class RslRlVecEnv(VecEnv):
         self.num_actions = 4
         self.max_episode_length = env.cfg.episode_length
         self.device = env.device
-        self.cfg = to_dict(env.cfg)
+        self.cfg = ConfigDict(to_dict(env.cfg))
         self.last_result: StepResult | None = None
         self._obs = self._pack(*env.observations())
 
