@@ -34,7 +34,8 @@ def test_shapes_and_the_auto_reset_convention():
     for i, info in enumerate(infos):
         assert info["TimeLimit.truncated"] is True  # a time-out: SB3 bootstraps from terminal_observation
         assert info["terminal_observation"].shape == (24,)
-        assert info["episode"]["l"] == 3 and np.isfinite(info["episode"]["r"]) and info["episode"]["cause"] == "time_out"
+        ep = info["episode"]
+        assert ep["l"] == 3 and np.isfinite(ep["r"]) and ep["cause"] == "time_out"
         # the returned observation is already the next episode's first one (the ball was re-released)
         assert not np.allclose(info["terminal_observation"], obs[i])
     with pytest.raises(ValueError, match="shape"):
