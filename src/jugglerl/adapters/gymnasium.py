@@ -89,6 +89,8 @@ class JuggleVectorEnv(gym.vector.VectorEnv):
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    autoreset_mode = AutoresetMode.SAME_STEP
+    """Also as an attribute, like gymnasium's own vector envs (TorchRL's GymWrapper reads it there)."""
 
     def __init__(self, num_envs: int = 16, preset: str = "real", task_cfg: TaskConfig | None = None,
                  device: str | torch.device = "cpu", seed: int = 0, to_numpy: bool = True,
