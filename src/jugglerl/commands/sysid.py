@@ -14,9 +14,22 @@ PARAMS_DEFAULT = "default: the twin preset's physics, the paper's values with th
 """What every sysid tool uses when --params is not given (``_base``)."""
 
 
+def _topic_args(p: argparse.ArgumentParser) -> None:
+    """--quad-topic / --ball-topic / --throttle-topic: the ROS 2 bag topics of each stream."""
+    from jugglerl.sysid.log_import import DEFAULT_TOPICS
+
+    for role, what in (("quad", "drone pose (PoseStamped, PoseWithCovarianceStamped, TransformStamped, Odometry)"),
+                       ("ball", "ball position (as --quad-topic, or PointStamped)"),
+                       ("throttle", "collective throttle 0..1 (std_msgs Float32/Float64)")):
+        p.add_argument(f"--{role}-topic", default=DEFAULT_TOPICS[role], metavar="TOPIC",
+                       help=f"ROS 2 bags: topic of the {what} (default {DEFAULT_TOPICS[role]})")
+
+
 def _common(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--log", type=Path, nargs="+", required=True, metavar="FILE",
-                   help=f"CSV log(s) with {what} (format: docs/sysid.md); several are used together")
+                   help=f"log(s) with {what}: CSV (format: docs/sysid.md), PX4 ULog (.ulg) or ROS 2 bag (folder, "
+                        ".db3 or .mcap); several are used together")
+    _topic_args(p)
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help=f"parameter file with the measured values the fit needs ({PARAMS_DEFAULT})")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
@@ -81,6 +94,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     a.add_argument("--noise", type=float, default=0.001, help="mocap position noise std in m (default 0.001)")
     add_json_arg(a, "the errors")
 
+    c = tools.add_parser("convert", help="a PX4 ULog or ROS 2 bag -> the CSV log format",
+                         description="Read a PX4 ULog (.ulg) or a ROS 2 bag and write it in the CSV log format "
+                                     "every sysid tool reads (column mapping: docs/sysid.md).")
+    c.add_argument("--log", type=Path, required=True, metavar="FILE", help="the ULog file or ROS 2 bag")
+    c.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV FILE to write")
+    _topic_args(c)
+
     q = tools.add_parser("params", help="write a parameter file (the paper's values or a preset's)",
                          description="Write the physical parameters of a preset as a commented YAML file.")
     q.add_argument("--out", type=Path, required=True, metavar="FILE", help="YAML FILE to write")
@@ -96,10 +116,28 @@ def _base(path: Path | None):
     return TaskConfig.preset("twin").sim if path is None else load_params(path)
 
 
-def _logs(paths: list[Path]):
-    from jugglerl.sysid.log_format import concat_logs, read_log
+def _topics(args: argparse.Namespace) -> dict[str, str]:
+    return {role: getattr(args, f"{role}_topic") for role in ("quad", "ball", "throttle")}
 
-    return concat_logs([read_log(p) for p in paths])
+
+def _logs(paths: list[Path], args: argparse.Namespace):
+    from jugglerl.sysid.log_format import concat_logs
+    from jugglerl.sysid.log_import import read_any_log
+
+    return concat_logs([read_any_log(p, _topics(args)) for p in paths])
+
+
+def _convert(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from jugglerl.sysid.log_format import write_log
+    from jugglerl.sysid.log_import import read_any_log
+
+    log = read_any_log(args.log, _topics(args))
+    write_log(args.out, log)
+    counts = ", ".join(f"{name} {int(np.isfinite(values).sum())}" for name, values in log.columns.items())
+    print(f"wrote {args.out}: {len(log)} rows, {log.t[-1]:.1f} s; samples per column: {counts}")
+    return 0
 
 
 def _history(path: Path | None) -> list[str]:
@@ -127,7 +165,7 @@ def _thrust(args: argparse.Namespace) -> int:
     quad = sim.quad
     mass = quad.mass if args.mass is None else args.mass
     omega_max = quad.omega_max if args.omega_max is None else args.omega_max
-    fit = fit_thrust(_logs(args.log), mass, omega_max, quad.gravity)
+    fit = fit_thrust(_logs(args.log, args), mass, omega_max, quad.gravity)
     print(f"k_f = {fit.k_f:.4e} N/(rad/s)^2   (f_max {fit.f_max:.3f} N per rotor, hover throttle "
           f"{fit.hover_throttle:.4f}; {fit.duration_s:.1f} s of hover in {fit.segments} segments; mass {mass:g} kg, "
           f"omega_max {omega_max:g} rad/s)")
@@ -136,7 +174,7 @@ def _thrust(args: argparse.Namespace) -> int:
               "hover_s": fit.duration_s, "mass": mass, "omega_max": omega_max}
     note = f"k_f {fit.k_f:.4e}"
     if args.step_log:
-        motor = fit_motor_time_constant(_logs(args.step_log))
+        motor = fit_motor_time_constant(_logs(args.step_log, args))
         print(f"T_m = {motor.time_constant:.4f} s   ({motor.steps} throttle steps, height rms "
               f"{motor.rms_m * 1000:.2f} mm)")
         changes["motor_time_constant"] = float(motor.time_constant)
@@ -156,7 +194,7 @@ def _restitution(args: argparse.Namespace) -> int:
             raise ValueError(f"--outer-radius must be > 0 (got {args.outer_radius})")
         sim = replace(sim, racket=replace(sim.racket, outer_radius=args.outer_radius,
                                           sweet_radius=min(sim.racket.sweet_radius, args.outer_radius)))
-    fit = fit_restitution(_logs(args.log), sim, RestitutionConfig(min_bounces=args.min_bounces))
+    fit = fit_restitution(_logs(args.log, args), sim, RestitutionConfig(min_bounces=args.min_bounces))
     print(f"sweet-spot radius = {fit.sweet_radius * 100:.2f} cm   e_sweet = {fit.e_sweet:.3f} +- "
           f"{fit.e_sweet_std:.4f} ({fit.n_sweet} bounces)   e_outer = {fit.e_outer:.3f} +- {fit.e_outer_std:.4f} "
           f"({fit.n_outer} bounces); {fit.rejected} candidate bounces rejected")
@@ -185,7 +223,7 @@ def _drag(args: argparse.Namespace) -> int:
     from jugglerl.sysid.drag import fit_drag
 
     sim = _base(args.params)
-    fit = fit_drag(_logs(args.log), sim.ball, sim.quad.gravity)
+    fit = fit_drag(_logs(args.log, args), sim.ball, sim.quad.gravity)
     print(f"C_d = {fit.drag_coefficient:.3f} +- {fit.drag_coefficient_std:.3f}   (k = {fit.k:.3e} 1/m; "
           f"{fit.tracks} free-flight tracks, {fit.samples} samples, rms {fit.rms_m * 1000:.2f} mm; ball "
           f"{sim.ball.mass * 1000:g} g, r {sim.ball.radius * 100:g} cm)")
@@ -252,4 +290,4 @@ def _accuracy(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     return {"thrust": _thrust, "restitution": _restitution, "drag": _drag, "synth": _synth,
-            "params": _params, "accuracy": _accuracy}[args.tool](args)
+            "params": _params, "accuracy": _accuracy, "convert": _convert}[args.tool](args)
