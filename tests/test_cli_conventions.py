@@ -125,6 +125,13 @@ def test_json_dash_writes_json_to_stdout_and_text_to_stderr(tmp_path, capsys):
     assert not Path("-").exists()
 
 
+def test_eval_json_dash_and_no_carriage_returns_off_a_terminal(capsys):
+    assert main(["eval", "--episodes", "2", "--seconds", "0.5", "--threads", "1", "--json", "-"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["episodes"] == 2
+    assert "successful hits" in cap.err and "\r" not in cap.err  # stderr is not a TTY here: no bar redraws
+
+
 def test_json_file_still_written(tmp_path, capsys):
     log = tmp_path / "throws.csv"
     main(["sysid", "synth", "throw", "--out", str(log), "--segments", "4"])
