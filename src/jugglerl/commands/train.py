@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jugglerl.commands import add_params_arg, task_from_args
 from jugglerl.commands.options import DEFAULT_THREADS, PRESET_NAMES, add_device_arg, add_no_progress_arg
-from jugglerl.training.config import LOGGERS, PROFILES
+from jugglerl.training.config import LOGGERS, PROFILES, RECIPES
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -53,9 +53,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--task", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a task field for training, dotted for nested ones, e.g. --task rewards.xy=0 "
                         "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; applied "
-                        "after TrainConfig.task_overrides, whose default widens dr.ball_xy to +-0.12 m; "
-                        "'--set task_overrides=' removes that; saved in config.yaml; pass the same ones "
-                        "again with --resume)")
+                        "after the --recipe's; saved in config.yaml; pass the same ones again with --resume; default: none)")
+    p.add_argument("--recipe", default=None, choices=sorted(RECIPES),
+                   help="training recipe (default adaptive): paper = the preset exactly as the paper defines "
+                        "it; wide-release = ball release x, y U[+-0.12] m; adaptive = wide-release + bounce-memory "
+                        "observation + apex-shaping reward (docs/training.md)")
     return p
 
 
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     # the config file first, then the flags given on the command line, then --set
     overrides: dict = parse_overrides(list(file.train))
     flags = {"preset": args.preset, "seed": args.seed, "num_envs": args.envs, "threads": args.threads,
-             "logger": args.logger, "log_project": args.log_project}
+             "logger": args.logger, "log_project": args.log_project, "recipe": args.recipe}
     overrides.update({k: v for k, v in flags.items() if v is not None})
     overrides.update(parse_overrides(args.set))
     profile = args.profile or overrides.pop("profile", "cpu")
