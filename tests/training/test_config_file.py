@@ -50,6 +50,10 @@ def test_saved_config_reruns_the_same_run(tmp_path, capsys):
     assert b["train"]["seed"] == 4 and b["train"]["entropy_coef"] == 0.02 and b["train"]["num_envs"] == 16
     assert b["task"]["sim"]["ball"]["mass"] == 0.0391 and b["task"]["rewards"]["spin"] == 0.0
     assert b["task"]["name"] == "twin"
+    # a run's config fixes the whole task: a --preset next to it would silently lose, so it is an error
+    assert main(["train", *FAST, "--config", str(first / "config.yaml"), "--preset", "real",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "fixes the whole task" in capsys.readouterr().err
 
 
 def test_hand_written_config_and_flags_that_win(tmp_path):

@@ -53,7 +53,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--task", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a task field for training, dotted for nested ones, e.g. --task rewards.xy=0 "
                         "(ablation) --task dr.ball_xy=-0.1,0.1 --task episode_length=250 (repeatable; applied "
-                        "after the --recipe's; saved in config.yaml; pass the same ones again with --resume; default: none)")
+                        "after the --recipe's; saved in config.yaml; pass the same ones again with --resume; "
+                        "default: none)")
     p.add_argument("--recipe", default=None, choices=sorted(RECIPES),
                    help="training recipe (default adaptive): paper = the preset exactly as the paper defines "
                         "it; wide-release = ball release x, y U[+-0.12] m; adaptive = wide-release + bounce-memory "
@@ -98,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
 
     device = str(resolve_device(args.device))
     file = read_config_file(args.config) if args.config is not None else ConfigItems((), ())
+    if any(item.startswith("name=") for item in file.task) and (args.preset or args.params):
+        raise ValueError(f"--config {args.config} fixes the whole task (it is a run's config.yaml), so --preset "
+                         "and --params would be overwritten by it; drop them, or delete the file's task section")
     # the config file first, then the flags given on the command line, then --set
     overrides: dict = parse_overrides(list(file.train))
     flags = {"preset": args.preset, "seed": args.seed, "num_envs": args.envs, "threads": args.threads,
