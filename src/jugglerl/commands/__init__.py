@@ -22,17 +22,3 @@ def add_policy_args(p: argparse.ArgumentParser, preset: str = "real") -> None:
                         "(default: default)")
     add_preset_arg(p, preset)
     add_params_arg(p)
-
-
-def task_from_args(preset: str, params: Path | str | None = None):
-    """``TaskConfig.preset(preset)`` with its ``sim`` replaced by the parameter file ``params`` (if given)."""
-    from dataclasses import replace
-
-    from jugglerl.task.config import TaskConfig
-
-    task = TaskConfig.preset(preset)
-    if params is None:
-        return task
-    from jugglerl.params_file import load_params
-
-    return replace(task, sim=load_params(params))

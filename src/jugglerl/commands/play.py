@@ -29,8 +29,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.commands import task_from_args
     from jugglerl.devices import resolve_device
+    from jugglerl.registry import make_task, portable_path
     from jugglerl.training.checkpoints import load_policy
     from jugglerl.viz.plots import plot_trajectory
     from jugglerl.viz.trajectory import rollout
@@ -45,12 +45,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
-    task = task_from_args(args.preset, args.params)
+    task = make_task(args.preset, args.params)
     policy = load_policy(args.checkpoint, preset=args.preset, device=device)
 
     traj = rollout(policy, task, seconds=args.seconds, seed=args.seed, device=device)
     cause = traj.cause if traj.cause != "time_out" else "time limit reached (survived)"
-    print(f"policy: {policy.meta.get('label')}")
+    print(f"policy: {portable_path(policy.meta.get('path'))}")
     print(f"successful hits: {traj.successful_hits}   hits: {traj.hits}   duration: {traj.duration:.2f} s "
           f"of {args.seconds:g} s   ended: {cause or 'not ended'}")
 

@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from jugglerl.commands import add_params_arg, task_from_args
+from jugglerl.commands import add_params_arg
 from jugglerl.commands.options import DEFAULT_THREADS, PRESET_NAMES, add_device_arg, add_no_progress_arg
 from jugglerl.training.config import LOGGERS, PROFILES, RECIPES
 
@@ -62,36 +62,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def parse_overrides(items: list[str]) -> dict:
-    """``["entropy_coef=0.01", "hidden_dims=128,128"]`` -> typed TrainConfig overrides."""
-    from dataclasses import fields
-
-    from jugglerl.training.config import TrainConfig
-
-    types = {f.name: type(getattr(TrainConfig(), f.name)) for f in fields(TrainConfig)}
-    out: dict = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or key not in types:
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(sorted(types))}")
-        kind = types[key]
-        try:
-            if key == "task_overrides":  # ';'-separated FIELD=VALUE items; empty: none
-                out[key] = tuple(x for x in text.split(";") if x)
-            elif kind is tuple:
-                out[key] = tuple(int(x) for x in text.split(",") if x)
-            elif kind is bool:
-                out[key] = text.lower() in ("1", "true", "yes", "on")
-            else:
-                out[key] = kind(text)
-        except ValueError:
-            raise ValueError(f"--set {item!r}: {text!r} is not a valid {kind.__name__}") from None
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
-    from jugglerl.task.overrides import apply_task_overrides
+    from jugglerl.overrides import parse_fields
+    from jugglerl.registry import make_task
     from jugglerl.training.config import TrainConfig
     from jugglerl.training.config_file import ConfigItems, read_config_file
     from jugglerl.training.runner import TrainingDiverged
@@ -103,11 +77,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--config {args.config} fixes the whole task (it is a run's config.yaml), so --preset "
                          "and --params would be overwritten by it; drop them, or delete the file's task section")
     # the config file first, then the flags given on the command line, then --set
-    overrides: dict = parse_overrides(list(file.train))
+    overrides: dict = parse_fields(TrainConfig, file.train, f"--config {args.config} train:")
     flags = {"preset": args.preset, "seed": args.seed, "num_envs": args.envs, "threads": args.threads,
              "logger": args.logger, "log_project": args.log_project, "recipe": args.recipe}
     overrides.update({k: v for k, v in flags.items() if v is not None})
-    overrides.update(parse_overrides(args.set))
+    overrides.update(parse_fields(TrainConfig, args.set, "--set"))
     profile = args.profile or overrides.pop("profile", "cpu")
     overrides.pop("profile", None)
     if args.task:
@@ -117,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     # preset, then the parameter file, then the config file's task section; train() then applies
     # cfg.task_overrides (the training defaults, then --task); the result is saved in the run's
     # config.yaml and policy.pt
-    task = apply_task_overrides(task_from_args(cfg.preset, args.params), list(file.task))
+    task = make_task(cfg.preset, args.params, overrides=file.task)
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0

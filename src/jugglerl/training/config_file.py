@@ -48,8 +48,8 @@ def _text(value: object, key: str, path: Path) -> str:
     if isinstance(value, (int, float, str)):
         return repr(value) if isinstance(value, float) else str(value)
     if isinstance(value, (list, tuple)):
-        if key.rsplit(".", 1)[-1] == "task_overrides":  # a list of FIELD=VALUE items, ';'-separated
-            return ";".join(str(v) for v in value)
+        if value and all(isinstance(v, str) for v in value):  # text items (may hold commas): ';'-separated
+            return ";".join(value)
         return ",".join(_text(v, key, path) for v in value)
     raise ValueError(f"{path}: {key}: a {type(value).__name__} cannot be a value (give a number, text or list)")
 

@@ -22,7 +22,7 @@ from rsl_rl.runners import OnPolicyRunner
 
 from jugglerl.adapters.rsl_rl import RslRlVecEnv
 from jugglerl.progress import progress as show_progress
-from jugglerl.task.observations import OBS_NAMES
+from jugglerl.task.interface import OBS_NAMES
 
 
 class TrainingDiverged(RuntimeError):
