@@ -22,7 +22,7 @@ from jugglerl.commands.options import DEFAULT_THREADS, PRESET_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 
-LONG_COMMANDS = ("train", "eval", "compare", "bench")
+LONG_COMMANDS = ("train", "eval", "compare", "bench", "experiment")
 """Commands that report progress while they run (so they take --no-progress)."""
 
 
@@ -63,10 +63,15 @@ def test_help_does_not_import_torch():
     assert out == "", f"building the --help parsers imported {out}"
 
 
-def test_presets_listed_for_the_parser_match_the_task_presets():
+def test_names_copied_for_the_parsers_match_the_library():
+    from jugglerl.commands.bench import MODES
+    from jugglerl.commands.experiment import EXPERIMENT_NAMES
+    from jugglerl.physics.bench import MODES as BENCH_MODES
     from jugglerl.task.config import PRESETS
+    from jugglerl.twin.experiments import EXPERIMENTS
 
     assert tuple(sorted(PRESETS)) == PRESET_NAMES
+    assert EXPERIMENT_NAMES == EXPERIMENTS and MODES == BENCH_MODES
 
 
 @pytest.mark.parametrize(("name", "parser"), LEAVES, ids=IDS)
