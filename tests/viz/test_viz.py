@@ -175,3 +175,19 @@ def test_play_command_errors(tmp_path, tiny_policy, capsys):
         main(["play", "--preset", "nope"])
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_rollout_gives_a_bounce_feature_policy_its_26d_observation(tmp_path):
+    """`play` / `rollout` build the env with the observation the loaded policy was trained on."""
+    from jugglerl.task.config import TaskConfig
+    from jugglerl.training.checkpoints import load_policy
+    from jugglerl.training.config import TrainConfig
+    from jugglerl.training.train import train
+    from jugglerl.viz.trajectory import rollout
+
+    train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1), tmp_path / "r", iterations=1,
+          progress=False)
+    policy = load_policy(tmp_path / "r" / "policy.pt")
+    assert policy.obs_dim == 26
+    traj = rollout(policy, TaskConfig.preset("real"), seconds=0.5)
+    assert len(traj.t) >= 25

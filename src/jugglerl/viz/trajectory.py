@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from jugglerl.controllers import Controller, reset_controller
+from jugglerl.controllers import Controller, reset_controller, task_for_controller
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 
@@ -91,7 +91,7 @@ def rollout(controller: Controller, task_cfg: TaskConfig, seconds: float = 20.0,
     if seconds <= 0:
         raise ValueError(f"seconds must be > 0 (got {seconds})")
     steps = max(1, round(seconds / task_cfg.control_dt))
-    cfg = task_cfg.with_overrides(episode_length=steps)
+    cfg = task_for_controller(controller, task_cfg).with_overrides(episode_length=steps)
     env = JuggleEnv(cfg, 1, device=device, seed=seed)
     reset_controller(controller, torch.ones(1, dtype=torch.bool, device=env.device))
 
