@@ -7,6 +7,8 @@ import argparse
 import subprocess
 from pathlib import Path
 
+from jugglerl.commands.options import add_device_arg, add_no_progress_arg, add_threads_arg, progress_enabled
+
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="run every experiment (cached) and write report.html + report.md",
@@ -19,12 +21,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="tiny budgets (seconds per experiment): checks the pipeline, numbers are not results")
     p.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="run only these experiments (default: all; see --list)")
-    p.add_argument("--rerun", nargs="+", default=[], metavar="NAME",
+    p.add_argument("--recompute", nargs="+", default=[], metavar="NAME",
                    help="recompute these experiments even if cached, 'all' for every one (default: none)")
     p.add_argument("--list", action="store_true", help="list the experiments and exit")
-    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N or auto (default cpu)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_device_arg(p)
+    add_threads_arg(p)
+    add_no_progress_arg(p)
     return p
 
 
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
             reason = e.available()
             print(f"{e.name:16s} {e.title}" + (f"  [not available: {reason}]" if reason else ""))
         return 0
-    for name in [*(args.only or []), *[n for n in args.rerun if n != "all"]]:
+    for name in [*(args.only or []), *[n for n in args.recompute if n != "all"]]:
         if name not in exps:
             raise ValueError(f"unknown experiment {name!r}; choose from {', '.join(exps)}")
     if args.threads < 1:
@@ -58,8 +60,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"--out {args.out} exists and is not a folder")
     chosen = [e for n, e in exps.items() if args.only is None or n in args.only]
-    outcomes = run_experiments(chosen, args.out, quick=args.quick, rerun=args.rerun, device=args.device,
-                               threads=args.threads, show_progress=not args.no_progress)
+    outcomes = run_experiments(chosen, args.out, quick=args.quick, rerun=args.recompute, device=args.device,
+                               threads=args.threads, show_progress=progress_enabled(args))
     header = {"jugglerl": __version__, "commit": _git_commit(), "machine": machine(), "device": args.device}
     html_path, md_path = write_report(outcomes, args.out, args.quick, header)
     for o in outcomes:

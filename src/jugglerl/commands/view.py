@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from jugglerl.commands.options import add_preset_arg
+
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("view", help="3-D replay page (HTML, offline) of saved episodes (trajectory .npz files)",
@@ -15,10 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="episode files written by 'jugglerl play' (DIR/trajectory.npz) or Trajectory.save_npz")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="page to write, a FILE (default: the first trajectory file with .html)")
-    from jugglerl.task.config import PRESETS
-
-    p.add_argument("--preset", default=None, choices=sorted(PRESETS),
-                   help="preset whose racket/ball sizes are drawn (default: the preset stored in the first file)")
+    add_preset_arg(p, default=None, none_means="the preset stored in the first file; its racket/ball sizes are drawn")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="YAML parameter file whose racket/ball sizes are drawn, as for play (default: none)")
     p.add_argument("--rerun", type=Path, default=None, metavar="FILE",

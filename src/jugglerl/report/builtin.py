@@ -330,7 +330,7 @@ def _make_twin_run(name: str):
         argv = ["experiment", name, "--trials", str(cfg["trials"]), "--seed", str(cfg["seed"])]
         if cfg.get("cap") is not None:
             argv += ["--cap", str(cfg["cap"])]
-        run_cli([*argv, "--out", str(ctx.folder), "--quiet"])
+        run_cli([*argv, "--out", str(ctx.folder), "--no-progress"])
         ctx.tick("done")
         md = ctx.folder / f"{name}.md"
         return {"command": _cmd(argv), "seed": cfg["seed"],

@@ -22,8 +22,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from tqdm import tqdm
-
+from jugglerl.progress import progress
 from jugglerl.report.registry import Experiment, RunContext
 
 
@@ -90,15 +89,14 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
     configs = [e.config(quick) for e in exps]
     total = sum(max(1, e.units(c)) for e, c in zip(exps, configs, strict=True))
     outcomes: list[Outcome] = []
-    bar = tqdm(total=total, desc="report", unit="step", disable=not show_progress, file=sys.stderr,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}] {postfix}")
+    bar = progress(total=total, desc="report", unit="step", enabled=show_progress, file=sys.stderr)
     try:
         for exp, cfg in zip(exps, configs, strict=True):
             units = max(1, exp.units(cfg))
             key = config_key(exp, cfg)
             folder = out / "cache" / exp.name / key
             result_file = folder / "result.json"
-            bar.set_postfix_str(exp.name)
+            bar.set_postfix(at=exp.name)
             reason = exp.available()
             if reason is not None:
                 outcomes.append(Outcome(exp, {"missing": reason}, folder, False, 0.0))
@@ -107,7 +105,7 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
             if result_file.is_file() and exp.name not in rerun and "all" not in rerun:
                 result = json.loads(result_file.read_text())
                 outcomes.append(Outcome(exp, result, folder, True, float(result.get("_meta", {}).get("seconds", 0.0))))
-                bar.set_postfix_str(f"{exp.name} (cached)")
+                bar.set_postfix(at=f"{exp.name} (cached)")
                 bar.update(units)
                 continue
             if folder.exists():  # a stale, failed or forced entry
@@ -120,7 +118,7 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
                 if done < _units:
                     done += 1
                     bar.update(1)
-                bar.set_postfix_str(f"{_exp.name}: {msg}")
+                bar.set_postfix(at=f"{_exp.name}: {msg}")
 
             ctx = RunContext(folder=folder, quick=quick, device=device, threads=threads, tick=tick)
             t0 = time.perf_counter()

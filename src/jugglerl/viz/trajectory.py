@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from jugglerl.controllers import Controller, reset_controller, task_for_controller
+from jugglerl.progress import progress as show_progress
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 
@@ -131,14 +132,15 @@ _STATE_FIELDS = (("drone_pos", "pos"), ("drone_quat", "quat"), ("drone_vel", "ve
 
 @torch.no_grad()
 def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, seconds: float = 20.0,
-                  seed: int = 0, device: str | torch.device = "cpu") -> list[Trajectory]:
+                  seed: int = 0, device: str | torch.device = "cpu", progress: bool = False) -> list[Trajectory]:
     """Run ``episodes`` envs in one batch, each until its first ``done`` (at most ``seconds``), and
     record every one.
 
     The loop is the one of :func:`jugglerl.evaluation.evaluate.evaluate` (same env, seed, step order
     and controller resets), so episode ``i`` here is episode ``i`` of ``jugglerl eval`` with the same
     preset, seed, episode count and length: its successful hits are the same. The controller must be
-    built for ``episodes`` envs. Memory: about 200 bytes per episode and step.
+    built for ``episodes`` envs. Memory: about 200 bytes per episode and step. ``progress``: report
+    the steps on stderr (:func:`jugglerl.progress.progress`).
     """
     if seconds <= 0:
         raise ValueError(f"seconds must be > 0 (got {seconds})")
@@ -170,7 +172,9 @@ def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, s
     finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
     causes = [""] * episodes
     obs, _ = env.observations()
+    bar = show_progress(total=steps, desc="recording", unit="step", enabled=progress, leave=False)
     for k in range(1, steps + 1):
+        bar.update(1)
         action = torch.as_tensor(controller.act(obs), dtype=torch.float32, device=env.device).reshape(episodes, 4)
         r = env.step(action)
         put_state(r.final_state)
@@ -194,6 +198,7 @@ def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, s
             reset_controller(controller, r.done)
         if bool(finished.all()):
             break
+    bar.close()
     data = {name: torch.stack(v, dim=1).cpu().numpy() for name, v in cols.items()}  # (N, T+1, ...)
     out = []
     for i, end in enumerate(last.tolist()):
