@@ -26,7 +26,7 @@ SCALE = 0.25
 """Slow motion: the twin steps 5 ms of simulated time per 20 ms of wall time (this 2-core machine is
 shared; a sub-step takes 3-6 ms of CPU under load), and `deploy run` ticks at 12.5 Hz with a 200 ms
 stale threshold: the same simulated timing, through the same processes and sockets."""
-RUNTIME_TIMING = ("--rate", str(50 * SCALE), "--stale-ms", str(50 / SCALE))
+RUNTIME_TIMING = ("--control-hz", str(50 * SCALE), "--stale-ms", str(50 / SCALE))
 
 
 def _free_udp_port() -> int:

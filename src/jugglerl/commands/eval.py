@@ -6,10 +6,17 @@ baseline (``jugglerl.baseline``) through the same loop."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
+from jugglerl.commands.options import (
+    add_device_arg,
+    add_json_arg,
+    add_no_progress_arg,
+    add_threads_arg,
+    progress_enabled,
+    write_json,
+)
 from jugglerl.registry import CONTROLLERS, ControllerOptions, make_controller, make_task
 
 
@@ -22,16 +29,25 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="episodes (default 100)")
     p.add_argument("--seconds", type=float, default=60.0, help="episode length in seconds (default 60)")
     p.add_argument("--release-height", type=float, default=None,
-                   help="fixed ball release height in m (turns off release-height randomisation)")
+                   help="fixed ball release height in m (turns off release-height randomisation; default: "
+                        "randomised as in the preset)")
     p.add_argument("--restitution", type=float, default=None,
-                   help="fixed sweet-spot restitution (turns off restitution randomisation)")
-    p.add_argument("--ball-mass", type=float, default=None, help="ball mass in kg (e.g. 0.005)")
+                   help="fixed sweet-spot restitution (turns off restitution randomisation; default: "
+                        "randomised as in the preset)")
+    p.add_argument("--ball-mass", type=float, default=None,
+                   help="ball mass in kg, e.g. 0.005 (default: the preset's, randomised as in the preset)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
-    p.add_argument("--json", type=Path, default=None, help="write the result as JSON here")
+    add_device_arg(p)
+    add_json_arg(p)
     p.add_argument("--by-start", action="store_true",
                    help="also print lost episodes by release condition (ball offset from the drone, drop height)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    add_threads_arg(p)
+    add_no_progress_arg(p)
+    p.add_argument("--html", type=Path, default=None, metavar="FILE",
+                   help="also write a 3-D replay page of the episodes chosen by --pick (re-runs the same "
+                        "episodes with recording: about twice the time; default: none)")
+    p.add_argument("--pick", nargs="+", default=["best", "failed"], metavar="WHICH",
+                   help="episodes for --html: best, worst, failed, median or episode numbers (default: best failed)")
     return p
 
 
@@ -64,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     task = make_task(args.preset, args.params, args.release_height, args.restitution, args.ball_mass)
     controller, name = make_controller(args.controller, task, args.episodes, device, controller_options(args))
     result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
-                      device=device, progress=True)
+                      device=device, progress=progress_enabled(args))
     print(f"controller: {name}")
     print(format_result(result))
     if args.by_start:
@@ -72,10 +88,31 @@ def run(args: argparse.Namespace) -> int:
         for off, drop, lost, n in losses_by_start(result):
             print(f"  offset {off:>10}  drop {drop:>10}: lost {lost:3d} / {n:3d}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         out = result.to_dict()
         out["controller"] = args.controller
         out["checkpoint"] = name if args.controller == "policy" else None
-        args.json.write_text(json.dumps(out, indent=2))
-        print(f"wrote {args.json}")
+        write_json(args.json, out)
+    if args.html is not None:
+        write_eval_viewer(args, task, device, result, name)
     return 0
+
+
+def write_eval_viewer(args: argparse.Namespace, task, device, result, name: str) -> None:
+    """Record the evaluated episodes again (same env, seed and loop) and write the --pick ones as a page."""
+    from jugglerl.viz.html_viewer import ViewerGeometry, default_label, pick_episodes, write_viewer
+    from jugglerl.viz.trajectory import rollout_batch
+
+    if args.html.is_dir():
+        raise ValueError(f"--html {args.html} is a folder; give an .html file name")
+    controller, _ = make_controller(args.controller, task, args.episodes, device, controller_options(args))
+    trajs = rollout_batch(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
+                          device=device, progress=progress_enabled(args))
+    recorded = [float(t.successful_hits) for t in trajs]
+    if recorded != result.successful_hits:
+        print("warning: the recorded episodes differ from the evaluated ones (a non-deterministic controller?)")
+    picks = pick_episodes(trajs, args.pick)
+    labels = [f"{which}: {default_label(t, i)}" for i, (which, t) in enumerate(picks)]
+    title = f"jugglerl eval: {name}, preset {args.preset}, seed {args.seed}"
+    page = write_viewer([t for _, t in picks], args.html, labels=labels, title=title,
+                        geometry=ViewerGeometry.from_params(task.sim))
+    print(f"3-D replay of {', '.join(labels)}: {page}")

@@ -7,30 +7,35 @@ import json
 import sys
 from pathlib import Path
 
+from jugglerl.commands.options import add_json_arg, add_no_progress_arg, progress_enabled, write_json
+
+EXPERIMENT_NAMES = ("real-world", "baseline", "light-ball", "lcp", "behaviour")
+"""= jugglerl.twin.experiments.EXPERIMENTS (not imported: that loads torch, and --help stays fast; a test
+keeps the two equal)."""
+
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from jugglerl.twin.config import TWIN_PRESETS
-    from jugglerl.twin.experiments import EXPERIMENTS
-
     p = sub.add_parser("experiment", help="the paper's real-world experiments in the sim-to-real twin",
                        description="Run NAME's settings in the lockstep twin (trials until failure through the "
                                    "deployment runtime, estimators and transport model); write NAME.json, NAME.md "
                                    "and plots to --out. See docs/twin.md.")
-    p.add_argument("name", choices=EXPERIMENTS,
+    p.add_argument("name", choices=EXPERIMENT_NAMES,
                    help="real-world (fixed 1.65 m / varying U[1.5, 1.95] m), baseline (MBPP), light-ball (5 g), "
                         "lcp (LCP vs baseline transport), behaviour (plots of the longest trial)")
     p.add_argument("--trials", type=int, default=10, help="trials per setting (default 10, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same trials")
     p.add_argument("--policy", default="default",
-                   help="'default' (the shipped policy), a policy.pt / model_*.pt, or a policy.onnx")
+                   help="'default' (the shipped policy), a policy.pt / model_*.pt, or a policy.onnx (default: default)")
     p.add_argument("--twin", default="paper",
                    help=f"twin preset ({', '.join(sorted(TWIN_PRESETS))}) or a YAML twin config file (default paper)")
     p.add_argument("--cap", type=float, default=None,
                    help="trial cap in s of simulated flight (default: the twin config's, 600 s; the battery "
                         "ends trials at 360 s)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default runs/experiments/NAME)")
-    p.add_argument("--json", type=Path, default=None, help="also write the JSON result here")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output FOLDER for NAME.json, NAME.md and the plots (default runs/experiments/NAME)")
+    add_json_arg(p, "the result (also written to --out)")
+    add_no_progress_arg(p)
     return p
 
 
@@ -64,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     def progress(setting: str, e: dict) -> None:
-        if args.quiet:
+        if not progress_enabled(args):
             return
         if e["event"] == "trial_end":
             msg = (f"[{args.name}/{setting}] trial {e['trial'] + 1} ended: {e['hits']} hits ({e['end']} at "
@@ -93,9 +98,7 @@ def run(args: argparse.Namespace) -> int:
         files += plot_behaviour(longest, out, sweet, outer, apex)
     text = json.dumps(result, indent=1)
     (out / f"{args.name}.json").write_text(text + "\n")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    write_json(args.json, result)
     md = markdown(result)
     (out / f"{args.name}.md").write_text(md)
     print(md)

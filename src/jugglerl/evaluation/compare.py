@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
-from jugglerl.evaluation.evaluate import EvalResult
+if TYPE_CHECKING:  # the CLI reads DEFAULT_HEIGHTS while building --help: no torch import here
+    from jugglerl.evaluation.evaluate import EvalResult
 
 DEFAULT_HEIGHTS = (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 """Release heights of the paper's Fig. 3, m."""
@@ -59,6 +61,8 @@ HeightsComparison = Comparison
 
 def load_comparison(data: dict) -> Comparison:
     """Rebuild a :class:`Comparison` from its ``to_dict()`` JSON (also reads the older 'heights' files)."""
+    from jugglerl.evaluation.evaluate import EvalResult
+
     cells = {c: [EvalResult(**r) for r in rs] for c, rs in data["cells"].items()}
     values = data["values"] if "values" in data else data["heights"]
     return Comparison(preset=data["preset"], values=list(values), episodes=data["episodes"], seconds=data["seconds"],

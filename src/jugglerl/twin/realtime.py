@@ -43,7 +43,7 @@ class RealtimeConfig:
     """Give up if no command arrives within this many seconds."""
     time_scale: float = 1.0
     """Simulated seconds per wall-clock second (1: real time). Below 1 (slow motion, for a machine that
-    cannot step the twin in real time) run ``deploy run`` with ``--rate 50 * scale`` and
+    cannot step the twin in real time) run ``deploy run`` with ``--control-hz 50 * scale`` and
     ``--stale-ms 50 / scale`` so it sees the same simulated timing."""
 
     def __post_init__(self) -> None:
