@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hmac
 import math
 import socket
 import struct
@@ -12,11 +13,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from jugglerl.deploy.endpoints import parse_endpoint
 from jugglerl.deploy.lcp import (
     MAX_DATAGRAM,
     MODE_HOVER,
     MSG_COMMAND,
     MSG_STATE,
+    RESYNC_COUNT,
+    RESYNC_IDLE_NS,
     SEQ_MOD,
     SIZES,
     CommandMsg,
@@ -27,7 +31,7 @@ from jugglerl.deploy.lcp import (
     seq_newer,
     unpack,
 )
-from jugglerl.deploy.transport import LcpUdpReceiver, LcpUdpSender, parse_endpoint, state_from_json, state_to_json
+from jugglerl.deploy.transport import LcpUdpReceiver, LcpUdpSender, state_from_json, state_to_json
 
 STATE = StateMsg((0.1, -0.2, 1.0), (1.0, 0.0, 0.0, 0.0), (0.5, 0.0, -0.1), (0.0, 0.2, 0.0), (0.0, 0.05, 1.6),
                  (0.0, 0.0, -3.0))
@@ -35,8 +39,9 @@ FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCh
 
 
 def _refix_crc(data: bytes) -> bytes:
-    body = data[:-4]
-    return body + struct.pack("<I", zlib.crc32(body))
+    """Re-tag an altered datagram (no key), so that the field under test is what fails."""
+    body = data[:-16]
+    return body + hmac.digest(b"", body, "sha256")[:16]
 
 
 def test_state_and_command_round_trip_with_fixed_sizes():
@@ -48,18 +53,20 @@ def test_state_and_command_round_trip_with_fixed_sizes():
     dc = unpack(pack(cmd, SEQ_MOD + 3))
     assert dc.msg_type == MSG_COMMAND and dc.seq == 3 and dc.msg.mode == MODE_HOVER
     assert math.isclose(dc.msg.thrust, 12.5)
-    assert len(pack(STATE, 0)) == SIZES[MSG_STATE] == 96
-    assert len(pack(cmd, 0)) == SIZES[MSG_COMMAND] == 56
+    assert len(pack(STATE, 0)) == SIZES[MSG_STATE] == 108
+    assert len(pack(cmd, 0)) == SIZES[MSG_COMMAND] == 68
 
 
 @pytest.mark.parametrize(("mutate", "reason"), [
     (lambda b: b[:40], "length"),
+    (lambda b: b[:20], "short"),
     (lambda b: b[:10], "short"),
     (lambda b: b + b"\0" * 40, "oversized"),
     (lambda b: _refix_crc(b"XX" + b[2:]), "magic"),
     (lambda b: _refix_crc(b[:2] + bytes([9]) + b[3:]), "version"),
     (lambda b: _refix_crc(b[:3] + bytes([77]) + b[4:]), "type"),
-    (lambda b: b[:-1] + bytes([b[-1] ^ 1]), "crc"),
+    (lambda b: b[:-1] + bytes([b[-1] ^ 1]), "auth"),
+    (lambda b: b[:30] + bytes([b[30] ^ 1]) + b[31:], "auth"),
     (lambda b: _refix_crc(b[:16] + struct.pack("<f", float("nan")) + b[20:]), "non_finite"),
     (lambda b: _refix_crc(b[:28] + struct.pack("<f", 2.0) + b[32:]), "bad_quaternion"),
 ])
@@ -116,11 +123,34 @@ def test_reordered_and_duplicated_sequences_never_replace_newer_state(seqs):
     assert f.accepted == len({s for i, s in enumerate(seqs) if s > max(seqs[:i], default=-1)})
 
 
-def test_sender_restart_is_accepted_after_a_newer_timestamp():
+def test_sender_restart_takes_over_after_a_few_datagrams_or_after_silence():
     f = NewestFilter(MSG_STATE)
-    f.offer(pack(STATE, 1000, stamp_ns=10**12))
-    assert f.offer(pack(STATE, 3, stamp_ns=10**12 + 10**6)) is None  # a late old packet: dropped
-    assert f.offer(pack(STATE, 0, stamp_ns=10**12 + 2 * 10**9)) is not None  # restart 2 s later
+    t = 10**12
+    f.offer(pack(STATE, 1000, stamp_ns=t), rx_ns=t)
+    assert f.offer(pack(STATE, 3, stamp_ns=t + 10**6), rx_ns=t + 10**6) is None  # a late old packet: dropped
+    # a restarted sender (sequence from 0, newer timestamps) takes over after RESYNC_COUNT datagrams
+    got = [f.offer(pack(STATE, s, stamp_ns=t + 10**7 + s), rx_ns=t + 10**7 + s) for s in range(RESYNC_COUNT)]
+    assert got[:-1] == [None] * (RESYNC_COUNT - 1) and got[-1] is not None and f.resyncs == 1
+    # replayed old datagrams (older timestamps) never take over, however many
+    for s in range(100, 110):
+        assert f.offer(pack(STATE, s + 10**6, stamp_ns=t), rx_ns=t + 2 * 10**7) is None
+    # after the kept stream has been silent RESYNC_IDLE_NS, one datagram of a new stream is enough
+    late = t + 10**7 + RESYNC_IDLE_NS + 1
+    assert f.offer(pack(STATE, 5, stamp_ns=t), rx_ns=late) is not None
+
+
+def test_v1_peer_gets_a_clear_version_error_and_wrong_keys_are_rejected():
+    body = struct.pack("<HBBIQ", 0x4C4A, 1, MSG_STATE, 1, 0) + struct.pack("<19f", *STATE.values())
+    v1 = body + struct.pack("<I", zlib.crc32(body))
+    with pytest.raises(LcpError, match="v1 has no authentication") as exc:
+        unpack(v1)
+    assert exc.value.reason == "version"
+    key, other = b"k" * 32, b"o" * 32
+    assert unpack(pack(STATE, 1, key=key), key=key).seq == 1
+    for data, k in ((pack(STATE, 1, key=other), key), (pack(STATE, 1), key), (pack(STATE, 1, key=key), None)):
+        with pytest.raises(LcpError) as exc:
+            unpack(data, key=k)
+        assert exc.value.reason == "auth"
 
 
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -166,12 +196,12 @@ def test_baseline_json_round_trip_and_malformed_lines():
 
 
 def test_endpoint_parsing():
-    ep = parse_endpoint("udp://127.0.0.1:9000", ("udp",))
+    ep = parse_endpoint("lcp://127.0.0.1:9000", ("lcp",))
     assert (ep.host, ep.port) == ("127.0.0.1", 9000)
-    with pytest.raises(ValueError, match="scheme"):
-        parse_endpoint("tcp://x:1", ("udp",))
+    with pytest.raises(ValueError, match=r"scheme must be one of lcp://HOST:PORT"):
+        parse_endpoint("udp://x:1", ("lcp",))
     with pytest.raises(ValueError, match="HOST:PORT"):
-        parse_endpoint("udp://nohost", ("udp",))
+        parse_endpoint("lcp://nohost", ("lcp",))
 
 
 def test_baseline_tcp_receiver_is_non_blocking_and_keeps_the_newest():
@@ -189,7 +219,7 @@ def test_baseline_tcp_receiver_is_non_blocking_and_keeps_the_newest():
         while rx.filter.accepted + rx.filter.rejected_total < 4 and time.monotonic() < deadline:
             rx.drain()
         assert rx.latest.seq == 1 and rx.filter.accepted == 2
-        assert rx.filter.rejected == {"malformed": 1, "stale_seq": 1}
+        assert rx.filter.rejected == {"malformed": 1, "stale_seq": 1, "source": 0}
         tx.close()
     finally:
         rx.close()

@@ -28,8 +28,8 @@ class FakeSource:
     def latest(self):
         return self.filter.latest
 
-    def offer(self, data: bytes) -> None:
-        self.filter.offer(data)
+    def offer(self, data: bytes, rx_ns: int | None = None) -> None:
+        self.filter.offer(data, rx_ns)
 
     def drain(self) -> int:
         return 0
@@ -79,8 +79,8 @@ def test_fresh_state_gives_the_policys_ctbr_and_failsafe_covers_every_reason(onn
     assert cmd.mode == MODE_HOVER and row["reason"] == "no_state"
     assert cmd.thrust == pytest.approx(TASK.sim.quad.mass * 9.81) and cmd.rates == (0.0, 0.0, 0.0)
 
-    src.offer(pack(STATE, 1, stamp_ns=t))
-    cmd, row = rt.cycle(now_ns=t + 5_000_000)  # 5 ms old: fresh
+    src.offer(pack(STATE, 1, stamp_ns=t), rx_ns=t)
+    cmd, row = rt.cycle(now_ns=t + 5_000_000)  # arrived 5 ms ago: fresh
     assert cmd.mode == MODE_CTBR and row["failsafe"] == 0
     action = policy(state_observation(STATE))
     want = action_to_ctbr(torch.from_numpy(action), TASK)[0].numpy()
@@ -92,24 +92,25 @@ def test_fresh_state_gives_the_policys_ctbr_and_failsafe_covers_every_reason(onn
     # level hover keeps the yaw of the last good state (10 deg about z)
     assert cmd.quat == pytest.approx(STATE.quat, abs=1e-6)
 
-    src.offer(pack(STATE, 2, stamp_ns=t + 70_000_000))  # fresh again: recovers
+    src.offer(pack(STATE, 2, stamp_ns=t + 70_000_000), rx_ns=t + 70_000_000)  # fresh again: recovers
     assert rt.cycle(now_ns=t + 71_000_000)[0].mode == MODE_CTBR and not rt.in_failsafe
 
-    src.offer(b"garbage")  # only malformed data since the last cycle
+    src.offer(b"garbage", rx_ns=t + 71_500_000)  # only malformed data since the last cycle
     cmd, row = rt.cycle(now_ns=t + 72_000_000)
     assert cmd.mode == MODE_HOVER and row["reason"] == "malformed"
-    src.offer(pack(STATE, 2, stamp_ns=t + 70_000_000))  # a duplicate is not "malformed"
-    src.offer(pack(STATE, 3, stamp_ns=t + 73_000_000))
+    src.offer(pack(STATE, 2, stamp_ns=t + 70_000_000), rx_ns=t + 72_500_000)  # a duplicate is not "malformed"
+    src.offer(pack(STATE, 3, stamp_ns=t + 73_000_000), rx_ns=t + 73_000_000)
     assert rt.cycle(now_ns=t + 74_000_000)[0].mode == MODE_CTBR
 
-    assert rt.failsafe_counts == {"no_state": 1, "stale": 1, "malformed": 1, "non_finite_action": 0}
+    assert rt.failsafe_counts == {"no_state": 1, "stale": 1, "malformed": 1, "implausible": 0,
+                                  "non_finite_action": 0}
     assert len(sink.sent) == 6
 
 
 def test_non_finite_policy_output_sends_hover():
     src, sink = FakeSource(), ListSink()
     rt = Runtime(NanPolicy(), src, sink, TASK, RuntimeConfig(check_mapping=False))
-    src.offer(pack(STATE, 1, stamp_ns=10**15))
+    src.offer(pack(STATE, 1, stamp_ns=10**15), rx_ns=10**15)
     cmd, row = rt.cycle(now_ns=10**15 + 1000)
     assert cmd.mode == MODE_HOVER and row["reason"] == "non_finite_action"
     assert rt.failsafe_counts["non_finite_action"] == 1

@@ -1,10 +1,39 @@
-"""``jugglerl deploy run|bench``: the 50 Hz runtime on a drone, and its latency benchmarks."""
+"""``jugglerl deploy run|twin|keygen|plot|bench``: the 50 Hz runtime on a drone, its twin, keys, benchmarks."""
 
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
+
+
+def _add_security(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--key", type=Path, default=None,
+                   help="pre-shared key file (64 hex characters, mode 0600; `jugglerl deploy keygen`): LCP datagrams "
+                        "are authenticated with it and MAVLink commands signed")
+    p.add_argument("--no-auth", action="store_true",
+                   help="run without a key (unauthenticated: anyone who can reach the ports can inject; loopback "
+                        "experiments only)")
+    p.add_argument("--allow", action="append", default=[], metavar="ADDR",
+                   help="source address allowed to send to this process's receivers (repeatable; default: only "
+                        "127.0.0.1 for a loopback bind, required otherwise)")
+
+
+def _security(args: argparse.Namespace):
+    import logging
+
+    from jugglerl.deploy.security import LinkSecurity, read_key_file, resolve_host
+
+    if args.key is not None and args.no_auth:
+        raise ValueError("--key and --no-auth exclude each other")
+    if args.key is None and not args.no_auth:
+        raise ValueError("--key FILE is required (make one with `jugglerl deploy keygen --out FILE` and give the "
+                         "same file to every end); --no-auth runs unauthenticated")
+    if args.no_auth:
+        logging.getLogger("jugglerl.deploy").warning("--no-auth: LCP is unauthenticated; anyone who can send to "
+                                                     "the allowed addresses can command the vehicle")
+    allow = tuple(resolve_host(a, "--allow") for a in args.allow)
+    return LinkSecurity(read_key_file(args.key) if args.key is not None else None, allow)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -19,11 +48,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                     "Stops on SIGINT/SIGTERM or after --duration.")
     r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
     r.add_argument("--state", required=True,
-                   help="where to receive state: udp://BIND_HOST:PORT (LCP), or tcp://BIND_HOST:PORT (the baseline "
-                        "JSON transport, for comparisons only)")
+                   help="where to receive state: lcp://BIND_HOST:PORT (LCP v2 over UDP; an explicit interface "
+                        "address, never 0.0.0.0), or json+tcp://BIND_HOST:PORT (the baseline, comparisons only)")
     r.add_argument("--command", dest="command_url", required=True,
-                   help="where to send commands: udp://HOST:PORT (LCP) or mavlink://udp:HOST:PORT "
-                        "(SET_ATTITUDE_TARGET)")
+                   help="where to send commands: lcp://HOST:PORT (LCP) or mavlink://HOST:PORT "
+                        "(SET_ATTITUDE_TARGET over UDP, signed with --key)")
     r.add_argument("--preset", default=None,
                    help="task preset for the action mapping (default: the one stored in the ONNX file)")
     r.add_argument("--rate", type=float, default=50.0, help="control rate in Hz (default 50)")
@@ -35,23 +64,32 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed)")
     r.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
+    _add_security(r)
     r.set_defaults(_deploy=_run)
 
     t = dsub.add_parser("twin", help="real-time simulated vehicle behind LCP (for `deploy run` on loopback)",
                         description="Steps the simulator once per 5 ms sub-step in real time with the newest LCP "
                                     "command and sends the true state as LCP; counts hits like `jugglerl eval`.")
     t.add_argument("--state", required=True,
-                   help="where to send state: udp://HOST:PORT (LCP) or tcp://HOST:PORT (baseline JSON); the "
+                   help="where to send state: lcp://HOST:PORT (LCP) or json+tcp://HOST:PORT (baseline JSON); the "
                         "runtime's --state")
     t.add_argument("--command", dest="command_url", required=True,
-                   help="where to receive LCP commands: udp://BIND_HOST:PORT (the runtime's --command)")
+                   help="where to receive LCP commands: lcp://BIND_HOST:PORT (the runtime's --command)")
     t.add_argument("--preset", default="real", help="task preset (default real)")
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
     t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
     t.add_argument("--json", type=Path, default=None, help="write the counts as JSON here")
     t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
+    _add_security(t)
     t.set_defaults(_deploy=_twin)
+
+    k = dsub.add_parser("keygen", help="write a new pre-shared key file (mode 0600) for --key",
+                        description="Writes 32 random bytes as 64 hex characters; give the same file to the state "
+                                    "sender, `deploy run` and the command receiver (twin or flight controller).")
+    k.add_argument("--out", type=Path, required=True, help="key file to write")
+    k.add_argument("--force", action="store_true", help="replace an existing key file")
+    k.set_defaults(_deploy=_keygen)
 
     pl = dsub.add_parser("plot", help="plot a runtime telemetry CSV (timing, state age, actions, commands)",
                          description="Four-panel PNG from `deploy run --telemetry` output.")
@@ -91,27 +129,33 @@ def _run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from jugglerl.deploy.endpoints import (
+        COMMAND_SINKS,
+        STATE_SOURCES,
+        open_command_sink,
+        open_state_source,
+        parse_endpoint,
+    )
     from jugglerl.deploy.export import OnnxPolicy
-    from jugglerl.deploy.mavlink_sink import MavlinkSink, MavlinkSinkConfig
     from jugglerl.deploy.realtime import set_realtime
-    from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
-    from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver, parse_endpoint
+    from jugglerl.deploy.runtime import Runtime, RuntimeConfig
     from jugglerl.task.config import TaskConfig
 
     torch.set_num_threads(1)
-    set_realtime(args.realtime)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = RuntimeConfig(rate_hz=args.rate, stale_after=args.stale_ms / 1000.0, duration=args.duration)
-    state_ep = parse_endpoint(args.state, ("udp", "tcp"))
-    cmd_ep = parse_endpoint(args.command_url, ("udp", "mavlink"))
+    parse_endpoint(args.state, tuple(STATE_SOURCES))  # bad URLs fail before anything is loaded or bound
+    parse_endpoint(args.command_url, tuple(COMMAND_SINKS))
+    security = _security(args)
     policy = OnnxPolicy(args.policy)
     task = TaskConfig.preset(args.preset or policy.preset)
-    if cmd_ep.scheme == "mavlink":
-        mcfg = MavlinkSinkConfig() if args.max_thrust is None else MavlinkSinkConfig(max_thrust=args.max_thrust)
-        sink = MavlinkSink(cmd_ep.host, cmd_ep.port, mcfg)
-    else:
-        sink = LcpCommandSink(cmd_ep.host, cmd_ep.port)
-    source = (LcpUdpReceiver if state_ep.scheme == "udp" else BaselineTcpReceiver)(state_ep.host, state_ep.port)
+    set_realtime(args.realtime)
+    sink = open_command_sink(args.command_url, security, max_thrust=args.max_thrust)
+    try:
+        source = open_state_source(args.state, security)
+    except Exception:
+        sink.close()
+        raise
     try:
         runtime = Runtime(policy, source, sink, task, cfg, telemetry=args.telemetry)
     except Exception:
@@ -138,15 +182,19 @@ def _run(args: argparse.Namespace) -> int:
 def _twin(args: argparse.Namespace) -> int:
     import torch
 
+    from jugglerl.deploy.endpoints import COMMAND_SOURCES, STATE_SINKS, parse_endpoint
     from jugglerl.deploy.realtime import set_realtime
-    from jugglerl.deploy.transport import parse_endpoint
     from jugglerl.deploy.twin import Twin, TwinConfig
 
     torch.set_num_threads(1)
+    cfg = TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height)
+    parse_endpoint(args.state, tuple(STATE_SINKS))
+    parse_endpoint(args.command_url, tuple(COMMAND_SOURCES))
+    security = _security(args)
+    if args.json is not None and args.json.is_dir():
+        raise ValueError(f"--json {args.json} is a directory; give a file name")
     set_realtime(args.realtime)
-    st, cm = parse_endpoint(args.state, ("udp", "tcp")), parse_endpoint(args.command_url, ("udp",))
-    twin = Twin(TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height),
-                (st.host, st.port), (cm.host, cm.port), baseline_state=st.scheme == "tcp")
+    twin = Twin(cfg, args.state, args.command_url, security)
     print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
     try:
         result = twin.run()
@@ -156,6 +204,13 @@ def _twin(args: argparse.Namespace) -> int:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def _keygen(args: argparse.Namespace) -> int:
+    from jugglerl.deploy.security import write_key_file
+
+    print(f"wrote {write_key_file(args.out, overwrite=args.force)} (mode 0600); give this file to every end with --key")
     return 0
 
 

@@ -61,16 +61,15 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
             "inference_us": _us(percentiles(infer * 1e-9)), "cycle_compute_us": _us(percentiles(cycle * 1e-9))}
 
 
-def _sender_main(kind: str, port: int, seconds: float, rate_hz: float, realtime: int = 0) -> None:
+def _sender_main(kind: str, port: int, seconds: float, rate_hz: float, realtime: int = 0,
+                 key: bytes | None = None) -> None:
+    from jugglerl.deploy.endpoints import open_state_sink
     from jugglerl.deploy.realtime import set_realtime
-    from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpSender
+    from jugglerl.deploy.security import LinkSecurity
 
     set_realtime(realtime)
-
-    if kind == "lcp":
-        sender = LcpUdpSender("127.0.0.1", port)
-    else:
-        sender = BaselineTcpSender("127.0.0.1", port, nodelay=kind == "baseline_nodelay")
+    scheme = "lcp" if kind == "lcp" else "json+tcp"
+    sender = open_state_sink(f"{scheme}://127.0.0.1:{port}", LinkSecurity(key), nodelay=kind == "baseline_nodelay")
     try:
         FakeVehicle(sender, FakeVehicleConfig(rate_hz=rate_hz), seconds=seconds).run()
     finally:
@@ -78,12 +77,16 @@ def _sender_main(kind: str, port: int, seconds: float, rate_hz: float, realtime:
 
 
 def _receive(kind: str, seconds: float, rate_hz: float, loop_hz: float = 50.0, realtime: int = 0) -> dict:
-    from jugglerl.deploy.transport import BaselineTcpReceiver, LcpUdpReceiver
+    import secrets
 
-    rx = LcpUdpReceiver("127.0.0.1", 0) if kind == "lcp" else BaselineTcpReceiver("127.0.0.1", 0)
+    from jugglerl.deploy.endpoints import open_state_source
+    from jugglerl.deploy.security import KEY_BYTES, LinkSecurity
+
+    key = secrets.token_bytes(KEY_BYTES)  # LCP is measured as deployed: authenticated
+    rx = open_state_source(("lcp" if kind == "lcp" else "json+tcp") + "://127.0.0.1:0", LinkSecurity(key))
     port = rx.address[1]
     ctx = mp.get_context("spawn")
-    proc = ctx.Process(target=_sender_main, args=(kind, port, seconds, rate_hz, realtime), daemon=True)
+    proc = ctx.Process(target=_sender_main, args=(kind, port, seconds, rate_hz, realtime, key), daemon=True)
     proc.start()
     if kind != "lcp":
         rx.accept(timeout=30.0)
@@ -179,20 +182,24 @@ def plot_velocity_traces(traces: dict, path: Path, window_s: float = 2.0) -> Non
 def bench_loop(policy_path: Path, seconds: float = 60.0, rate_hz: float = 200.0, realtime: int = 0) -> dict:
     """Runtime loop timing with the ONNX policy, fed at ``rate_hz`` by a fake vehicle process
     (``realtime``: its SCHED_FIFO priority; the runtime runs in the calling process)."""
+    import secrets
+
+    from jugglerl.deploy.endpoints import open_command_sink, open_command_source, open_state_source
     from jugglerl.deploy.export import OnnxPolicy
     from jugglerl.deploy.realtime import scheduler_name
-    from jugglerl.deploy.runtime import LcpCommandSink, Runtime, RuntimeConfig
+    from jugglerl.deploy.runtime import Runtime, RuntimeConfig
+    from jugglerl.deploy.security import KEY_BYTES, LinkSecurity
     from jugglerl.deploy.telemetry import read_telemetry
-    from jugglerl.deploy.transport import LcpUdpReceiver
     from jugglerl.task.config import TaskConfig
 
     policy = OnnxPolicy(policy_path)
-    source = LcpUdpReceiver("127.0.0.1", 0)
-    sink_rx = LcpUdpReceiver("127.0.0.1", 0)  # never read: the kernel drops what overflows
-    sink = LcpCommandSink("127.0.0.1", sink_rx.address[1])
+    sec = LinkSecurity(secrets.token_bytes(KEY_BYTES))
+    source = open_state_source("lcp://127.0.0.1:0", sec)
+    sink_rx = open_command_source("lcp://127.0.0.1:0", sec)  # never read: the kernel drops what overflows
+    sink = open_command_sink(f"lcp://127.0.0.1:{sink_rx.address[1]}", sec)
     ctx = mp.get_context("spawn")
-    proc = ctx.Process(target=_sender_main, args=("lcp", source.address[1], seconds + 3.0, rate_hz, realtime),
-                       daemon=True)
+    proc = ctx.Process(target=_sender_main, args=("lcp", source.address[1], seconds + 3.0, rate_hz, realtime,
+                                                  sec.key), daemon=True)
     proc.start()
     while source.latest is None:
         select.select([source], [], [], 1.0)
@@ -253,6 +260,7 @@ def bench_closed_loop(policy_path: Path, seconds: float = 60.0, repeats: int = 1
     import subprocess
     import sys
 
+    from jugglerl.deploy.security import LinkSecurity, read_key_file, write_key_file
     from jugglerl.deploy.telemetry import read_telemetry
     from jugglerl.deploy.twin import Twin, TwinConfig
 
@@ -262,16 +270,16 @@ def bench_closed_loop(policy_path: Path, seconds: float = 60.0, repeats: int = 1
         for _ in range(repeats):
             sport = _free_port(socket.SOCK_DGRAM if kind == "lcp" else socket.SOCK_STREAM)
             cport = _free_port(socket.SOCK_DGRAM)
-            scheme = "udp" if kind == "lcp" else "tcp"
+            scheme = "lcp" if kind == "lcp" else "json+tcp"
             with tempfile.TemporaryDirectory() as tmp:
-                tel = Path(tmp) / "t.csv"
+                tel, key = Path(tmp) / "t.csv", write_key_file(Path(tmp) / "lcp.key")
                 cmd = [sys.executable, "-m", "jugglerl.cli", "deploy", "run", "--policy", str(policy_path),
-                       "--state", f"{scheme}://127.0.0.1:{sport}", "--command", f"udp://127.0.0.1:{cport}",
-                       "--telemetry", str(tel)]
+                       "--state", f"{scheme}://127.0.0.1:{sport}", "--command", f"lcp://127.0.0.1:{cport}",
+                       "--telemetry", str(tel), "--key", str(key)]
                 proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                         env=dict(os.environ, OMP_NUM_THREADS="1"))
-                twin = Twin(TwinConfig(seconds=seconds), ("127.0.0.1", sport), ("127.0.0.1", cport),
-                            baseline_state=kind == "baseline")
+                twin = Twin(TwinConfig(seconds=seconds), f"{scheme}://127.0.0.1:{sport}",
+                            f"lcp://127.0.0.1:{cport}", LinkSecurity(read_key_file(key)))
                 try:
                     res = twin.run()
                 finally:

@@ -1,60 +1,67 @@
-"""LCP, the lightweight state protocol: versioned fixed-layout binary datagrams over UDP.
+"""LCP, the lightweight state protocol: versioned, authenticated fixed-layout binary datagrams over UDP.
 
-Every datagram is ``header | payload | crc``, little-endian, no padding:
+Every datagram (version 2) is ``header | payload | tag``, little-endian, no padding:
 
 ======== ====== =====================================================================
 offset   type   field
 ======== ====== =====================================================================
 0        u16    magic ``0x4C4A`` (bytes ``JL``)
-2        u8     version (``VERSION``)
+2        u8     version (``VERSION`` = 2)
 3        u8     message type (``MSG_STATE`` = 1, ``MSG_COMMAND`` = 2)
 4        u32    sequence number (per sender, wraps at 2^32)
-8        u64    sender timestamp, ns (``time.time_ns()``: CLOCK_REALTIME, comparable across
-                hosts with synchronised clocks, exact on one host)
+8        u64    sender timestamp, ns (``time.time_ns()``); diagnostic only: staleness is judged on
+                the receiver's clock (arrival time), never on this field
 16       ...    payload, float32, fixed length per type
-end-4    u32    CRC-32 (zlib) of everything before it
+end-16   16 B   tag: HMAC-SHA256 of everything before it under the pre-shared key, first 16 bytes
 ======== ====== =====================================================================
 
-STATE payload (19 x f32, 76 B; datagram 96 B), world frame, SI units: drone position (3, m),
+The tag authenticates and checks integrity in one: without the key a datagram cannot be forged or
+altered. ``key=None`` (``--no-auth``) computes the tag with an empty key, which still catches
+corruption (like a checksum) but authenticates nobody. Version 1 (CRC-32, no tag) is refused with
+a clear ``version`` error.
+
+STATE payload (19 x f32, 76 B; datagram 108 B), world frame, SI units: drone position (3, m),
 attitude quaternion w, x, y, z (4, body->world), linear velocity (3, m/s), body angular velocity
 (3, rad/s), ball position (3, m), ball velocity (3, m/s).
 
-COMMAND payload (8 x f32 + u8 + 3 pad, 36 B; datagram 56 B): collective thrust (N), body rates
+COMMAND payload (8 x f32 + u8 + 3 pad, 36 B; datagram 68 B): collective thrust (N), body rates
 (3, rad/s), attitude target quaternion w, x, y, z (4; used in hover mode), mode (``MODE_CTBR`` = 0:
 follow thrust and rates; ``MODE_HOVER`` = 1: failsafe, hold the level attitude target at the thrust).
 
-:func:`unpack` validates strictly (length, magic, version, type, CRC, finite values, unit
+:func:`unpack` validates strictly (length, magic, version, type, tag, finite values, unit
 quaternion) and raises :class:`LcpError` with a ``reason`` from ``REJECT_REASONS``.
 """
 
 from __future__ import annotations
 
+import hmac
 import math
 import struct
 import time
-import zlib
 from dataclasses import dataclass
 
 MAGIC = 0x4C4A
-VERSION = 1
+VERSION = 2
 MSG_STATE = 1
 MSG_COMMAND = 2
 MODE_CTBR = 0
 MODE_HOVER = 1
 SEQ_MOD = 1 << 32
+TAG_SIZE = 16
+"""Bytes of the truncated HMAC-SHA256 tag."""
 
 _HEADER = struct.Struct("<HBBIQ")
 _STATE = struct.Struct("<19f")
 _COMMAND = struct.Struct("<8fB3x")
-_CRC = struct.Struct("<I")
 PAYLOADS = {MSG_STATE: _STATE, MSG_COMMAND: _COMMAND}
-SIZES = {t: _HEADER.size + p.size + _CRC.size for t, p in PAYLOADS.items()}
+SIZES = {t: _HEADER.size + p.size + TAG_SIZE for t, p in PAYLOADS.items()}
 """Message type -> datagram size in bytes."""
 MAX_DATAGRAM = max(SIZES.values())
+_V1_SIZES = {t: _HEADER.size + p.size + 4 for t, p in PAYLOADS.items()}
 
-REJECT_REASONS = ("short", "oversized", "magic", "version", "type", "length", "crc", "non_finite",
-                  "bad_quaternion", "bad_mode", "stale_seq", "duplicate_seq")
-"""Why a datagram was rejected (receivers count each)."""
+REJECT_REASONS = ("short", "oversized", "magic", "version", "type", "length", "auth", "non_finite",
+                  "bad_quaternion", "bad_mode", "stale_seq", "duplicate_seq", "seq_jump", "source")
+"""Why a datagram was rejected (receivers count each; ``source``: from an address not allowed)."""
 
 QUAT_TOLERANCE = 1e-3
 """Allowed | |q| - 1 | of a received quaternion (float32 rounding is ~1e-7)."""
@@ -113,20 +120,26 @@ class CommandMsg:
 
 @dataclass(frozen=True)
 class Datagram:
-    """A decoded datagram: header fields and the message."""
+    """A decoded datagram: header fields, the message, and when it arrived (receiver clock)."""
 
     msg_type: int
     """MSG_STATE or MSG_COMMAND."""
     seq: int
     """Sender sequence number (u32)."""
     stamp_ns: int
-    """Sender timestamp, ns (CLOCK_REALTIME)."""
+    """Sender timestamp, ns (the sender's CLOCK_REALTIME; diagnostic only)."""
     msg: StateMsg | CommandMsg
     """The payload."""
+    rx_ns: int = 0
+    """Arrival time on the receiver's monotonic clock, ns (``time.monotonic_ns()``); 0 if not received."""
 
 
-def pack(msg: StateMsg | CommandMsg, seq: int, stamp_ns: int | None = None) -> bytes:
-    """Encode ``msg`` with sequence number ``seq`` (taken mod 2^32) and timestamp (default now)."""
+def _tag(key: bytes | None, body: bytes | memoryview) -> bytes:
+    return hmac.digest(key or b"", body, "sha256")[:TAG_SIZE]
+
+
+def pack(msg: StateMsg | CommandMsg, seq: int, stamp_ns: int | None = None, key: bytes | None = None) -> bytes:
+    """Encode ``msg`` with sequence number ``seq`` (mod 2^32), timestamp (default now) and the tag under ``key``."""
     stamp_ns = time.time_ns() if stamp_ns is None else stamp_ns
     if not 0 <= stamp_ns < (1 << 64):
         raise ValueError(f"stamp_ns must fit in u64 (got {stamp_ns})")
@@ -139,7 +152,7 @@ def pack(msg: StateMsg | CommandMsg, seq: int, stamp_ns: int | None = None) -> b
     else:
         raise ValueError(f"cannot pack {type(msg).__name__}; expected StateMsg or CommandMsg")
     body = _HEADER.pack(MAGIC, VERSION, mtype, seq % SEQ_MOD, stamp_ns) + payload
-    return body + _CRC.pack(zlib.crc32(body))
+    return body + _tag(key, body)
 
 
 def _check_quat(q: tuple[float, ...]) -> None:
@@ -148,25 +161,29 @@ def _check_quat(q: tuple[float, ...]) -> None:
         raise LcpError("bad_quaternion", f"|q| = {norm:.6g}, expected 1")
 
 
-def unpack(data: bytes, expect_type: int | None = None) -> Datagram:
+def unpack(data: bytes, expect_type: int | None = None, key: bytes | None = None, rx_ns: int = 0) -> Datagram:
     """Decode and validate one datagram; raises :class:`LcpError` (never anything else) on bad input."""
     n = len(data)
-    if n < _HEADER.size + _CRC.size:
-        raise LcpError("short", f"{n} bytes, a header and CRC need {_HEADER.size + _CRC.size}")
+    if n < _HEADER.size + 4:
+        raise LcpError("short", f"{n} bytes, a header and tag need {_HEADER.size + TAG_SIZE}")
     if n > MAX_DATAGRAM:
         raise LcpError("oversized", f"{n} bytes, the largest message is {MAX_DATAGRAM}")
     magic, version, mtype, seq, stamp = _HEADER.unpack_from(data, 0)
     if magic != MAGIC:
         raise LcpError("magic", f"magic 0x{magic:04x}, expected 0x{MAGIC:04x}")
     if version != VERSION:
-        raise LcpError("version", f"version {version}, this end speaks {VERSION}")
+        hint = (" (LCP v1 has no authentication: upgrade the sender to v2 and give both ends the same key file)"
+                if version == 1 else "")
+        raise LcpError("version", f"version {version}, this end speaks {VERSION}{hint}")
+    if n < _HEADER.size + TAG_SIZE:
+        raise LcpError("short", f"{n} bytes, a header and tag need {_HEADER.size + TAG_SIZE}")
     if mtype not in PAYLOADS or (expect_type is not None and mtype != expect_type):
         raise LcpError("type", f"message type {mtype}" + (f", expected {expect_type}" if expect_type else ""))
     if n != SIZES[mtype]:
         raise LcpError("length", f"{n} bytes for message type {mtype}, expected {SIZES[mtype]}")
-    (crc,) = _CRC.unpack_from(data, n - _CRC.size)
-    if zlib.crc32(memoryview(data)[: n - _CRC.size]) != crc:
-        raise LcpError("crc", "checksum mismatch")
+    body = memoryview(data)[: n - TAG_SIZE]
+    if not hmac.compare_digest(_tag(key, body), bytes(memoryview(data)[n - TAG_SIZE:])):
+        raise LcpError("auth", "tag mismatch: wrong key, no key, or altered in transit")
     values = PAYLOADS[mtype].unpack_from(data, _HEADER.size)
     floats = values if mtype == MSG_STATE else values[:8]
     if not all(math.isfinite(v) for v in floats):
@@ -180,7 +197,7 @@ def unpack(data: bytes, expect_type: int | None = None) -> Datagram:
             raise LcpError("bad_mode", f"command mode {mode}")
         msg = CommandMsg(values[0], tuple(values[1:4]), tuple(values[4:8]), mode)
         _check_quat(msg.quat)
-    return Datagram(mtype, seq, stamp, msg)
+    return Datagram(mtype, seq, stamp, msg, rx_ns)
 
 
 def seq_newer(seq: int, last: int) -> bool:
@@ -189,40 +206,74 @@ def seq_newer(seq: int, last: int) -> bool:
     return 0 < d < SEQ_MOD // 2
 
 
-RESTART_GAP_NS = 1_000_000_000
-"""A sequence number that goes back is taken as a sender restart when its timestamp is this much newer."""
+MAX_SEQ_JUMP = 1000
+"""Largest forward sequence step accepted at once (5 s of datagrams at 200 Hz); larger is a ``seq_jump``."""
+RESYNC_COUNT = 3
+"""Consecutive in-order datagrams of a new stream (after a jump or a sender restart) that take over."""
+RESYNC_IDLE_NS = 500_000_000
+"""...or one such datagram, when the kept one arrived this long ago (receiver clock): a sender restart."""
 
 
 class NewestFilter:
     """Keeps the newest valid datagram by sequence number; counts every rejection by reason.
 
-    Out-of-order and duplicate sequence numbers never replace newer state. A sender restart
-    (sequence going back with a timestamp ``RESTART_GAP_NS`` newer than the kept one) is accepted.
+    Out-of-order and duplicate sequence numbers never replace newer state. A forward jump of more
+    than ``MAX_SEQ_JUMP`` is not taken at once (a lone forged or corrupted sequence number cannot
+    lock the real stream out): a new stream (a sender restart, or a real jump) takes over after
+    ``RESYNC_COUNT`` consecutive in-order datagrams whose sender timestamps are newer than the kept
+    one's, or after one datagram when the kept one arrived ``RESYNC_IDLE_NS`` ago. All times that
+    decide anything are the receiver's (``rx_ns``, monotonic). ``key``: the pre-shared LCP key.
     """
 
-    def __init__(self, expect_type: int) -> None:
+    def __init__(self, expect_type: int, key: bytes | None = None) -> None:
         self.expect_type = expect_type
+        self.key = key
         self.latest: Datagram | None = None
         self.accepted = 0
+        self.resyncs = 0
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self._candidate: Datagram | None = None
+        self._candidate_run = 0
 
     @property
     def rejected_total(self) -> int:
         return sum(self.rejected.values())
 
-    def offer(self, data: bytes) -> Datagram | None:
-        """Validate ``data``; returns the datagram if it became the newest, else None (and counts why)."""
+    def _take(self, dg: Datagram) -> Datagram:
+        self.latest = dg
+        self.accepted += 1
+        self._candidate, self._candidate_run = None, 0
+        return dg
+
+    def offer(self, data: bytes, rx_ns: int | None = None) -> Datagram | None:
+        """Validate ``data`` (arrived at ``rx_ns``, default now); returns the datagram if it became the
+        newest, else None (and counts why)."""
+        rx_ns = time.monotonic_ns() if rx_ns is None else rx_ns
         try:
-            dg = unpack(data, self.expect_type)
+            dg = unpack(data, self.expect_type, self.key, rx_ns)
         except LcpError as exc:
             self.rejected[exc.reason] += 1
             return None
         last = self.latest
-        if last is not None and not seq_newer(dg.seq, last.seq):
-            restart = dg.stamp_ns > last.stamp_ns + RESTART_GAP_NS
-            if not restart:
-                self.rejected["duplicate_seq" if dg.seq == last.seq else "stale_seq"] += 1
-                return None
-        self.latest = dg
-        self.accepted += 1
-        return dg
+        if last is None:
+            return self._take(dg)
+        step = (dg.seq - last.seq) % SEQ_MOD
+        if 0 < step <= MAX_SEQ_JUMP:
+            return self._take(dg)
+        if step == 0:
+            self.rejected["duplicate_seq"] += 1
+            return None
+        if rx_ns - last.rx_ns >= RESYNC_IDLE_NS:  # the kept stream went quiet: a sender restart
+            self.resyncs += 1
+            return self._take(dg)
+        cand = self._candidate
+        if cand is not None and 0 < (dg.seq - cand.seq) % SEQ_MOD <= MAX_SEQ_JUMP:
+            self._candidate_run += 1
+        else:
+            self._candidate_run = 1
+        self._candidate = dg
+        if self._candidate_run >= RESYNC_COUNT and dg.stamp_ns > last.stamp_ns:
+            self.resyncs += 1
+            return self._take(dg)
+        self.rejected["seq_jump" if step < SEQ_MOD // 2 else "stale_seq"] += 1
+        return None

@@ -11,6 +11,12 @@ level attitude with jugglerl yaw psi becomes the NED quaternion (cos(-psi/2), 0,
 * CTBR command: ``type_mask`` = ATTITUDE_IGNORE (128), body rates set, thrust = N / ``max_thrust``.
 * Hover (failsafe): ``type_mask`` = the three body-rate IGNORE bits (7), level attitude quaternion,
   hover thrust.
+
+Signing: given the pre-shared key (``--key``, 32 bytes), every message is MAVLink 2 signed
+(pymavlink's ``MAVLinkSigning``: SHA-256 signature, 48-bit timestamp in 10 us units since
+2015-01-01, link id ``MavlinkSinkConfig.link_id``). Give the flight controller the same key
+(PX4: ``SETUP_SIGNING`` / the ``MAV_x_SIGN`` parameters; ArduPilot: Mission Planner's signing page)
+and make it reject unsigned messages; then only the key holder can command the vehicle.
 """
 
 from __future__ import annotations
@@ -45,11 +51,13 @@ class MavlinkSinkConfig:
     """Flight controller component id (autopilot = 1)."""
     heartbeat_period: float = 1.0
     """Seconds between HEARTBEATs."""
+    link_id: int = 0
+    """MAVLink 2 signing link id (0-255)."""
 
     def __post_init__(self) -> None:
         if not self.max_thrust > 0:
             raise ValueError(f"MavlinkSinkConfig.max_thrust must be > 0 N (got {self.max_thrust})")
-        for name in ("source_system", "source_component", "target_system", "target_component"):
+        for name in ("source_system", "source_component", "target_system", "target_component", "link_id"):
             if not 0 <= getattr(self, name) <= 255:
                 raise ValueError(f"MavlinkSinkConfig.{name} must be in [0, 255]")
 
@@ -61,16 +69,37 @@ def level_quat_ned(quat_wxyz: tuple[float, float, float, float]) -> tuple[float,
     return (math.cos(-yaw / 2.0), 0.0, 0.0, math.sin(-yaw / 2.0))
 
 
-class MavlinkSink:
-    """Sends each command as SET_ATTITUDE_TARGET to ``host:port`` over UDP."""
+SIGNING_EPOCH_S = 1420070400
+"""2015-01-01T00:00:00Z, the MAVLink 2 signing timestamp epoch."""
 
-    def __init__(self, host: str, port: int, cfg: MavlinkSinkConfig | None = None) -> None:
+
+def signing_timestamp(now_s: float | None = None) -> int:
+    """MAVLink 2 signing timestamp: 10 us units since ``SIGNING_EPOCH_S``."""
+    now_s = time.time() if now_s is None else now_s
+    return int((now_s - SIGNING_EPOCH_S) * 100_000)
+
+
+class MavlinkSink:
+    """Sends each command as SET_ATTITUDE_TARGET to ``host:port`` over UDP, signed when ``key`` is given."""
+
+    def __init__(self, host: str, port: int, cfg: MavlinkSinkConfig | None = None, key: bytes | None = None) -> None:
         from pymavlink.dialects.v20 import common as mavlink2
+
+        from jugglerl.deploy.security import KEY_BYTES, resolve_host
 
         self.cfg = cfg or MavlinkSinkConfig()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect((host, port))
+        self.sock.connect((resolve_host(host, "MAVLink sink"), port))
         self._mav = mavlink2.MAVLink(None, srcSystem=self.cfg.source_system, srcComponent=self.cfg.source_component)
+        self.signed = key is not None
+        if key is not None:
+            if len(key) != KEY_BYTES:
+                raise ValueError(f"MAVLink signing key must be {KEY_BYTES} bytes (got {len(key)})")
+            sig = self._mav.signing
+            sig.secret_key = bytes(key)
+            sig.link_id = self.cfg.link_id
+            sig.timestamp = signing_timestamp()
+            sig.sign_outgoing = True
         self._mavlink = mavlink2
         self._t0 = time.monotonic()
         self._last_heartbeat = -math.inf

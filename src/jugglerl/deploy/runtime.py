@@ -10,9 +10,15 @@ and ``task.env.action_to_ctbr``.
 
 Failsafe: the cycle sends a level-attitude hover (mode ``MODE_HOVER``, hover thrust m g, zero rates,
 level attitude keeping the last yaw) and counts the reason when there is no state yet
-(``no_state``), the newest state is older than ``stale_after`` (``stale``), every datagram since the
-last cycle was malformed (``malformed``), or the policy output is non-finite (``non_finite_action``).
+(``no_state``), the newest state arrived more than ``stale_after`` ago (``stale``; judged on this
+process's monotonic clock from the datagram's arrival, never on the sender's timestamp, so a sender
+clock that runs ahead or a forged timestamp cannot keep a state fresh), every datagram since the
+last cycle was malformed (``malformed``), the state is physically implausible (``implausible``:
+outside the task's workspace by more than ``workspace_margin``, or faster than ``max_speed`` /
+``max_rate`` / ``max_ball_speed``), or the policy output is non-finite (``non_finite_action``).
 Fresh valid state ends the failsafe on the next cycle. Transitions are logged (``logging``).
+The sender's timestamp is only logged: telemetry ``link_delay_s`` = receive time - sender time,
+which includes the two clocks' offset when sender and receiver are different hosts.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from jugglerl.task.observations import policy_observation
 
 log = logging.getLogger("jugglerl.deploy")
 
-FAILSAFE_REASONS = ("no_state", "stale", "malformed", "non_finite_action")
+FAILSAFE_REASONS = ("no_state", "stale", "malformed", "implausible", "non_finite_action")
 """Why a cycle sent the hover command."""
 
 
@@ -48,19 +54,35 @@ class RuntimeConfig:
     rate_hz: float = 50.0
     """Control rate, Hz (the policy was trained at 50 Hz)."""
     stale_after: float = 0.05
-    """State older than this (s, now - sender timestamp) triggers the failsafe."""
+    """State that arrived longer ago than this (s, receiver's monotonic clock) triggers the failsafe."""
     duration: float | None = None
     """Stop after this many seconds (None: run until stopped)."""
     check_mapping: bool = True
     """Refuse to start if the ONNX file's action mapping differs from the preset's."""
+    workspace_margin: float = 1.0
+    """A state this far (m) outside the task's drone/ball workspace bounds is implausible."""
+    max_speed: float = 15.0
+    """Drone speed above this (m/s) is implausible."""
+    max_rate: float = 35.0
+    """Drone body rate above this (rad/s, any axis; 2000 deg/s, a gyro's range) is implausible."""
+    max_ball_speed: float = 30.0
+    """Ball speed above this (m/s) is implausible."""
 
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 1000:
             raise ValueError(f"RuntimeConfig.rate_hz must be in (0, 1000] (got {self.rate_hz})")
-        if not self.stale_after > 0:
-            raise ValueError(f"RuntimeConfig.stale_after must be > 0 s (got {self.stale_after})")
-        if self.duration is not None and not self.duration > 0:
-            raise ValueError(f"RuntimeConfig.duration must be > 0 s or None (got {self.duration})")
+        if not 0 < self.stale_after <= 1.0:
+            raise ValueError(f"RuntimeConfig.stale_after must be in (0, 1] s (got {self.stale_after}); a longer "
+                             "threshold would let the vehicle fly blind")
+        if self.duration is not None and not 0 < self.duration < math.inf:
+            raise ValueError(f"RuntimeConfig.duration must be a finite number > 0 s or None (got {self.duration})")
+        if not 0 <= self.workspace_margin < math.inf:
+            raise ValueError(f"RuntimeConfig.workspace_margin must be a finite number >= 0 m "
+                             f"(got {self.workspace_margin})")
+        for name in ("max_speed", "max_rate", "max_ball_speed"):
+            v = getattr(self, name)
+            if not 0 < v < math.inf:
+                raise ValueError(f"RuntimeConfig.{name} must be a finite number > 0 (got {v})")
 
 
 def state_observation(msg: StateMsg) -> np.ndarray:
@@ -68,6 +90,22 @@ def state_observation(msg: StateMsg) -> np.ndarray:
     t = torch.tensor([msg.values()], dtype=torch.float32)
     obs = policy_observation(t[:, 0:3], t[:, 3:7], t[:, 7:10], t[:, 13:16], t[:, 16:19])
     return obs.numpy()
+
+
+def implausible(msg: StateMsg, task: TaskConfig, cfg: RuntimeConfig) -> str | None:
+    """Why ``msg`` cannot be a real state of this task (a short phrase), or None if it is plausible."""
+    m = cfg.workspace_margin
+    for what, (x, y, z), xy_bound, (z_lo, z_hi) in (("drone", msg.pos, task.quad_xy_bound, task.quad_z_bounds),
+                                                     ("ball", msg.ball_pos, task.ball_xy_bound, task.ball_z_bounds)):
+        if max(abs(x), abs(y)) > xy_bound + m or not z_lo - m <= z <= z_hi + m:
+            return f"{what} outside the workspace"
+    if math.hypot(*msg.vel) > cfg.max_speed:
+        return "drone speed"
+    if max(abs(w) for w in msg.omega) > cfg.max_rate:
+        return "body rate"
+    if math.hypot(*msg.ball_vel) > cfg.max_ball_speed:
+        return "ball speed"
+    return None
 
 
 def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
@@ -119,8 +157,9 @@ class Runtime:
         return CommandMsg(self.hover_thrust, (0.0, 0.0, 0.0), self._last_yaw_quat, MODE_HOVER)
 
     def cycle(self, now_ns: int | None = None) -> tuple[CommandMsg, dict]:
-        """One control cycle on the newest state; returns the command sent and its telemetry fields."""
-        now_ns = time.time_ns() if now_ns is None else now_ns
+        """One control cycle on the newest state at ``now_ns`` (monotonic clock, default now); returns the
+        command sent and its telemetry fields."""
+        now_ns = time.monotonic_ns() if now_ns is None else now_ns
         dg = self.source.latest
         counts = self.source.filter.rejected
         rejected = sum(v for k, v in counts.items() if k not in ("stale_seq", "duplicate_seq"))
@@ -128,8 +167,9 @@ class Runtime:
         self._rejected_seen = rejected
         fresh_dg = dg is not None and dg.seq != self._seq_seen
         self._seq_seen = dg.seq if dg is not None else None
-        age = (now_ns - dg.stamp_ns) * 1e-9 if dg is not None else None
+        age = (now_ns - dg.rx_ns) * 1e-9 if dg is not None else None
         reason = None
+        why = None
         action = np.full(4, np.nan, dtype=np.float32)
         if dg is None:
             reason = "no_state"
@@ -137,6 +177,8 @@ class Runtime:
             reason = "malformed"
         elif age > self.cfg.stale_after:
             reason = "stale"
+        elif (why := implausible(dg.msg, self.task, self.cfg)) is not None:
+            reason = "implausible"
         else:
             self._last_yaw_quat = dg.msg.quat
             action = self.policy(state_observation(dg.msg))[0]
@@ -150,13 +192,15 @@ class Runtime:
             self.failsafe_counts[reason] += 1
         if (reason is not None) != self.in_failsafe:
             if reason is not None:
-                log.warning("failsafe: %s (state age %s s); sending level hover", reason,
-                            "n/a" if age is None else f"{age:.3f}")
+                log.warning("failsafe: %s%s (state age %s s); sending level hover", reason,
+                            f" ({why})" if why else "", "n/a" if age is None else f"{age:.3f}")
             else:
                 log.info("failsafe cleared: fresh state (age %.3f s)", age)
             self.in_failsafe = reason is not None
         self.sink.send(cmd)
-        row = {"state_age_s": age, "state_seq": None if dg is None else dg.seq, "failsafe": int(reason is not None),
+        link = None if dg is None or not dg.stamp_ns else (time.time_ns() - (now_ns - dg.rx_ns) - dg.stamp_ns) * 1e-9
+        row = {"state_age_s": age, "link_delay_s": link, "state_seq": None if dg is None else dg.seq,
+               "failsafe": int(reason is not None),
                "reason": reason or "", "a0": action[0], "a1": action[1], "a2": action[2], "a3": action[3],
                "mode": cmd.mode, "thrust_n": cmd.thrust, "rate_x": cmd.rates[0], "rate_y": cmd.rates[1],
                "rate_z": cmd.rates[2]}
@@ -217,10 +261,10 @@ class Runtime:
 class LcpCommandSink:
     """Sends commands as LCP COMMAND datagrams over UDP (for the twin / a bridge)."""
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(self, host: str, port: int, key: bytes | None = None) -> None:
         from jugglerl.deploy.transport import LcpUdpSender
 
-        self._tx = LcpUdpSender(host, port)
+        self._tx = LcpUdpSender(host, port, key=key)
         self.sent = 0
 
     def send(self, cmd: CommandMsg) -> None:

@@ -1,8 +1,9 @@
 """Per-cycle runtime telemetry: one CSV row per control cycle (readable by pandas, numpy, the plots).
 
 Columns (``COLUMNS``): cycle index; deadline and wake-up time (monotonic, s); period since the last
-cycle and lateness after the deadline (s); state age (s, now - sender timestamp; empty when no
-state yet) and its sequence number; failsafe flag and reason; the four actions in [-1, 1]; the
+cycle and lateness after the deadline (s); state age (s, now - arrival time on the receiver's
+clock; empty when no state yet), link delay (s, arrival - sender timestamp: latency plus the clock
+offset between the hosts) and its sequence number; failsafe flag and reason; the four actions in [-1, 1]; the
 command sent (mode, thrust N, body rates rad/s); compute time of the cycle (s).
 """
 
@@ -13,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ("cycle", "deadline_s", "wake_s", "period_s", "late_s", "state_age_s", "state_seq", "failsafe",
-           "reason", "a0", "a1", "a2", "a3", "mode", "thrust_n", "rate_x", "rate_y", "rate_z", "compute_s")
+COLUMNS = ("cycle", "deadline_s", "wake_s", "period_s", "late_s", "state_age_s", "link_delay_s", "state_seq",
+           "failsafe", "reason", "a0", "a1", "a2", "a3", "mode", "thrust_n", "rate_x", "rate_y", "rate_z", "compute_s")
 """Telemetry CSV columns, in order."""
 
 
@@ -23,6 +24,8 @@ class TelemetryWriter:
 
     def __init__(self, path: Path, flush_every: int = 50) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise ValueError(f"telemetry path {self.path} is a directory; give a CSV file name")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = self.path.open("w", newline="")
         self._csv = csv.writer(self._file)

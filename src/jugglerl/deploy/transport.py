@@ -1,13 +1,17 @@
-"""State transports: LCP over UDP, and a deliberately conventional baseline (JSON lines over TCP).
+"""State and command transports: LCP over UDP, and a deliberately conventional baseline (JSON lines over TCP).
 
 Both carry the same content (``lcp.StateMsg``) and keep only the newest state by sequence number.
-Receivers are non-blocking: ``fileno()`` for ``select``, ``drain()`` reads everything waiting.
+Receivers are non-blocking: ``fileno()`` for ``select``, ``drain()`` reads what is waiting (at most
+``MAX_DRAIN`` datagrams per call, so a flood cannot stall the control loop). Receivers accept only
+the source addresses their :class:`~jugglerl.deploy.security.LinkSecurity` allows (others are
+counted as ``source``) and LCP receivers check the HMAC tag under its key. Open them by URL through
+:mod:`jugglerl.deploy.endpoints`.
 
 The baseline ships state the way a middleware bridge does: one self-describing message per update
 (a ``nav_msgs/Odometry``-like JSON object with a header, frame ids, pose and twist with their 6x6
 covariances, and the ball as point + twist), newline-delimited over one TCP stream with default
 socket options (Nagle on), decoded with ``json.loads``. It is the comparison point for LCP's
-latency (``jugglerl deploy bench transport``), not something to deploy.
+latency (``jugglerl deploy bench transport``), not something to deploy: it has no authentication.
 """
 
 from __future__ import annotations
@@ -17,55 +21,29 @@ import math
 import select
 import socket
 import time
-from dataclasses import dataclass
-from urllib.parse import urlparse
 
 from jugglerl.deploy.lcp import MAX_DATAGRAM, MSG_STATE, SEQ_MOD, Datagram, NewestFilter, StateMsg, pack
+from jugglerl.deploy.security import LinkSecurity, allowed_sources, bind_address, resolve_host
 
-
-@dataclass(frozen=True)
-class Endpoint:
-    """A parsed ``scheme://host:port`` address."""
-
-    scheme: str
-    """udp, tcp or mavlink (mavlink endpoints keep pymavlink's own string in ``raw``)."""
-    host: str
-    """Host name or IP."""
-    port: int
-    """Port number."""
-    raw: str
-    """The original string."""
-
-
-def parse_endpoint(url: str, schemes: tuple[str, ...]) -> Endpoint:
-    """Parse ``udp://host:port`` style URLs; raises ValueError naming the bad part."""
-    u = urlparse(url)
-    if u.scheme not in schemes:
-        raise ValueError(f"endpoint {url!r}: scheme must be one of {', '.join(s + '://' for s in schemes)}")
-    if u.scheme == "mavlink":  # mavlink://udp:HOST:PORT -> the inner udp endpoint
-        inner = parse_endpoint("udp://" + url.removeprefix("mavlink://").removeprefix("udp:"), ("udp",))
-        return Endpoint("mavlink", inner.host, inner.port, url)
-    try:
-        port = u.port
-    except ValueError:
-        port = None
-    if not u.hostname or port is None:
-        raise ValueError(f"endpoint {url!r}: expected {u.scheme}://HOST:PORT")
-    return Endpoint(u.scheme, u.hostname, port, url)
+MAX_DRAIN = 256
+"""Most datagrams one ``drain()`` reads (the rest wait for the next call)."""
+MAX_LINE = 8192
+"""Longest baseline JSON line kept, bytes."""
 
 
 class LcpUdpSender:
-    """Sends LCP messages to ``host:port`` over UDP with its own sequence counter."""
+    """Sends LCP messages to ``host:port`` over UDP with its own sequence counter, tagged under ``key``."""
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(self, host: str, port: int, key: bytes | None = None) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect((host, port))
+        self.sock.connect((resolve_host(host, "LCP sender"), port))
+        self.key = key
         self.seq = 0
         self.refused = 0
 
     def send(self, msg, stamp_ns: int | None = None) -> None:
         """Send ``msg`` (StateMsg or CommandMsg); a receiver that is not up yet is counted in ``refused``."""
-        self.send_raw(pack(msg, self.seq, stamp_ns))
+        self.send_raw(pack(msg, self.seq, stamp_ns, self.key))
         self.seq = (self.seq + 1) % SEQ_MOD
 
     def send_raw(self, data: bytes) -> None:
@@ -81,16 +59,20 @@ class LcpUdpSender:
 class LcpUdpReceiver:
     """Bound non-blocking UDP socket; keeps the newest valid message of ``msg_type``.
 
-    ``port`` 0 picks a free port (see ``address``). Invalid datagrams are counted in
-    ``filter.rejected`` and never raise.
+    ``port`` 0 picks a free port (see ``address``). Datagrams from addresses ``security`` does not
+    allow, with a bad tag, or otherwise invalid are counted in ``filter.rejected`` and never raise.
     """
 
-    def __init__(self, host: str, port: int, msg_type: int = MSG_STATE) -> None:
+    def __init__(self, host: str, port: int, msg_type: int = MSG_STATE,
+                 security: LinkSecurity | None = None) -> None:
+        security = security or LinkSecurity()
+        ip = bind_address(host, "LCP receiver")
+        self.allow = allowed_sources(ip, security, "LCP receiver")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((host, port))
+        self.sock.bind((ip, port))
         self.sock.setblocking(False)
-        self.filter = NewestFilter(msg_type)
+        self.filter = NewestFilter(msg_type, key=security.key)
         self.last_rx_ns = 0
         self._buf = bytearray(MAX_DATAGRAM + 1)  # one extra byte detects oversized datagrams
 
@@ -106,23 +88,27 @@ class LcpUdpReceiver:
         return self.filter.latest
 
     def drain(self, on_message=None) -> int:
-        """Read every waiting datagram; returns how many became the newest. ``on_message(dg, rx_ns)``
-        is called for each accepted one."""
+        """Read the waiting datagrams (at most ``MAX_DRAIN``); returns how many became the newest.
+        ``on_message(dg, rx_wall_ns)`` is called for each accepted one (receive time on CLOCK_REALTIME)."""
         new = 0
-        while True:
+        for _ in range(MAX_DRAIN):
             try:
-                n = self.sock.recv_into(self._buf)
+                n, addr = self.sock.recvfrom_into(self._buf)
             except (BlockingIOError, InterruptedError):
                 return new
             except OSError:  # e.g. ICMP port unreachable surfacing on a UDP socket
                 return new
             rx_ns = time.time_ns()
+            if addr[0] not in self.allow:
+                self.filter.rejected["source"] += 1
+                continue
             dg = self.filter.offer(bytes(self._buf[:n]))
             if dg is not None:
                 new += 1
                 self.last_rx_ns = rx_ns
                 if on_message is not None:
                     on_message(dg, rx_ns)
+        return new
 
     def close(self) -> None:
         self.sock.close()
@@ -183,7 +169,8 @@ class BaselineTcpSender:
         give_up = time.monotonic() + timeout
         while True:  # the receiver may not be listening yet
             try:
-                self.sock = socket.create_connection((host, port), timeout=timeout)
+                self.sock = socket.create_connection((resolve_host(host, "baseline sender"), port),
+                                                     timeout=timeout)
                 break
             except ConnectionRefusedError:
                 if time.monotonic() > give_up:
@@ -207,7 +194,7 @@ class _Counts:
 
     def __init__(self) -> None:
         self.accepted = 0
-        self.rejected = {"malformed": 0, "stale_seq": 0}
+        self.rejected = {"malformed": 0, "stale_seq": 0, "source": 0}
 
     @property
     def rejected_total(self) -> int:
@@ -218,13 +205,15 @@ class BaselineTcpReceiver:
     """Listens on ``host:port``, accepts one sender, keeps the newest state by sequence number.
 
     Same receive interface as :class:`LcpUdpReceiver` (``fileno``, ``drain``, ``latest``, ``filter``),
-    so the runtime can run on it (``jugglerl deploy run --state tcp://...``).
+    so the runtime can run on it (``jugglerl deploy run --state json+tcp://...``).
     """
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(self, host: str, port: int, security: LinkSecurity | None = None) -> None:
+        ip = bind_address(host, "baseline receiver")
+        self.allow = allowed_sources(ip, security or LinkSecurity(), "baseline receiver")
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.server.bind((host, port))
+        self.server.bind((ip, port))
         self.server.listen(1)
         self.conn: socket.socket | None = None
         self._pending = b""
@@ -241,21 +230,36 @@ class BaselineTcpReceiver:
         return self.server.getsockname()
 
     def accept(self, timeout: float = 5.0) -> None:
-        self.server.settimeout(timeout)
-        self.conn, _ = self.server.accept()
-        self.conn.setblocking(False)
+        """Wait up to ``timeout`` s for a connection from an allowed address (others are closed and
+        counted); TimeoutError if none came."""
+        give_up = time.monotonic() + timeout
+        while not self._accept_waiting():
+            left = give_up - time.monotonic()
+            if left <= 0:
+                raise TimeoutError(f"baseline receiver: no allowed sender connected within {timeout} s")
+            select.select([self.server], [], [], left)
+
+    def _accept_waiting(self) -> bool:
+        """Accept the waiting connections without blocking; True once an allowed one is kept."""
+        while select.select([self.server], [], [], 0)[0]:
+            conn, addr = self.server.accept()
+            if addr[0] in self.allow:
+                self.conn = conn
+                self.conn.setblocking(False)
+                return True
+            conn.close()
+            self.filter.rejected["source"] += 1
+        return False
 
     def fileno(self) -> int:
         return self.conn.fileno() if self.conn is not None else self.server.fileno()
 
     def drain(self, on_message=None) -> int:
         """Read everything waiting (accepting the sender first if it is connecting); never blocks."""
-        if self.conn is None:
-            if not select.select([self.server], [], [], 0)[0]:
-                return 0
-            self.accept()
+        if self.conn is None and not self._accept_waiting():
+            return 0
         new = 0
-        while True:
+        for _ in range(MAX_DRAIN):
             try:
                 chunk = self.conn.recv(65536)
             except (BlockingIOError, InterruptedError):
@@ -265,7 +269,10 @@ class BaselineTcpReceiver:
             if not chunk:
                 break
             self._pending += chunk
+            if len(self._pending) > MAX_LINE * MAX_DRAIN:  # a flood or a line that never ends: drop it
+                self._pending = self._pending[-MAX_LINE:]
         rx_ns = time.time_ns()
+        rx_mono = time.monotonic_ns()
         *lines, self._pending = self._pending.split(b"\n")
         for line in lines:
             try:
@@ -276,7 +283,7 @@ class BaselineTcpReceiver:
             if self.latest is not None and seq <= self.latest.seq:
                 self.filter.rejected["stale_seq"] += 1
                 continue
-            self.latest = Datagram(MSG_STATE, seq, stamp, msg)
+            self.latest = Datagram(MSG_STATE, seq, stamp, msg, rx_mono)
             self.filter.accepted += 1
             self.last_rx_ns = rx_ns
             new += 1

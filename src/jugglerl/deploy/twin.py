@@ -1,5 +1,8 @@
 """A real-time software twin of the vehicle: the batched simulator (one env) behind LCP.
 
+Its sockets are opened through :mod:`jugglerl.deploy.endpoints` with a ``LinkSecurity``, so its
+command port takes commands only from allowed addresses, tagged under the pre-shared key.
+
 Every physics sub-step (5 ms, wall-clock paced on the monotonic clock) the twin takes the newest
 LCP COMMAND, steps the physics by one sub-step with it and sends the true state as LCP STATE (or,
 for the transport comparison, as baseline JSON over TCP). Before the first command arrives the
@@ -12,6 +15,7 @@ leaves the workspace.
 
 from __future__ import annotations
 
+import math
 import select
 import time
 from dataclasses import dataclass, replace
@@ -19,8 +23,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from jugglerl.deploy.lcp import MODE_HOVER, MSG_COMMAND, StateMsg
-from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpReceiver, LcpUdpSender
+from jugglerl.deploy.endpoints import open_command_source, open_state_sink
+from jugglerl.deploy.lcp import MODE_HOVER, StateMsg
+from jugglerl.deploy.security import LinkSecurity
 from jugglerl.estimation.drone_filter import quat_conj, quat_log, quat_mul
 from jugglerl.physics import make_step, reset
 from jugglerl.task.config import TaskConfig
@@ -43,10 +48,14 @@ class TwinConfig:
     """Give up if no command arrives within this many seconds."""
 
     def __post_init__(self) -> None:
-        if not self.seconds > 0:
-            raise ValueError(f"TwinConfig.seconds must be > 0 (got {self.seconds})")
-        if not self.hover_gain > 0:
-            raise ValueError(f"TwinConfig.hover_gain must be > 0 (got {self.hover_gain})")
+        if not 0 < self.seconds < math.inf:
+            raise ValueError(f"TwinConfig.seconds must be a finite number > 0 (got {self.seconds})")
+        if self.release_height is not None and not 0 < self.release_height < math.inf:
+            raise ValueError(f"TwinConfig.release_height must be a finite height > 0 m (got {self.release_height})")
+        if not 0 < self.hover_gain < math.inf:
+            raise ValueError(f"TwinConfig.hover_gain must be a finite number > 0 (got {self.hover_gain})")
+        if not 0 < self.start_timeout < math.inf:
+            raise ValueError(f"TwinConfig.start_timeout must be a finite number > 0 s (got {self.start_timeout})")
 
 
 def _task_for_substeps(preset: str) -> TaskConfig:
@@ -56,18 +65,22 @@ def _task_for_substeps(preset: str) -> TaskConfig:
 
 
 class Twin:
-    """Simulated vehicle: receives commands on ``command_bind``, sends state to ``state_to`` (host, port)."""
+    """Simulated vehicle: sends state to ``state_url`` (``lcp://`` or, for the transport comparison,
+    ``json+tcp://``) and binds ``command_url`` (``lcp://``) for commands, both under ``security``."""
 
-    def __init__(self, cfg: TwinConfig, state_to: tuple[str, int], command_bind: tuple[str, int],
-                 baseline_state: bool = False) -> None:
+    def __init__(self, cfg: TwinConfig, state_url: str, command_url: str,
+                 security: LinkSecurity | None = None) -> None:
         self.cfg = cfg
         self.task = _task_for_substeps(cfg.preset)
         self.base_task = TaskConfig.preset(cfg.preset)
-        # the state goes out over LCP/UDP, or over the baseline JSON/TCP for the transport comparison
-        self.tx = BaselineTcpSender(*state_to, timeout=cfg.start_timeout) if baseline_state else LcpUdpSender(*state_to)
-        self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
-        self._physics = make_step(self.task.sim)
         z = cfg.release_height if cfg.release_height is not None else self.task.release_height
+        self.rx = open_command_source(command_url, security)
+        try:
+            self.tx = open_state_sink(state_url, security, timeout=cfg.start_timeout)
+        except Exception:
+            self.rx.close()
+            raise
+        self._physics = make_step(self.task.sim)
         self.state = reset(self.task.sim, torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[0.0, 0.0, z]]))
         self.tracker = HitTracker.initial(1, torch.device("cpu"))
         self.counts = {"contacts": 0, "hits": 0, "successful_hits": 0, "wrong_hits": 0, "hover_steps": 0,
