@@ -34,3 +34,39 @@ def resolve_device(name: str) -> torch.device:
             )
         return torch.device(key)
     raise ValueError(f"unknown device {name!r}; valid choices: {', '.join(VALID_DEVICES)}")
+
+
+ENV_BYTES = 8192
+"""Upper estimate of the memory one simulated env needs while it is stepped (state, task
+bookkeeping, temporaries of one step; measured ~3 kB on CPU, see ``tests/test_devices.py``)."""
+
+
+def available_memory(device: torch.device | str) -> int | None:
+    """Bytes that can still be allocated on ``device`` (CPU: MemAvailable; CUDA: free memory), None if unknown."""
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        free, _total = torch.cuda.mem_get_info(dev)
+        return int(free)
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import os
+
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(count: int, bytes_each: int, device: torch.device | str, what: str) -> None:
+    """ValueError naming ``what`` if ``count`` items of ``bytes_each`` bytes would not fit on ``device``
+    (checked up front, so an impossible batch fails at once instead of crashing the allocator)."""
+    need = int(count) * int(bytes_each)
+    free = available_memory(device)
+    if free is not None and need > free:
+        raise ValueError(f"{what} = {count} needs about {need / 2**30:.1f} GiB on {torch.device(device)}, "
+                         f"only {free / 2**30:.1f} GiB available; use fewer")

@@ -27,6 +27,8 @@ from jugglerl import params as params_module
 from jugglerl.params import SimParams
 
 DEFAULT_PARAMS_FILE = "params_default.yaml"
+MAX_PARAMS_BYTES = 1_000_000
+"""Largest parameter file read (a full one is a few kB); YAML aliases are refused too (alias bombs)."""
 """Name of the shipped default parameter file inside ``jugglerl/data``."""
 
 
@@ -151,12 +153,18 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
 
 def parse_params(text: str, source: str = "<text>") -> SimParams:
     """SimParams from YAML text (see the module docstring); ValueError names the bad field and ``source``."""
+    if len(text) > MAX_PARAMS_BYTES:
+        raise ValueError(f"params file {source}: {len(text)} characters; a parameter file is at most "
+                         f"{MAX_PARAMS_BYTES}")
     try:
+        if any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, Loader=yaml.SafeLoader)):
+            raise ValueError(f"params file {source}: YAML aliases (*name) are not allowed")
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ValueError(f"params file {source}: not valid YAML: {exc}") from None
+        raise ValueError(f"params file {source}: not valid YAML: {str(exc).splitlines()[0]}") from None
     if data is None:
-        data = {}
+        raise ValueError(f"params file {source} is empty; write the parameters to change (see "
+                         "`jugglerl sysid params` for a full file)")
     return _build(SimParams, data, "", source)
 
 
@@ -165,4 +173,7 @@ def load_params(path: str | Path) -> SimParams:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"params file {path} not found")
+    if path.stat().st_size > MAX_PARAMS_BYTES:
+        raise ValueError(f"params file {path}: {path.stat().st_size} bytes; a parameter file is at most "
+                         f"{MAX_PARAMS_BYTES}")
     return parse_params(path.read_text(), str(path))

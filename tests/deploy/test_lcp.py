@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import hmac
+import hashlib
 import math
 import socket
 import struct
@@ -41,7 +41,7 @@ FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCh
 def _refix_crc(data: bytes) -> bytes:
     """Re-tag an altered datagram (no key), so that the field under test is what fails."""
     body = data[:-16]
-    return body + hmac.digest(b"", body, "sha256")[:16]
+    return body + hashlib.blake2b(body, digest_size=16).digest()
 
 
 def test_state_and_command_round_trip_with_fixed_sizes():

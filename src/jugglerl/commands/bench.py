@@ -43,7 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="eager and/or compiled (default both)")
     p.add_argument("--repeats", type=int, default=None,
                    help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
-    p.add_argument("--steps", type=int, default=0,
+    p.add_argument("--steps", type=int, default=None,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
     p.add_argument("--threads", type=int, default=1,
@@ -225,8 +225,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
-    if args.steps < 0:
-        raise ValueError(f"--steps must be >= 0 (0: automatic) (got {args.steps})")
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1 (omit it for automatic) (got {args.steps})")
     device = resolve_device(args.device)
     dtype = getattr(torch, args.dtype)
     torch.set_num_threads(args.threads)
@@ -240,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
         for mode in args.mode:
             for n in args.envs:
                 _log(f"[{mode} {n}] warm-up{' + compile' if mode == 'compiled' else ''} ...")
-                rec = bench_one(params, n, mode, device, dtype, args.repeats, args.steps, args.seed)
+                rec = bench_one(params, n, mode, device, dtype, args.repeats, args.steps or 0, args.seed)
                 lo, hi = rec["_spread"]
                 _log(f"[{mode} {n}] median {rec['env_steps_per_s'] / 1e6:.3f} M env-steps/s "
                      f"(range {lo / 1e6:.3f}-{hi / 1e6:.3f}; {rec['_steps']} steps x {args.repeats}; "

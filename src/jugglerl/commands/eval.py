@@ -89,13 +89,14 @@ def build_task(preset: str, release_height: float | None = None, restitution: fl
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.devices import resolve_device
+    from jugglerl.devices import ENV_BYTES, check_memory, resolve_device
     from jugglerl.evaluation.evaluate import evaluate, format_result, losses_by_start
 
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
+    check_memory(args.episodes, ENV_BYTES, device, "--episodes")  # before any controller allocates them
     task = build_task(args.preset, args.release_height, args.restitution, args.ball_mass, args.params)
     controller, name = build_controller(args, task, args.episodes, device)
     result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,

@@ -30,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.training.checkpoints import load_policy
 
     torch.set_num_threads(1)
+    if args.check < 0:
+        raise ValueError(f"--check must be >= 0 observations (0: skip) (got {args.check})")
     meta = export_onnx(args.checkpoint, args.out, preset=args.preset, cfg=ExportConfig(opset=args.opset))
     print(f"wrote {args.out} (opset {args.opset}, preset {meta['preset']}, "
           f"train config {meta['train_config_hash'][:12]})")

@@ -32,8 +32,8 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.viz.plots import plot_trajectory
     from jugglerl.viz.trajectory import rollout
 
-    if args.seconds <= 0:
-        raise ValueError(f"--seconds must be > 0 (got {args.seconds})")
+    if not 0 < args.seconds <= 3600:  # also NaN and inf
+        raise ValueError(f"--seconds must be in (0, 3600] (got {args.seconds})")
     if not 1 <= args.fps <= 50:
         raise ValueError(f"--fps must be in 1..50 (got {args.fps})")
     if args.out.exists() and not args.out.is_dir():

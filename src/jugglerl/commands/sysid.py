@@ -202,7 +202,7 @@ def _synth(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     sim = TaskConfig.preset("twin").sim if args.params is None else load_params(args.params)
-    segments = args.segments or {"hover": 4, "step": 4, "drop": 80, "throw": 8}[args.kind]
+    segments = {"hover": 4, "step": 4, "drop": 80, "throw": 8}[args.kind] if args.segments is None else args.segments
     cfg = SynthConfig(kind=args.kind, segments=segments, seed=args.seed, rate_hz=args.rate, noise_m=args.noise,
                       dropout=args.dropout)
     log = synth_log(sim, cfg)

@@ -90,6 +90,8 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
     from jugglerl.training.checkpoints import load_policy
 
     cfg = cfg or ExportConfig()
+    if Path(out).is_dir():
+        raise ValueError(f"--out {out} is a directory; give the .onnx file to write")
     policy = load_policy(checkpoint, preset=preset, device="cpu")
     task = TaskConfig.preset(policy.meta.get("preset") or preset)
     module = _ExportedPolicy(policy).eval()

@@ -12,13 +12,15 @@ offset   type   field
 8        u64    sender timestamp, ns (``time.time_ns()``); diagnostic only: staleness is judged on
                 the receiver's clock (arrival time), never on this field
 16       ...    payload, float32, fixed length per type
-end-16   16 B   tag: HMAC-SHA256 of everything before it under the pre-shared key, first 16 bytes
+end-16   16 B   tag: keyed BLAKE2b-128 (RFC 7693) of everything before it under the pre-shared key
 ======== ====== =====================================================================
 
-The tag authenticates and checks integrity in one: without the key a datagram cannot be forged or
-altered. ``key=None`` (``--no-auth``) computes the tag with an empty key, which still catches
-corruption (like a checksum) but authenticates nobody. Version 1 (CRC-32, no tag) is refused with
-a clear ``version`` error.
+The tag is a MAC: it authenticates and checks integrity in one, so without the key a datagram
+cannot be forged or altered. Keyed BLAKE2b is a MAC by design (no HMAC construction needed), is in
+Python's standard library and in libsodium (``crypto_generichash``) for C peers, and costs ~10 us
+less per datagram than HMAC-SHA256 on a cold cache (measured, BENCHMARKS.md). ``key=None``
+(``--no-auth``) computes the unkeyed hash, which still catches corruption (like a checksum) but
+authenticates nobody. Version 1 (CRC-32, no tag) is refused with a clear ``version`` error.
 
 STATE payload (19 x f32, 76 B; datagram 108 B), world frame, SI units: drone position (3, m),
 attitude quaternion w, x, y, z (4, body->world), linear velocity (3, m/s), body angular velocity
@@ -34,6 +36,7 @@ quaternion) and raises :class:`LcpError` with a ``reason`` from ``REJECT_REASONS
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import math
 import struct
@@ -135,7 +138,8 @@ class Datagram:
 
 
 def _tag(key: bytes | None, body: bytes | memoryview) -> bytes:
-    return hmac.digest(key or b"", body, "sha256")[:TAG_SIZE]
+    """Keyed BLAKE2b-128 of ``body`` (RFC 7693 MAC mode; unkeyed when ``key`` is None)."""
+    return hashlib.blake2b(body, key=key or b"", digest_size=TAG_SIZE).digest()
 
 
 def pack(msg: StateMsg | CommandMsg, seq: int, stamp_ns: int | None = None, key: bytes | None = None) -> bytes:

@@ -18,6 +18,7 @@ import torch
 from tqdm import tqdm
 
 from jugglerl.controllers import Controller, reset_controller
+from jugglerl.devices import ENV_BYTES, check_memory
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
 
@@ -71,8 +72,11 @@ def evaluate(
     progress: bool = False,
 ) -> EvalResult:
     """Run ``episodes`` episodes of ``seconds`` each with ``controller`` (deterministic actions)."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1 (got {episodes})")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes (--episodes) must be an integer >= 1 (got {episodes})")
+    if not 0 < seconds < math.inf:
+        raise ValueError(f"seconds (--seconds) must be a finite number > 0 (got {seconds})")
+    check_memory(episodes, ENV_BYTES, device, "episodes (--episodes, one env each)")
     steps = int(round(seconds / task.control_dt))
     if steps < 1:
         raise ValueError(f"seconds must be >= {task.control_dt} (got {seconds})")

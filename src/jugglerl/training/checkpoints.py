@@ -5,10 +5,17 @@ architecture needed to rebuild it, and metadata (task preset, the exact train co
 time, machine). ``load_policy("default", preset)`` picks the policy shipped in the package for the
 preset; a path to ``policy.pt`` or to a training checkpoint ``model_*.pt`` inside a run folder works
 too. Failures raise ``FileNotFoundError`` / ``ValueError`` with a one-line reason.
+
+Loading is safe: every ``.pt`` file is read with ``torch.load(weights_only=True)``, whose unpickler
+builds only tensors and plain data (dict, list, tuple, str, numbers, None) and refuses anything else,
+so a crafted checkpoint cannot run code; the metadata is written as JSON-compatible plain data and
+run configs are read with ``yaml.safe_load`` under size and alias limits (:func:`read_run_config`).
 """
 
 from __future__ import annotations
 
+import json
+import pickle
 from importlib import resources
 from pathlib import Path
 
@@ -19,6 +26,8 @@ from tensordict import TensorDict
 from jugglerl.task.observations import POLICY_OBS_DIM
 
 FORMAT = "jugglerl-policy-1"
+MAX_CONFIG_BYTES = 1_000_000
+"""Largest run config.yaml read (a real one is a few kB)."""
 SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
 """Preset -> shipped policy file in jugglerl/training/policies/."""
 
@@ -56,12 +65,15 @@ def save_policy(path: Path, runner, env, cfg, task, info: dict) -> None:
     blob = {
         "format": FORMAT,
         "actor_state_dict": actor_state,
-        "hidden_dims": list(cfg.hidden_dims),
-        "activation": cfg.activation,
-        "obs_dim": POLICY_OBS_DIM,
-        "preset": task.name,
-        "info": info,
-        "task": to_dict(task),
+        # metadata: JSON-compatible plain data only (loadable with weights_only=True)
+        **json.loads(json.dumps({
+            "hidden_dims": list(cfg.hidden_dims),
+            "activation": cfg.activation,
+            "obs_dim": POLICY_OBS_DIM,
+            "preset": task.name,
+            "info": info,
+            "task": to_dict(task),
+        })),
     }
     tmp = Path(str(path) + ".tmp")
     torch.save(blob, tmp)
@@ -74,14 +86,53 @@ def shipped_policy_path(preset: str) -> Path:
     return Path(str(resources.files("jugglerl.training") / "policies" / SHIPPED[preset]))
 
 
-def _from_training_checkpoint(path: Path, blob: dict) -> dict:
-    """A run's model_*.pt -> policy blob, using the run's config.yaml for the architecture."""
+def safe_torch_load(path: Path, what: str = "checkpoint", device: str | torch.device = "cpu"):
+    """``torch.load(path, weights_only=True)``; ValueError naming ``path`` if it is truncated, not a
+    torch file, or holds anything but tensors and plain data (such a file is never unpickled)."""
+    try:
+        return torch.load(path, map_location=device, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"refusing to load {what} {path}: it holds Python objects other than tensors and plain "
+                         f"data, which could run code ({first[:160]})") from None
+    except Exception as exc:  # truncated / corrupt / not a torch file
+        raise ValueError(f"cannot read {what} {path}: {type(exc).__name__}: {str(exc)[:200]}") from None
+
+
+def read_run_config(path: Path) -> dict:
+    """A run's ``config.yaml``, checked: size-limited, no YAML aliases, and complete (the sections a
+    resume or a training checkpoint needs). ValueError naming the problem."""
     import yaml
 
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"run config not found: {path}")
+    if path.stat().st_size > MAX_CONFIG_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size} bytes; a run config is at most {MAX_CONFIG_BYTES}")
+    text = path.read_text(errors="replace")
+    try:
+        events = list(yaml.parse(text, Loader=yaml.SafeLoader))
+        if any(isinstance(e, yaml.AliasEvent) for e in events):
+            raise ValueError(f"{path}: YAML aliases are not allowed in a run config")
+        meta = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path} is not valid YAML (truncated?): {str(exc).splitlines()[0]}") from None
+    missing = [k for k in ("command", "seed", "train", "task") if not isinstance(meta, dict) or k not in meta]
+    if not missing:
+        missing = [f"train.{k}" for k in ("hidden_dims", "activation", "num_envs")
+                   if not isinstance(meta["train"], dict) or k not in meta["train"]]
+        missing += [] if isinstance(meta["task"], dict) and "name" in meta["task"] else ["task.name"]
+    if missing:
+        raise ValueError(f"{path} is incomplete (truncated?): missing {', '.join(missing)}")
+    return meta
+
+
+def _from_training_checkpoint(path: Path, blob: dict) -> dict:
+    """A run's model_*.pt -> policy blob, using the run's config.yaml for the architecture."""
     cfg_file = path.parent / "config.yaml"
     if not cfg_file.exists():
         raise ValueError(f"{path} is a training checkpoint but {cfg_file} (its run config) is missing")
-    meta = yaml.safe_load(cfg_file.read_text())
+    meta = read_run_config(cfg_file)
     state = {k.removeprefix("actor."): v for k, v in blob["actor_state_dict"].items()}
     return {"format": FORMAT, "actor_state_dict": state, "hidden_dims": meta["train"]["hidden_dims"],
             "activation": meta["train"]["activation"], "obs_dim": POLICY_OBS_DIM,
@@ -94,10 +145,7 @@ def load_policy(spec: str | Path = "default", preset: str = "real", device: str 
     if not path.exists():
         hint = " (the package ships no policy for it yet)" if str(spec) == "default" else ""
         raise FileNotFoundError(f"checkpoint not found: {path}{hint}")
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # corrupt / not a torch file
-        raise ValueError(f"cannot read checkpoint {path}: {type(exc).__name__}: {exc}") from None
+    blob = safe_torch_load(path)
     if not isinstance(blob, dict):
         raise ValueError(f"{path} is not a jugglerl policy or checkpoint")
     if blob.get("format") != FORMAT:

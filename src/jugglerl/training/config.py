@@ -7,7 +7,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import math
+from dataclasses import dataclass, fields, replace
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,18 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be >= 1 (got {getattr(self, name)})")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed' (got {self.schedule!r})")
+        if not self.hidden_dims or any(int(h) < 1 for h in self.hidden_dims):
+            raise ValueError(f"TrainConfig.hidden_dims must be one or more layer sizes >= 1 (got {self.hidden_dims})")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"TrainConfig.{f.name} must be a finite number (got {v})")
+        for name in ("learning_rate", "init_std", "desired_kl", "gamma", "lam", "clip_param", "reward_scale"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"TrainConfig.{name} must be > 0 (got {getattr(self, name)})")
+        for name in ("entropy_coef", "value_loss_coef", "max_grad_norm"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"TrainConfig.{name} must be >= 0 (got {getattr(self, name)})")
 
     @staticmethod
     def from_profile(name: str, **overrides: object) -> TrainConfig:

@@ -36,6 +36,11 @@ class JuggleRunner(OnPolicyRunner):
                  reward_scale: float = 1.0) -> None:
         self.reward_scale = reward_scale
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        self.wall_offset_s = 0.0
+        """Training wall time before this process (a resumed run continues its clock), s."""
+        self.env_steps_done = 0
+        """Env steps of the iterations before this process (summed over processes)."""
+        self._progress = (0.0, 0)
 
     # -- distributed ---------------------------------------------------------------------------
     def _configure_multi_gpu(self) -> None:
@@ -138,14 +143,15 @@ class JuggleRunner(OnPolicyRunner):
             steps = n_steps * self.env.num_envs * world
             metrics = {
                 "iteration": it + 1,
-                "env_steps": (it + 1) * steps,
-                "wall_s": time.time() - t_start,
+                "env_steps": self.env_steps_done + done_iters * steps,
+                "wall_s": self.wall_offset_s + (time.time() - t_start),
                 "env_steps_per_s": steps / (t2 - t0),
                 "mean_successful_hits": hits_window[-1] if hits_window else float("nan"),
                 "smoothed_successful_hits": sum(hits_window) / len(hits_window) if hits_window else float("nan"),
                 "action_std": float(self.alg.get_policy().output_std.detach().mean()),
                 **{f"loss_{k}": float(v) for k, v in losses.items()},
             }
+            self._progress = (metrics["wall_s"], metrics["env_steps"])
             if on_iteration is not None:
                 on_iteration(metrics)
             remaining = (iterations - done_iters) * (t2 - t0) if iterations else budget_s - metrics["wall_s"]
@@ -158,6 +164,7 @@ class JuggleRunner(OnPolicyRunner):
         bar.close()
         if checkpoint_path is not None and done_iters > 0:
             self.save_atomic(checkpoint_path(self.current_learning_iteration + 1))
+        self.wall_offset_s, self.env_steps_done = self._progress
         self.logger.stop_logging_writer()
         return metrics
 
@@ -169,6 +176,7 @@ class JuggleRunner(OnPolicyRunner):
         state = self.alg.save()
         state["iter"] = self.current_learning_iteration + 1
         state["infos"] = None
+        state["wall_s"], state["env_steps"] = float(self._progress[0]), int(self._progress[1])
         for p in paths:
             tmp = p.with_suffix(p.suffix + ".tmp")
             torch.save(state, tmp)
@@ -176,9 +184,17 @@ class JuggleRunner(OnPolicyRunner):
 
     def load_checkpoint(self, path: Path) -> None:
         """Resume from a checkpoint written by :meth:`save_atomic`."""
-        state = torch.load(path, weights_only=False, map_location=self.device)
+        from jugglerl.training.checkpoints import safe_torch_load
+
+        state = safe_torch_load(path, "training checkpoint", self.device)
+        if not isinstance(state, dict) or "iter" not in state:
+            raise ValueError(f"{path} is not a jugglerl training checkpoint (no iteration counter)")
         self.alg.load(state, None, strict=True)
         self.current_learning_iteration = int(state["iter"])
+        steps = self.cfg["num_steps_per_env"] * self.env.num_envs * getattr(self, "gpu_world_size", 1)
+        self.wall_offset_s = float(state.get("wall_s", 0.0))  # checkpoints before the field: see train()
+        self.env_steps_done = int(state.get("env_steps", self.current_learning_iteration * steps))
+        self._progress = (self.wall_offset_s, self.env_steps_done)
 
 
 class CsvCurve:
@@ -186,6 +202,23 @@ class CsvCurve:
 
     FIELDS = ("iteration", "env_steps", "wall_s", "env_steps_per_s", "mean_successful_hits",
               "smoothed_successful_hits", "action_std")
+
+    @classmethod
+    def truncate(cls, path: Path, last_iteration: int) -> dict | None:
+        """Drop the rows after ``last_iteration`` (iterations a killed run logged past its last
+        checkpoint, which a resume repeats); returns the last kept row (None if none). Atomic."""
+        if not path.exists():
+            return None
+        with path.open(newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("iteration", "").isdigit()]
+        kept = [r for r in rows if int(r["iteration"]) <= last_iteration]
+        tmp = path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cls.FIELDS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(kept)
+        os.replace(tmp, path)
+        return kept[-1] if kept else None
 
     def __init__(self, path: Path) -> None:
         new = not path.exists()

@@ -12,6 +12,7 @@ Run folder layout (``--out runs/NAME``)::
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import shutil
@@ -23,11 +24,12 @@ import torch
 import yaml
 
 from jugglerl.adapters.rsl_rl import RslRlVecEnv
+from jugglerl.devices import ENV_BYTES, check_memory
 from jugglerl.params import to_dict
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 from jugglerl.task.overrides import apply_task_overrides
-from jugglerl.training.checkpoints import save_policy
+from jugglerl.training.checkpoints import read_run_config, save_policy
 from jugglerl.training.config import TrainConfig
 from jugglerl.training.runner import CsvCurve, JuggleRunner
 
@@ -51,6 +53,23 @@ def _init_thrust_bias(runner: JuggleRunner, hover_action: float) -> None:
         linears[-1].bias[0] = hover_action
 
 
+def _check_budget(iterations: int | None, minutes: float | None) -> None:
+    if iterations is None and minutes is None:
+        raise ValueError("give iterations or minutes")
+    if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1):
+        raise ValueError(f"iterations (--iterations) must be an integer >= 1 (got {iterations})")
+    if minutes is not None and not 0 < minutes < math.inf:
+        raise ValueError(f"minutes (--minutes) must be a finite number > 0 (got {minutes})")
+
+
+def _rollout_bytes(cfg: TrainConfig) -> int:
+    """Rollout storage per env: steps x (actor + critic observations, action, mean, std, log-prob,
+    value, reward, done, return, advantage) as float32."""
+    from jugglerl.task.observations import POLICY_OBS_DIM
+
+    return cfg.steps_per_env * 4 * (4 * POLICY_OBS_DIM + 3 * 4 + 8)
+
+
 def train(
     cfg: TrainConfig,
     out: Path,
@@ -71,6 +90,10 @@ def train(
     out = Path(out)
     latest = out / "model_latest.pt"
     rank = int(os.getenv("RANK", "0"))
+    _check_budget(iterations, minutes)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a run folder")
+    check_memory(cfg.num_envs, ENV_BYTES + _rollout_bytes(cfg), device, "num_envs (--envs)")
     # before the run folder is touched, so a bad override leaves nothing behind
     task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
     world = int(os.getenv("WORLD_SIZE", "1"))
@@ -82,6 +105,8 @@ def train(
         out.mkdir(parents=True, exist_ok=True)
     if resume and not latest.exists():
         raise FileNotFoundError(f"--resume: no checkpoint {latest}")
+    if resume and rank == 0:
+        read_run_config(out / "config.yaml")  # a truncated or partial run config stops the resume here
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
@@ -91,6 +116,10 @@ def train(
     runner = JuggleRunner(vec, cfg.to_rsl_rl(), log_dir=log_dir, device=device, reward_scale=cfg.reward_scale)
     if resume:
         runner.load_checkpoint(latest)
+        if rank == 0:  # the curve continues from the checkpoint: rows a killed run logged past it go
+            last = CsvCurve.truncate(out / "curve.csv", runner.current_learning_iteration)
+            if last is not None and runner.wall_offset_s == 0.0:  # a checkpoint without its wall time
+                runner.wall_offset_s = float(last["wall_s"] or 0.0)
         # every env restarts at once on resume: spread the time-outs so episode statistics (and the
         # batch) are not one synchronised wave
         env.episode_step = torch.randint(0, task.episode_length, (cfg.num_envs,), generator=env.generator,
@@ -129,7 +158,7 @@ def train(
         info = {
             "command": command or " ".join(sys.argv),
             "seed": cfg.seed,
-            "wall_time_s": round(wall, 1),
+            "wall_time_s": round(float(metrics.get("wall_s", wall)), 1),  # all segments of a resumed run
             "machine": _machine(),
             "iterations": runner.current_learning_iteration + 1,
             "env_steps": metrics.get("env_steps"),

@@ -40,6 +40,24 @@ def _float(text: str | None) -> float:
         return math.nan
 
 
+def _as_one_run(rows: list[dict]) -> list[dict]:
+    """A resumed run's rows as one run. Current runs continue iteration, env steps and wall time
+    across a resume; curves written before that repeat the iterations logged after the last
+    checkpoint and restart ``wall_s`` at 0: the later segment replaces the repeated rows and its
+    wall time is shifted to continue from the row it resumed after."""
+    out: list[dict] = []
+    offset, prev_it, prev_wall = 0.0, -math.inf, -math.inf
+    for r in rows:
+        it, wall = _float(r.get("iteration")), _float(r["wall_s"])
+        if it <= prev_it or wall < prev_wall:  # a new segment (a resume): drop the rows it repeats
+            out = [o for o in out if _float(o.get("iteration")) < it]
+            kept = _float(out[-1]["wall_s"]) if out else 0.0
+            offset = kept if wall < kept else 0.0
+        prev_it, prev_wall = it, wall
+        out.append({**r, "wall_s": str(wall + offset)} if offset else r)
+    return out
+
+
 def read_curve(run_dir: Path | str, column: str = "smoothed_successful_hits") -> Curve:
     """Read ``run_dir/curve.csv`` (or a CSV path). Raises FileNotFoundError / ValueError clearly."""
     if column not in COLUMNS:
@@ -56,6 +74,7 @@ def read_curve(run_dir: Path | str, column: str = "smoothed_successful_hits") ->
         rows = list(reader)
     if not rows:
         raise ValueError(f"{csv_path} has no rows yet")
+    rows = _as_one_run(rows)
     steps = np.array([_float(r["env_steps"]) for r in rows])
     wall = np.array([_float(r["wall_s"]) for r in rows])
     hits = np.array([_float(r[column]) for r in rows])

@@ -94,8 +94,8 @@ class Trajectory:
 def rollout(controller: ActController, task_cfg: TaskConfig, seconds: float = 20.0, seed: int = 0,
             device: str | torch.device = "cpu") -> Trajectory:
     """Run one episode of at most ``seconds`` and record it (see module docstring)."""
-    if seconds <= 0:
-        raise ValueError(f"seconds must be > 0 (got {seconds})")
+    if not 0 < seconds <= 3600:
+        raise ValueError(f"seconds (--seconds) must be a number in (0, 3600] (got {seconds})")
     steps = max(1, round(seconds / task_cfg.control_dt))
     cfg = task_cfg.with_overrides(episode_length=steps)
     env = JuggleEnv(cfg, 1, device=device, seed=seed)
