@@ -84,7 +84,8 @@ def train(
 ) -> dict:
     """Train a juggling policy; returns the last iteration's metrics (see JuggleRunner.learn_for).
 
-    ``task`` (default: the ``cfg.preset`` preset) is changed by ``cfg.task_overrides`` for training.
+    ``task`` (default: the ``cfg.preset`` preset) is changed by the recipe's and ``cfg.task_overrides``
+    for training (``cfg.training_task_overrides``).
     Raises FileExistsError if ``out`` holds a run and neither ``resume`` nor ``force`` is set.
     """
     out = Path(out)
@@ -95,7 +96,7 @@ def train(
         raise ValueError(f"--out {out} is a file; give a run folder")
     check_memory(cfg.num_envs, ENV_BYTES + _rollout_bytes(cfg), device, "num_envs (--envs)")
     # before the run folder is touched, so a bad override leaves nothing behind
-    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), cfg.task_overrides)
+    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), list(cfg.training_task_overrides))
     world = int(os.getenv("WORLD_SIZE", "1"))
     if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)
         if out.exists() and any(out.iterdir()) and not (resume or force):
