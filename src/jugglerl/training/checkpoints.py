@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -106,9 +107,13 @@ def safe_torch_load(path: Path, what: str = "checkpoint", device: str | torch.de
     try:
         return torch.load(path, map_location=device, weights_only=True)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        text = str(exc)
+        found = re.search(r"[^\n]*\bGLOBAL\b[^\n]*", text, flags=re.IGNORECASE)
+        if found is None:  # not a pickle torch understands: corrupt or truncated
+            raise ValueError(f"cannot read {what} {path}: not a torch checkpoint, or truncated") from None
+        name = found.group(0).strip().rstrip(" .")
         raise ValueError(f"refusing to load {what} {path}: it holds Python objects other than tensors and plain "
-                         f"data, which could run code ({first[:160]})") from None
+                         f"data, which could run code ({name[:120]})") from None
     except Exception as exc:  # truncated / corrupt / not a torch file
         raise ValueError(f"cannot read {what} {path}: {type(exc).__name__}: {str(exc)[:200]}") from None
 
