@@ -99,11 +99,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
                         description="Timing benchmarks; results print as a table and optionally as JSON.")
-    b.add_argument("what", choices=("onnx", "transport", "loop", "estimation", "closed-loop"),
+    b.add_argument("what", choices=("onnx", "transport", "loop", "estimation", "closed-loop", "soak"),
                    help="onnx: inference latency at batch 1; transport: LCP/UDP vs JSON/TCP one-way latency and "
                         "staleness seen by a 50 Hz loop; loop: runtime period jitter with a fake vehicle; "
                         "estimation: drone and ball filter velocity RMSE and lag on simulated sensor streams; "
-                        "closed-loop: the policy juggling the twin with state over LCP vs the baseline")
+                        "closed-loop: the policy juggling the twin with state over LCP vs the baseline; soak: "
+                        "`deploy run` against the continuous twin for --seconds (e.g. 1800): memory, latency per "
+                        "minute, failsafe cycles")
     b.add_argument("--policy", type=Path, default=None,
                    help="policy.onnx (default: export the shipped policy to a temporary file)")
     b.add_argument("--seconds", type=float, default=60.0, help="duration of transport/loop runs in s (default 60)")
@@ -235,7 +237,7 @@ def _bench(args: argparse.Namespace) -> int:
     set_realtime(args.realtime)  # children (senders, runtimes) inherit or set it themselves
     with tempfile.TemporaryDirectory() as tmp:
         policy = args.policy
-        if policy is None and args.what in ("onnx", "loop", "closed-loop"):
+        if policy is None and args.what in ("onnx", "loop", "closed-loop", "soak"):
             from jugglerl.deploy.export import export_onnx
 
             policy = Path(tmp) / "policy.onnx"
@@ -247,6 +249,10 @@ def _bench(args: argparse.Namespace) -> int:
                                            realtime=args.realtime)
         elif args.what == "closed-loop":
             result = bench.bench_closed_loop(policy, seconds=args.seconds, repeats=args.repeats)
+        elif args.what == "soak":
+            from jugglerl.deploy.soak import bench_soak
+
+            result = bench_soak(policy, seconds=args.seconds, realtime=args.realtime)
         elif args.what == "loop":
             result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.rate, realtime=args.realtime)
         else:

@@ -46,6 +46,9 @@ class TwinConfig:
     """Attitude error -> body rate gain in hover mode, 1/s."""
     start_timeout: float = 30.0
     """Give up if no command arrives within this many seconds."""
+    continuous: bool = False
+    """When the ball drops or leaves, or the drone leaves the workspace, release a new ball and go on
+    (counted in ``episode_ends``) instead of ending the run (the soak benchmark)."""
 
     def __post_init__(self) -> None:
         if not 0 < self.seconds < math.inf:
@@ -81,8 +84,12 @@ class Twin:
             self.rx.close()
             raise
         self._physics = make_step(self.task.sim)
-        self.state = reset(self.task.sim, torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[0.0, 0.0, z]]))
+        self._release = (torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[0.0, 0.0, z]]))
+        self.state = reset(self.task.sim, *self._release)
         self.tracker = HitTracker.initial(1, torch.device("cpu"))
+        self.episode_ends: dict[str, int] = {}
+        self.t0: float | None = None
+        """Monotonic time of the first command (the run's start), s."""
         self.counts = {"contacts": 0, "hits": 0, "successful_hits": 0, "wrong_hits": 0, "hover_steps": 0,
                        "steps": 0, "late_steps": 0}
         self.end_reason = "time_out"
@@ -127,7 +134,7 @@ class Twin:
             if time.monotonic() > give_up:
                 raise ValueError(f"twin: no command within {self.cfg.start_timeout} s")
         steps = int(round(self.cfg.seconds / dt))
-        t0 = time.monotonic()
+        t0 = self.t0 = time.monotonic()
         for k in range(1, steps + 1):
             prev = self.state
             self.state, contacts = self._physics(prev, self._command_tensor())
@@ -140,7 +147,11 @@ class Twin:
             self.counts["steps"] = k
             self.tx.send(self._state_msg())
             reason = self._ended()
-            if reason is not None:
+            if reason is not None and self.cfg.continuous:
+                self.episode_ends[reason] = self.episode_ends.get(reason, 0) + 1
+                self.state = reset(self.task.sim, *self._release)
+                self.tracker = HitTracker.initial(1, torch.device("cpu"))
+            elif reason is not None:
                 self.end_reason = reason
                 break
             deadline = t0 + k * dt
@@ -151,7 +162,7 @@ class Twin:
                     self.rx.drain()
             self.rx.drain()
         return {**self.counts, "seconds": self.counts["steps"] * dt, "end": self.end_reason,
-                "commands_rejected": self.rx.filter.rejected_total}
+                "episode_ends": dict(self.episode_ends), "commands_rejected": self.rx.filter.rejected_total}
 
     def close(self) -> None:
         self.tx.close()
