@@ -172,3 +172,37 @@ def test_cli_requires_a_key_and_keygen_writes_one(tmp_path, capsys):
     assert main(["deploy", "run", "--policy", "p.onnx", "--state", "udp://127.0.0.1:0", "--command",
                  "lcp://127.0.0.1:9", "--no-auth"]) == 2
     assert "lcp://HOST:PORT, json+tcp://HOST:PORT" in capsys.readouterr().err
+
+
+def test_runtime_says_once_why_datagrams_are_rejected(onnx_path, caplog):
+    import logging
+    import struct
+    import zlib
+
+    from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.runtime import Runtime
+    from jugglerl.task.config import TaskConfig
+
+    class Sink:
+        def send(self, cmd):
+            pass
+
+        def close(self):
+            pass
+
+    rx = LcpUdpReceiver("127.0.0.1", 0)
+    rt = Runtime(OnnxPolicy(onnx_path), rx, Sink(), TaskConfig.preset("real"))
+    s = _sock_from("127.0.0.1")
+    try:
+        body = struct.pack("<HBBIQ", 0x4C4A, 1, 1, 1, 0) + struct.pack("<19f", *STATE.values())
+        for _ in range(3):
+            s.sendto(body + struct.pack("<I", zlib.crc32(body)), rx.address)  # a v1 peer
+        _drain_for(rx)
+        with caplog.at_level(logging.WARNING, logger="jugglerl.deploy"):
+            rt.cycle()
+            rt.cycle()
+        lines = [r.getMessage() for r in caplog.records if "rejected" in r.getMessage()]
+        assert len(lines) == 1 and "LCP v1 has no authentication" in lines[0]
+    finally:
+        s.close()
+        rt.close()

@@ -236,6 +236,8 @@ class NewestFilter:
         self.accepted = 0
         self.resyncs = 0
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self.first_errors: dict[str, str] = {}
+        """Reason -> the message of its first rejection (for a one-time log line)."""
         self._candidate: Datagram | None = None
         self._candidate_run = 0
 
@@ -257,6 +259,7 @@ class NewestFilter:
             dg = unpack(data, self.expect_type, self.key, rx_ns)
         except LcpError as exc:
             self.rejected[exc.reason] += 1
+            self.first_errors.setdefault(exc.reason, str(exc))
             return None
         last = self.latest
         if last is None:

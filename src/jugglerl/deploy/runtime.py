@@ -146,6 +146,7 @@ class Runtime:
         self._last_yaw_quat = (1.0, 0.0, 0.0, 0.0)
         self._rejected_seen = 0
         self._seq_seen: int | None = None
+        self._errors_logged: set[str] = set()
         # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
         # code as training, task/bounce_memory.py), updated once per control cycle
         self.observation = StreamObservation(getattr(policy, "bounce_features", False), self.period,
@@ -165,6 +166,11 @@ class Runtime:
         """One control cycle on the newest state at ``now_ns`` (monotonic clock, default now); returns the
         command sent and its telemetry fields."""
         now_ns = time.monotonic_ns() if now_ns is None else now_ns
+        errors = getattr(self.source.filter, "first_errors", {})
+        if len(errors) > len(self._errors_logged):  # e.g. a v1 peer, a wrong key: say so once per reason
+            for reason in errors.keys() - self._errors_logged:
+                log.warning("state datagrams rejected: %s", errors[reason])
+            self._errors_logged = set(errors)
         dg = self.source.latest
         counts = self.source.filter.rejected
         rejected = sum(v for k, v in counts.items() if k not in ("stale_seq", "duplicate_seq"))
@@ -245,6 +251,8 @@ class Runtime:
             last_wake = wake
             k += 1
             behind = int((time.monotonic() - (t0 + k * self.period)) // self.period)
+            if end < math.inf:  # count only the deadlines before the end as skipped
+                behind = min(behind, math.ceil((end - t0) / self.period - 1e-9) - k)
             if behind > 0:  # missed whole periods: skip them, stay on the grid
                 self.overruns += behind
                 k += behind

@@ -101,6 +101,8 @@ class LcpUdpReceiver:
             rx_ns = time.time_ns()
             if addr[0] not in self.allow:
                 self.filter.rejected["source"] += 1
+                self.filter.first_errors.setdefault("source", f"from {addr[0]}, which is not an allowed source "
+                                                    f"({', '.join(sorted(self.allow))}; --allow)")
                 continue
             dg = self.filter.offer(bytes(self._buf[:n]))
             if dg is not None:
