@@ -6,7 +6,7 @@ so authentication and source filtering are applied in one place.
 ========== ================================= ======================================================
 scheme     roles                             what
 ========== ================================= ======================================================
-lcp        state source/sink, command        LCP v2 over UDP (HMAC-tagged, ``deploy/lcp.py``)
+lcp        state source/sink, command        LCP v2 over UDP (MAC-tagged, ``deploy/lcp.py``) 
            source/sink
 json+tcp   state source/sink                 baseline JSON lines over TCP (comparisons only; no
                                              authentication, source filtering only)

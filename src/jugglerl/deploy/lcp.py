@@ -51,7 +51,7 @@ MODE_CTBR = 0
 MODE_HOVER = 1
 SEQ_MOD = 1 << 32
 TAG_SIZE = 16
-"""Bytes of the truncated HMAC-SHA256 tag."""
+"""Bytes of the keyed BLAKE2b tag."""
 
 _HEADER = struct.Struct("<HBBIQ")
 _STATE = struct.Struct("<19f")

@@ -3,7 +3,7 @@
 Every transport opened through :mod:`jugglerl.deploy.endpoints` takes a :class:`LinkSecurity`:
 
 * ``key``: 32 random bytes shared by the state sender, the runtime and the command receiver (the
-  twin, or the flight controller for MAVLink 2 signing). LCP v2 datagrams carry an HMAC-SHA256 tag
+  twin, or the flight controller for MAVLink 2 signing). LCP v2 datagrams carry a keyed BLAKE2b tag
   under it; without the key nobody can forge or alter a state or a command. Key files hold the key
   as 64 hex characters and must not be readable by group or others (like ssh keys);
   :func:`write_key_file` makes one (``jugglerl deploy keygen``).

@@ -4,7 +4,7 @@ Both carry the same content (``lcp.StateMsg``) and keep only the newest state by
 Receivers are non-blocking: ``fileno()`` for ``select``, ``drain()`` reads what is waiting (at most
 ``MAX_DRAIN`` datagrams per call, so a flood cannot stall the control loop). Receivers accept only
 the source addresses their :class:`~jugglerl.deploy.security.LinkSecurity` allows (others are
-counted as ``source``) and LCP receivers check the HMAC tag under its key. Open them by URL through
+counted as ``source``) and LCP receivers check the MAC tag under its key. Open them by URL through
 :mod:`jugglerl.deploy.endpoints`.
 
 The baseline ships state the way a middleware bridge does: one self-describing message per update
