@@ -142,6 +142,7 @@ def _run(args: argparse.Namespace) -> int:
     from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.runtime import Runtime, RuntimeConfig
     from jugglerl.task.config import TaskConfig
+    from jugglerl.task.interface import max_collective_thrust
 
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -152,7 +153,8 @@ def _run(args: argparse.Namespace) -> int:
     policy = OnnxPolicy(args.policy)
     task = TaskConfig.preset(args.preset or policy.preset)
     set_realtime(args.realtime)
-    sink = open_command_sink(args.command_url, security, max_thrust=args.max_thrust)
+    max_thrust = max_collective_thrust(task.sim.quad) if args.max_thrust is None else args.max_thrust
+    sink = open_command_sink(args.command_url, security, max_thrust=max_thrust)
     try:
         source = open_state_source(args.state, security)
     except Exception:

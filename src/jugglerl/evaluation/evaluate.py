@@ -20,7 +20,9 @@ from tqdm import tqdm
 from jugglerl.controllers import Controller, reset_controller, task_for_controller
 from jugglerl.devices import ENV_BYTES, check_memory
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.env import TERMINATION_CAUSES, JuggleEnv
+from jugglerl.task.env import JuggleEnv
+from jugglerl.task.interface import obs_part
+from jugglerl.task.terminations import TERMINATION_CAUSES
 
 
 @dataclass
@@ -83,7 +85,7 @@ def evaluate(
     task = replace(task_for_controller(controller, task), episode_length=steps)
     env = JuggleEnv(task, episodes, device=device, seed=seed)
     obs, _ = env.observations()
-    rel0 = obs[:, 15:18] - obs[:, 0:3]  # ball - drone at release (observation layout, task/observations.py)
+    rel0 = obs_part(obs, "rel_pos")  # ball - drone at release
     finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
     stats: dict[str, torch.Tensor] = {}
     causes = {c: 0 for c in (*TERMINATION_CAUSES, "time_out")}
