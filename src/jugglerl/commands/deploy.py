@@ -74,11 +74,21 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="where to send state: lcp://HOST:PORT (LCP) or json+tcp://HOST:PORT (baseline JSON); the "
                         "runtime's --state")
     t.add_argument("--command", dest="command_url", required=True,
-                   help="where to receive LCP commands: lcp://BIND_HOST:PORT (the runtime's --command)")
+                   help="where to receive commands: lcp://BIND_HOST:PORT (LCP, the runtime's --command); with "
+                        "--twin also mavlink://BIND_HOST:PORT (SET_ATTITUDE_TARGET, signed with --key: the twin is "
+                        "the flight controller)")
     t.add_argument("--preset", default="real", help="task preset (default real)")
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
     t.add_argument("--release-height", type=float, default=None, help="ball release height in m")
     t.add_argument("--json", type=Path, default=None, help="write the counts as JSON here")
+    t.add_argument("--twin", default=None, metavar="PRESET|FILE",
+                   help="run the sim-to-real twin (racket, airframe, battery, sensors + deployment estimators; "
+                        "docs/twin.md) from this twin preset (paper, ideal) or YAML file, and send the estimated "
+                        "state; default: the plain simulator sending the true state")
+    t.add_argument("--seed", type=int, default=0, help="--twin: seed of the trial (default 0)")
+    t.add_argument("--time-scale", type=float, default=1.0,
+                   help="--twin: simulated s per wall-clock s (default 1, real time; e.g. 0.5 on a slow machine, "
+                        "with `deploy run --rate 25 --stale-ms 100`)")
     t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     _add_security(t)
@@ -193,12 +203,25 @@ def _twin(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     cfg = TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height)
     parse_endpoint(args.state, tuple(STATE_SINKS))
-    parse_endpoint(args.command_url, tuple(COMMAND_SOURCES))
+    parse_endpoint(args.command_url, (*COMMAND_SOURCES, "mavlink") if args.twin is not None else tuple(COMMAND_SOURCES))
     security = _security(args)
     if args.json is not None and args.json.is_dir():
         raise ValueError(f"--json {args.json} is a directory; give a file name")
     set_realtime(args.realtime)
-    twin = Twin(cfg, args.state, args.command_url, security)
+    if args.twin is not None:
+        from dataclasses import replace
+
+        from jugglerl.commands.experiment import load_twin
+        from jugglerl.twin.realtime import RealtimeConfig, RealtimeTwin
+
+        effects = load_twin(args.twin)
+        if args.preset != "real":
+            effects = replace(effects, task_preset=args.preset)
+        rcfg = RealtimeConfig(seconds=args.seconds, release_height=args.release_height, seed=args.seed,
+                              time_scale=args.time_scale)
+        twin = RealtimeTwin(effects, rcfg, args.state, args.command_url, security)
+    else:
+        twin = Twin(cfg, args.state, args.command_url, security)
     print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
     try:
         result = twin.run()

@@ -1,7 +1,7 @@
 """MAVLink command sink: ``SET_ATTITUDE_TARGET`` with body rates and normalised thrust (PX4, ArduPilot).
 
 Messages are encoded with pymavlink's MAVLink 2 ``common`` dialect and sent over UDP to the flight
-controller or a router (``mavlink://udp:HOST:PORT``; MAVROS / mavlink-router bridge UDP to a serial
+controller or a router (``mavlink://HOST:PORT``; MAVROS / mavlink-router bridge UDP to a serial
 link). A ``HEARTBEAT`` (onboard controller) goes out once a second, as PX4 offboard mode expects.
 
 Frames: jugglerl's world is z-up (x forward/north, y left) and its body frame FLU; MAVLink uses
