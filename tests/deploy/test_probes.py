@@ -99,3 +99,36 @@ def test_implausible_state_goes_to_failsafe_not_to_the_policy(onnx_path):
     finally:
         tx.close()
         rt.close()
+
+
+class _HandSource:
+    """A state source fed by hand: offer(datagram bytes, arrival time)."""
+
+    def __init__(self) -> None:
+        from jugglerl.deploy.lcp import MSG_STATE, NewestFilter
+
+        self.filter = NewestFilter(MSG_STATE)
+
+    @property
+    def latest(self):
+        return self.filter.latest
+
+    def drain(self) -> int:
+        return 0
+
+    def close(self) -> None:
+        pass
+
+
+def test_clock_offset_is_absorbed_but_a_late_datagram_is_stale(onnx_path):
+    src = _HandSource()
+    rt = Runtime(OnnxPolicy(onnx_path), src, ListSink(), TASK, RuntimeConfig(stale_after=0.05))
+    t, ahead = 10**12, 3600 * 10**9  # the sender's clock runs an hour ahead, constantly
+    for k in range(5):  # 5 ms transport delay each
+        src.filter.offer(pack(STATE, k, t + ahead + k * 10**7), rx_ns=t + k * 10**7 + 5 * 10**6)
+        cmd, row = rt.cycle(now_ns=t + k * 10**7 + 6 * 10**6)
+        assert cmd.mode == MODE_CTBR and row["state_age_s"] < 0.002  # the offset does not count
+    # a datagram that travelled 70 ms longer than the others arrives "fresh" but is old
+    src.filter.offer(pack(STATE, 5, t + ahead + 5 * 10**7), rx_ns=t + 5 * 10**7 + 75 * 10**6)
+    cmd, row = rt.cycle(now_ns=t + 5 * 10**7 + 76 * 10**6)
+    assert cmd.mode == MODE_HOVER and row["reason"] == "stale" and row["state_age_s"] > 0.07

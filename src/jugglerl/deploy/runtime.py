@@ -10,9 +10,11 @@ and ``task.interface.action_to_ctbr``.
 
 Failsafe: the cycle sends a level-attitude hover (mode ``MODE_HOVER``, hover thrust m g, zero rates,
 level attitude keeping the last yaw) and counts the reason when there is no state yet
-(``no_state``), the newest state arrived more than ``stale_after`` ago (``stale``; judged on this
-process's monotonic clock from the datagram's arrival, never on the sender's timestamp, so a sender
-clock that runs ahead or a forged timestamp cannot keep a state fresh), every datagram since the
+(``no_state``), the newest state is older than ``stale_after`` (``stale``): its age is the time since
+the datagram *arrived* (this process's monotonic clock) plus its extra transport delay (arrival -
+sender time, minus that quantity's minimum over the last 5 s, which absorbs any clock offset and
+slow skew); so a sender clock that runs ahead or a forged timestamp can never keep a state fresh,
+only make it look older, every datagram since the
 last cycle was malformed (``malformed``), the state is physically implausible (``implausible``:
 outside the task's workspace by more than ``workspace_margin``, or faster than ``max_speed`` /
 ``max_rate`` / ``max_ball_speed``), or the policy output is non-finite (``non_finite_action``).
@@ -28,6 +30,7 @@ import logging
 import math
 import select
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +47,8 @@ from jugglerl.task.observations import policy_observation
 
 log = logging.getLogger("jugglerl.deploy")
 
+OFFSET_WINDOW_NS = 5_000_000_000
+"""Sliding window of the clock-offset estimate (minimum of arrival - sender time), ns."""
 FAILSAFE_REASONS = ("no_state", "stale", "malformed", "implausible", "non_finite_action")
 """Why a cycle sent the hover command."""
 
@@ -147,12 +152,33 @@ class Runtime:
         self._rejected_seen = 0
         self._seq_seen: int | None = None
         self._errors_logged: set[str] = set()
+        self._delays: deque[tuple[int, int]] = deque()
         # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
         # code as training, task/bounce_memory.py), updated once per control cycle
         self.observation = StreamObservation(getattr(policy, "bounce_features", False), self.period,
                                              task.sim.quad.gravity)
         # warm up onnxruntime so the first cycle is not slow
         self.policy(np.zeros((1, self.observation.width), dtype=np.float32))
+
+    def _excess_delay_ns(self, dg, fresh: bool) -> int:
+        """How much later than the fastest datagram of the last ``OFFSET_WINDOW_NS`` this one travelled.
+
+        ``rx_ns - stamp_ns`` is the transport delay plus the (unknown) offset between the two clocks;
+        its minimum over a sliding window estimates the offset (plus the smallest delay), so the
+        excess is the extra delay of this datagram, whatever the clocks' offset and slow drift. A
+        forged or jumped timestamp can only make states look older (a failsafe), never fresher.
+        """
+        if not dg.stamp_ns or not dg.rx_ns:
+            return 0
+        sample = dg.rx_ns - dg.stamp_ns
+        if fresh:
+            win = self._delays
+            while win and win[-1][1] >= sample:  # monotonic deque: the sliding minimum at win[0]
+                win.pop()
+            win.append((dg.rx_ns, sample))
+            while win[0][0] < dg.rx_ns - OFFSET_WINDOW_NS:
+                win.popleft()
+        return max(0, sample - self._delays[0][1]) if self._delays else 0
 
     def stop(self) -> None:
         """Ask the loop to end after the current wait (safe from a signal handler)."""
@@ -178,7 +204,7 @@ class Runtime:
         self._rejected_seen = rejected
         fresh_dg = dg is not None and dg.seq != self._seq_seen
         self._seq_seen = dg.seq if dg is not None else None
-        age = (now_ns - dg.rx_ns) * 1e-9 if dg is not None else None
+        age = None if dg is None else (now_ns - dg.rx_ns + self._excess_delay_ns(dg, fresh_dg)) * 1e-9
         reason = None
         why = None
         action = np.full(4, np.nan, dtype=np.float32)

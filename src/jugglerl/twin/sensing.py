@@ -109,10 +109,13 @@ class SensorSuite:
 
 
 class Datagram:
-    """What the runtime's state source holds: ``seq``, ``stamp_ns``, ``msg`` (as ``deploy.lcp.Datagram``)."""
+    """What the runtime's state source holds: ``seq``, ``stamp_ns``, ``msg`` and ``rx_ns`` (the arrival
+    on the receiver's clock, here simulated time: the runtime judges staleness on it), as
+    ``deploy.lcp.Datagram``."""
 
     def __init__(self, seq: int, stamp_ns: int, published) -> None:
         self.seq, self.stamp_ns, self._published, self._msg = seq, stamp_ns, published, None
+        self.rx_ns = 0
 
     @property
     def msg(self) -> StateMsg:
@@ -165,6 +168,7 @@ class Channel:
         for arrival, dg in self.pending:
             if arrival <= now:
                 if self.latest is None or dg.seq > self.latest.seq:
+                    dg.rx_ns = int(round(arrival * 1e9))
                     self.latest = dg
                     self.filter.accepted += 1
                     self.latencies.append(arrival - dg.stamp_ns * 1e-9)
