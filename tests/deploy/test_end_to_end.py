@@ -119,7 +119,7 @@ def test_mavlink_sink_end_to_end_signed(onnx_path, key_file):
     state_port, mav_rx = _free_udp_port(), _listener()
     key = read_key_file(key_file)
     proc = _start_runtime(onnx_path, state_port, f"mavlink://127.0.0.1:{mav_rx.getsockname()[1]}", key_file,
-                          "--duration", "20")
+                          "--seconds", "20")
     vehicle = FakeVehicle(LcpUdpSender("127.0.0.1", state_port, key=key))
     try:
         vehicle.start()

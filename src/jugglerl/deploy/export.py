@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from jugglerl.registry import portable_path
 from jugglerl.task.bounce_memory import observation_names
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
@@ -111,7 +112,7 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
         "action_mapping": json.dumps(action_mapping(task, policy.meta.get("task"))),
         "preset": str(task.name),
         "train_config_hash": config_hash(policy.meta),
-        "source": str(policy.meta.get("path")),
+        "source": str(portable_path(policy.meta.get("path"))),
     }
     model = onnx.load(str(out))
     del model.metadata_props[:]

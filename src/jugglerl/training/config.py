@@ -10,6 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+LOGGERS = ("tensorboard", "wandb", "neptune")
+"""Experiment loggers (rsl_rl's writers); wandb and neptune also write the TensorBoard files."""
+
+_WRITERS = {"wandb": "rsl_rl.utils.wandb_log_writer:WandbLogWriter",
+            "neptune": "rsl_rl.utils.neptune_log_writer:NeptuneLogWriter"}
+"""rsl_rl writer class for each non-default logger."""
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -69,6 +76,10 @@ class TrainConfig:
     """torch.set_num_threads for the run (CPU)."""
     save_interval: int = 25
     """Iterations between checkpoints."""
+    logger: str = "tensorboard"
+    """Experiment logger, one of LOGGERS (wandb: WANDB_MODE=offline logs without an account)."""
+    log_project: str = "jugglerl"
+    """wandb / neptune project name."""
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILES:
@@ -92,6 +103,8 @@ class TrainConfig:
         for name in ("entropy_coef", "value_loss_coef", "max_grad_norm"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TrainConfig.{name} must be >= 0 (got {getattr(self, name)})")
+        if self.logger not in LOGGERS:
+            raise ValueError(f"TrainConfig.logger must be one of {', '.join(LOGGERS)} (got {self.logger!r})")
 
     @property
     def training_task_overrides(self) -> tuple[str, ...]:
@@ -112,7 +125,8 @@ class TrainConfig:
             "num_steps_per_env": self.steps_per_env,
             "save_interval": self.save_interval,
             "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
-            "logger": "tensorboard",
+            "logger": ("tensorboard" if self.logger == "tensorboard" else
+                       {"class_name": _WRITERS[self.logger], "project_name": self.log_project}),
             "check_for_nan": False,  # jugglerl's runner does its own check that names the term
             "algorithm": {
                 "class_name": "PPO",

@@ -70,6 +70,16 @@ def _rollout_bytes(cfg: TrainConfig) -> int:
     return cfg.steps_per_env * 4 * (4 * POLICY_OBS_DIM + 3 * 4 + 8)
 
 
+def check_logger(name: str) -> None:
+    """Raise ValueError (before anything is written) when the package of logger ``name`` is missing."""
+    import importlib.util
+
+    package = {"wandb": "wandb", "neptune": "neptune"}.get(name)
+    if package is not None and importlib.util.find_spec(package) is None:
+        raise ValueError(f"logger {name!r} needs the {package} package: pip install {package} "
+                         f"(or use the default logger, tensorboard)")
+
+
 def train(
     cfg: TrainConfig,
     out: Path,
@@ -95,7 +105,8 @@ def train(
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; give a run folder")
     check_memory(cfg.num_envs, ENV_BYTES + _rollout_bytes(cfg), device, "num_envs (--envs)")
-    # before the run folder is touched, so a bad override leaves nothing behind
+    # before the run folder is touched, so a bad override or a missing logger leaves nothing behind
+    check_logger(cfg.logger)
     task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), list(cfg.training_task_overrides))
     world = int(os.getenv("WORLD_SIZE", "1"))
     if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)
