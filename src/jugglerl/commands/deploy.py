@@ -11,8 +11,9 @@ from jugglerl.commands.options import add_json_arg, add_preset_arg, write_json
 
 def _add_security(p: argparse.ArgumentParser) -> None:
     p.add_argument("--key", type=Path, default=None,
-                   help="pre-shared key file (64 hex characters, mode 0600; `jugglerl deploy keygen`): LCP datagrams "
-                        "are authenticated with it and MAVLink commands signed")
+                   help="pre-shared key FILE (64 hex characters, mode 0600; `jugglerl deploy keygen`): LCP datagrams "
+                        "are authenticated with it and MAVLink commands signed (default: none, then --no-auth is "
+                        "required)")
     p.add_argument("--no-auth", action="store_true",
                    help="run without a key (unauthenticated: anyone who can reach the ports can inject; loopback "
                         "experiments only)")
@@ -99,7 +100,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     k = dsub.add_parser("keygen", help="write a new pre-shared key file (mode 0600) for --key",
                         description="Writes 32 random bytes as 64 hex characters; give the same file to the state "
                                     "sender, `deploy run` and the command receiver (twin or flight controller).")
-    k.add_argument("--out", type=Path, required=True, help="key file to write")
+    k.add_argument("--out", type=Path, required=True, metavar="FILE", help="key FILE to write")
     k.add_argument("--force", action="store_true", help="replace an existing key file")
     k.set_defaults(_deploy=_keygen)
 
