@@ -18,7 +18,8 @@ import sys
 
 from jugglerl import __version__
 
-COMMANDS = ("bench", "train", "eval", "compare", "experiment", "play", "curves", "export", "deploy", "sysid")
+COMMANDS = ("bench", "train", "eval", "compare", "experiment", "play", "view", "curves", "report", "export", "deploy",
+            "sysid")
 """Sub-command modules under jugglerl.commands, in --help order."""
 
 
