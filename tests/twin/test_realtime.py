@@ -9,11 +9,14 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from jugglerl.deploy.security import LinkSecurity, read_key_file, write_key_file
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import twin_preset, with_changes
 from jugglerl.twin.lockstep import run_lockstep
@@ -37,12 +40,18 @@ def _free_udp_port() -> int:
     return port
 
 
+KEY_FILE = write_key_file(Path(tempfile.mkdtemp()) / "lcp.key")
+SECURITY = LinkSecurity(read_key_file(KEY_FILE))
+"""Both ends share this key: LCP tags and MAVLink 2 signatures are checked."""
+
+
 def _runtime(onnx_path, state_port: int, command: str) -> subprocess.Popen:
     env = dict(os.environ, OMP_NUM_THREADS="1")
     src = os.path.join(os.path.dirname(__file__), "..", "..", "src")
     env["PYTHONPATH"] = os.path.abspath(src) + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.Popen([sys.executable, "-m", "jugglerl.cli", "deploy", "run", "--policy", str(onnx_path),
-                             "--state", f"udp://127.0.0.1:{state_port}", "--command", command, *RUNTIME_TIMING],
+                             "--state", f"lcp://127.0.0.1:{state_port}", "--command", command, "--key", str(KEY_FILE),
+                             *RUNTIME_TIMING],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
 
 
@@ -61,9 +70,9 @@ def test_real_time_and_lockstep_agree_within_noise(twin_onnx_path, onnx_policy):
     lock_apex = np.mean([z for r in lock for z in r.apex_z])
 
     sport, cport = _free_udp_port(), _free_udp_port()
-    proc = _runtime(twin_onnx_path, sport, f"udp://127.0.0.1:{cport}")
+    proc = _runtime(twin_onnx_path, sport, f"lcp://127.0.0.1:{cport}")
     rcfg = RealtimeConfig(seconds=SECONDS, release_height=1.65, seed=0, time_scale=SCALE)
-    twin = RealtimeTwin(cfg, rcfg, ("127.0.0.1", sport), ("127.0.0.1", cport))
+    twin = RealtimeTwin(cfg, rcfg, f"lcp://127.0.0.1:{sport}", f"lcp://127.0.0.1:{cport}", SECURITY)
     try:
         rt = twin.run()
     finally:
@@ -85,9 +94,9 @@ def test_mavlink_closed_loop_the_twin_is_the_flight_controller(twin_onnx_path):
     """`deploy run --command mavlink://...` flies the real-time twin, which decodes SET_ATTITUDE_TARGET."""
     cfg = replace(twin_preset("ideal"), trial_cap_s=4.0)
     sport, cport = _free_udp_port(), _free_udp_port()
-    proc = _runtime(twin_onnx_path, sport, f"mavlink://udp:127.0.0.1:{cport}")
+    proc = _runtime(twin_onnx_path, sport, f"mavlink://127.0.0.1:{cport}")
     rcfg = RealtimeConfig(seconds=4.0, release_height=1.65, seed=0, time_scale=SCALE)
-    twin = RealtimeTwin(cfg, rcfg, ("127.0.0.1", sport), ("127.0.0.1", cport), mavlink=True)
+    twin = RealtimeTwin(cfg, rcfg, f"lcp://127.0.0.1:{sport}", f"mavlink://127.0.0.1:{cport}", SECURITY)
     try:
         rt = twin.run()
         heartbeats, accepted = twin.rx.heartbeats, twin.rx.filter.accepted

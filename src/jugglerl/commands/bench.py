@@ -38,7 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="eager and/or compiled (default both)")
     p.add_argument("--repeats", type=int, default=None,
                    help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
-    p.add_argument("--steps", type=int, default=0,
+    p.add_argument("--steps", type=int, default=None,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
     add_device_arg(p)
     p.add_argument("--threads", type=int, default=None,
@@ -97,14 +97,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1 (omit it for automatic) (got {args.steps})")
     if args.train:
         return _run_train(args)
     if args.envs is None:
         args.envs = [1024, 4096, 16384]
     if args.threads is None:
         args.threads = 1
-    if args.steps < 0:
-        raise ValueError(f"--steps must be >= 0 (0: automatic) (got {args.steps})")
     global _quiet
     _quiet = not progress_enabled(args)
     device = resolve_device(args.device)
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         for mode in args.mode:
             for n in args.envs:
                 _log(f"[{mode} {n}] warm-up{' + compile' if mode == 'compiled' else ''} ...")
-                rec = bench_step(params, n, mode, device, dtype, args.repeats, args.steps, args.seed, _log)
+                rec = bench_step(params, n, mode, device, dtype, args.repeats, args.steps or 0, args.seed, _log)
                 lo, hi = rec["_spread"]
                 _log(f"[{mode} {n}] median {rec['env_steps_per_s'] / 1e6:.3f} M env-steps/s "
                      f"(range {lo / 1e6:.3f}-{hi / 1e6:.3f}; {rec['_steps']} steps x {args.repeats}; "

@@ -70,13 +70,14 @@ def controller_options(args: argparse.Namespace) -> ControllerOptions:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.devices import resolve_device
+    from jugglerl.devices import ENV_BYTES, check_memory, resolve_device
     from jugglerl.evaluation.evaluate import evaluate, format_result, losses_by_start
 
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1 (got {args.threads})")
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
+    check_memory(args.episodes, ENV_BYTES, device, "--episodes")  # before any controller allocates them
     task = make_task(args.preset, args.params, args.release_height, args.restitution, args.ball_mass)
     controller, name = make_controller(args.controller, task, args.episodes, device, controller_options(args))
     result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,

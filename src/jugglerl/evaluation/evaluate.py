@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field, replace
 import torch
 
 from jugglerl.controllers import Controller, reset_controller, task_for_controller
+from jugglerl.devices import ENV_BYTES, check_memory
 from jugglerl.progress import progress as show_progress
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
@@ -73,8 +74,11 @@ def evaluate(
     progress: bool = False,
 ) -> EvalResult:
     """Run ``episodes`` episodes of ``seconds`` each with ``controller`` (deterministic actions)."""
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1 (got {episodes})")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes (--episodes) must be an integer >= 1 (got {episodes})")
+    if not 0 < seconds < math.inf:
+        raise ValueError(f"seconds (--seconds) must be a finite number > 0 (got {seconds})")
+    check_memory(episodes, ENV_BYTES, device, "episodes (--episodes, one env each)")
     steps = int(round(seconds / task.control_dt))
     if steps < 1:
         raise ValueError(f"seconds must be >= {task.control_dt} (got {seconds})")

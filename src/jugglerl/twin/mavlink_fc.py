@@ -1,6 +1,6 @@
 """The twin as the flight controller on MAVLink: receives SET_ATTITUDE_TARGET, as PX4 offboard would.
 
-``jugglerl deploy run --command mavlink://udp:HOST:PORT`` sends body rates + normalised thrust
+``jugglerl deploy run --command mavlink://HOST:PORT`` sends body rates + normalised thrust
 (``deploy.mavlink_sink``); :class:`MavlinkCommandReceiver` binds that port, parses the datagrams with
 pymavlink, turns each SET_ATTITUDE_TARGET back into a ``CommandMsg`` in jugglerl's frames and keeps
 the newest one, with the receive interface the real-time twin uses (``fileno``, ``drain``, ``latest``,
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg
 from jugglerl.deploy.mavlink_sink import TYPE_MASK_ATTITUDE, TYPE_MASK_CTBR, MavlinkSinkConfig
+from jugglerl.deploy.security import LinkSecurity, allowed_sources, bind_address
 
 
 @dataclass
@@ -30,7 +31,7 @@ class ReceivedCommand:
 class _Counts:
     def __init__(self) -> None:
         self.accepted = 0
-        self.rejected = {"malformed": 0, "unsupported_type_mask": 0}
+        self.rejected = {"malformed": 0, "unsupported_type_mask": 0, "source": 0}
 
     @property
     def rejected_total(self) -> int:
@@ -40,13 +41,20 @@ class _Counts:
 class MavlinkCommandReceiver:
     """SET_ATTITUDE_TARGET on UDP ``host:port`` -> newest ``CommandMsg`` (see module docstring)."""
 
-    def __init__(self, host: str, port: int, max_thrust: float = MavlinkSinkConfig().max_thrust) -> None:
+    def __init__(self, host: str, port: int, max_thrust: float = MavlinkSinkConfig().max_thrust,
+                 security: LinkSecurity | None = None) -> None:
         from pymavlink.dialects.v20 import common as mavlink2
 
+        security = security or LinkSecurity()
+        ip = bind_address(host, "MAVLink command receiver")
+        self.allow = allowed_sources(ip, security, "MAVLink command receiver")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((host, port))
+        self.sock.bind((ip, port))
         self.sock.setblocking(False)
         self._parser = mavlink2.MAVLink(None)
+        if security.key is not None:  # as a flight controller with signing on: unsigned messages are refused
+            self._parser.signing.secret_key = security.key
+            self._parser.signing.allow_unsigned_callback = lambda _mav, _msg_id: False
         self.max_thrust = max_thrust
         self.latest: ReceivedCommand | None = None
         self.filter = _Counts()
@@ -70,9 +78,12 @@ class MavlinkCommandReceiver:
         n = 0
         while True:
             try:
-                data = self.sock.recv(4096)
+                data, addr = self.sock.recvfrom(4096)
             except BlockingIOError:
                 return n
+            if addr[0] not in self.allow:
+                self.filter.rejected["source"] += 1
+                continue
             try:
                 msgs = self._parser.parse_buffer(data) or []
             except Exception:  # pymavlink raises its own error types on bad bytes
@@ -80,6 +91,9 @@ class MavlinkCommandReceiver:
                 continue
             for m in msgs:
                 kind = m.get_type()
+                if kind == "BAD_DATA":  # e.g. a bad or missing signature
+                    self.filter.rejected["malformed"] += 1
+                    continue
                 if kind == "HEARTBEAT":
                     self.heartbeats += 1
                 elif kind == "SET_ATTITUDE_TARGET":

@@ -21,8 +21,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from jugglerl.deploy.lcp import MSG_COMMAND, CommandMsg
-from jugglerl.deploy.transport import BaselineTcpSender, LcpUdpReceiver, LcpUdpSender
+from jugglerl.deploy.endpoints import COMMAND_SOURCES, open_command_source, open_state_sink, parse_endpoint
+from jugglerl.deploy.lcp import CommandMsg
+from jugglerl.deploy.security import LinkSecurity
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import TwinConfig
 from jugglerl.twin.plant import Plant, flight_controller_command
@@ -54,10 +55,11 @@ class RealtimeConfig:
 
 
 class RealtimeTwin:
-    """Receives commands on ``command_bind``, sends estimated state to ``state_to`` (host, port)."""
+    """Binds ``command_url`` (``lcp://``, or ``mavlink://``: SET_ATTITUDE_TARGET, the twin as the flight
+    controller), sends estimated state to ``state_url`` (``lcp://`` or ``json+tcp://``), under ``security``."""
 
-    def __init__(self, twin: TwinConfig, cfg: RealtimeConfig, state_to: tuple[str, int],
-                 command_bind: tuple[str, int], baseline_state: bool = False, mavlink: bool = False) -> None:
+    def __init__(self, twin: TwinConfig, cfg: RealtimeConfig, state_url: str, command_url: str,
+                 security: LinkSecurity | None = None) -> None:
         self.twin, self.cfg = twin, cfg
         task = TaskConfig.preset(twin.task_preset)
         if cfg.release_height is not None:
@@ -66,13 +68,18 @@ class RealtimeTwin:
         self.plant = Plant(twin, task, 1, cfg.seed, cfg.seed)
         self.dt = self.plant.dt
         self.sensors = SensorSuite(twin.sensing, 1, [cfg.seed], self.dt, task.sim.quad.gravity, t_start=0.0)
-        self.tx = BaselineTcpSender(*state_to, timeout=cfg.start_timeout) if baseline_state else LcpUdpSender(*state_to)
-        if mavlink:  # the twin as the flight controller: SET_ATTITUDE_TARGET from `deploy run --command mavlink://`
+        cmd = parse_endpoint(command_url, (*COMMAND_SOURCES, "mavlink"))
+        if cmd.scheme == "mavlink":  # the twin as the flight controller: `deploy run --command mavlink://`
             from jugglerl.twin.mavlink_fc import MavlinkCommandReceiver
 
-            self.rx = MavlinkCommandReceiver(*command_bind)
+            self.rx = MavlinkCommandReceiver(cmd.host, cmd.port, security=security)
         else:
-            self.rx = LcpUdpReceiver(*command_bind, msg_type=MSG_COMMAND)
+            self.rx = open_command_source(command_url, security)
+        try:
+            self.tx = open_state_sink(state_url, security, timeout=cfg.start_timeout)
+        except Exception:
+            self.rx.close()
+            raise
         self.late_steps = 0
         self.apex_z: list[float] = []
 

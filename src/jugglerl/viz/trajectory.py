@@ -142,8 +142,8 @@ def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, s
     built for ``episodes`` envs. Memory: about 200 bytes per episode and step. ``progress``: report
     the steps on stderr (:func:`jugglerl.progress.progress`).
     """
-    if seconds <= 0:
-        raise ValueError(f"seconds must be > 0 (got {seconds})")
+    if not 0 < seconds <= 3600:  # also NaN and inf
+        raise ValueError(f"seconds (--seconds) must be a number in (0, 3600] (got {seconds})")
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     steps = max(1, round(seconds / task_cfg.control_dt))
