@@ -18,11 +18,14 @@ from jugglerl.training.checkpoints import load_policy
 
 
 def _observations(n: int = 256) -> torch.Tensor:
-    """Random observations and observations from the env (the distribution the policy sees)."""
+    """Random observations and observations from the env (the distribution the policy sees), as wide
+    as the shipped `real` policy's input (24, or 26 with the bounce features)."""
+    policy = load_policy("default", preset="real")
     gen = torch.Generator().manual_seed(1)
-    env = JuggleEnv(TaskConfig.preset("real"), num_envs=n // 2, seed=3)
+    task = TaskConfig.preset("real").with_overrides(bounce_features=policy.bounce_features)
+    env = JuggleEnv(task, num_envs=n // 2, seed=3)
     env_obs = env.observations()[0]
-    return torch.cat((torch.randn(n - n // 2, 24, generator=gen), env_obs), dim=0)
+    return torch.cat((torch.randn(n - n // 2, policy.obs_dim, generator=gen), env_obs), dim=0)
 
 
 def test_onnxruntime_matches_torch_within_1e5(onnx_path):
@@ -53,7 +56,9 @@ def test_metadata_names_and_opset(onnx_path):
     model = onnx.load(str(onnx_path))
     meta = {p.key: p.value for p in model.metadata_props}
     assert meta["jugglerl_format"] == EXPORT_FORMAT
-    assert json.loads(meta["obs_layout"]) == list(OBS_NAMES)
+    policy = load_policy("default", preset="real")
+    assert json.loads(meta["obs_layout"])[:24] == list(OBS_NAMES)
+    assert len(json.loads(meta["obs_layout"])) == policy.obs_dim
     mapping = json.loads(meta["action_mapping"])
     assert mapping["thrust_max_acc"] == 15.0 and mapping["mass"] == 1.09
     assert abs(mapping["rate_max"] - np.pi) < 1e-12
