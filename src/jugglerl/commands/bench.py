@@ -67,7 +67,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "--variant 'threads=1' --variant 'compile_update=0;parallel_update=0' (repeatable)")
     t.add_argument("--profile", default="cpu", help="--train: TrainConfig profile (default cpu)")
     t.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="--train: TrainConfig override for every variant, as in `jugglerl train --set` (repeatable)")
+                   help="--train: TrainConfig override for every variant, as in `jugglerl train --set` "
+                        "(repeatable; default: none)")
     return p
 
 

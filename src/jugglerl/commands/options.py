@@ -13,8 +13,10 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-DEFAULT_THREADS = 2
-"""torch CPU threads of every command that runs torch (the project is tuned for a 2-core laptop)."""
+DEFAULT_THREADS = 1
+"""torch CPU threads of every command that runs torch. One: on a 2-core machine two-thread kernels wait
+on each other whenever the other core is busy (BENCHMARKS.md, "Training throughput"), and training's PPO
+update already runs as two single-threaded streams."""
 
 PRESET_NAMES = ("paper-sim", "real", "twin")
 """Task presets (``jugglerl.task.config.PRESETS``; a test keeps the two equal without importing torch here)."""
