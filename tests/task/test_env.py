@@ -21,8 +21,12 @@ def _clone(state: task_step.TaskState) -> task_step.TaskState:
                                state.episode_step.clone(), replace(state.bounce))
 
 
+def _same(x: torch.Tensor | None, y: torch.Tensor | None) -> bool:
+    return x is y is None or (x is not None and y is not None and torch.equal(x, y))
+
+
 def _equal(a: task_step.TaskState, b: task_step.TaskState) -> bool:
-    sims = all(torch.equal(getattr(a.sim, f.name), getattr(b.sim, f.name)) for f in fields(a.sim))
+    sims = all(_same(getattr(a.sim, f.name), getattr(b.sim, f.name)) for f in fields(a.sim))
     trackers = all(torch.equal(getattr(a.tracker, f.name), getattr(b.tracker, f.name)) for f in fields(a.tracker))
     bounces = all(torch.equal(getattr(a.bounce, f.name), getattr(b.bounce, f.name)) for f in fields(a.bounce))
     return sims and trackers and bounces and torch.equal(a.prev_action, b.prev_action) and torch.equal(a.episode_step,

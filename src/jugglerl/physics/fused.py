@@ -16,7 +16,7 @@ import torch
 from jugglerl.params import SimParams
 from jugglerl.physics.ball import ball_drag_k
 from jugglerl.physics.consts import ROTOR_SPIN, Consts
-from jugglerl.physics.quadrotor import lag_coefficients, mean_square_lag
+from jugglerl.physics.quadrotor import mean_square_lag, step_lag
 from jugglerl.physics.racket import contact_env, friction_impulse, restitution_factor
 from jugglerl.physics.rate_controller import thrust_split
 
@@ -49,15 +49,15 @@ def step_components(
     quad, ctrl, racket = params.quad, params.controller, params.racket
     dt, n_sub = params.dt, params.substeps
     p, q, v, w, r, bp, bv, integ, filt = (list(x.unbind(0)) for x in rows)
-    e_sweet, e_outer, ball_mass = per_env
+    e_sweet, e_outer, ball_mass, motor_tc, thrust_scale = per_env
     cmd = list(command.unbind(0))
     top = quad.omega_max**2
-    base, headroom = thrust_split(cmd[0], quad)
+    base, headroom = thrust_split(cmd[0] if thrust_scale is None else cmd[0] * thrust_scale, quad)
     rate_cmd = cmd[1:]
     _, _, inv_mb, inv_k_lin = contact_env(e_sweet, e_outer, ball_mass, params).unbind(0)
     if params.ball_drag:
         k_drag = ball_drag_k(params.ball, ball_mass)
-    decay, k1, k2 = lag_coefficients(dt, quad.motor_time_constant)
+    decay, k1, k2 = step_lag(params, motor_tc)
     spin = ROTOR_SPIN
     half_top = 0.5 * top
     g = quad.gravity

@@ -38,7 +38,28 @@ def lag_coefficients(dt: float, time_constant: float) -> tuple[float, float, flo
     return decay, k1, k2
 
 
-def mean_square_lag(rotor: torch.Tensor, rotor_cmd: torch.Tensor, k1: float, k2: float) -> torch.Tensor:
+Lag = tuple[float, float, float] | tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+"""(decay, k1, k2) of :func:`lag_coefficients` / :func:`lag_coefficients_per_env`."""
+
+
+def lag_coefficients_per_env(dt: float, time_constant: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`lag_coefficients` for a (N,) tensor of per-env time constants: three (N,) tensors."""
+    decay = torch.exp(-dt / time_constant)
+    k1 = time_constant * (1.0 / dt) * (1.0 - decay)
+    k2 = time_constant * (0.5 / dt) * (1.0 - decay * decay)
+    return decay, k1, k2
+
+
+def step_lag(params: SimParams, time_constant: torch.Tensor | None) -> Lag:
+    """The rotor-lag coefficients of one control step: from ``params`` (floats) when ``time_constant``
+    is None, else per env ((N,) tensors, ``SimState.motor_time_constant``)."""
+    if time_constant is None:
+        return lag_coefficients(params.dt, params.quad.motor_time_constant)
+    return lag_coefficients_per_env(params.dt, time_constant)
+
+
+def mean_square_lag(rotor: torch.Tensor, rotor_cmd: torch.Tensor, k1: float | torch.Tensor,
+                    k2: float | torch.Tensor) -> torch.Tensor:
     """Exact sub-step mean of Omega^2 for rotor speeds ``rotor`` at the start and command ``rotor_cmd``."""
     b = rotor - rotor_cmd
     return rotor_cmd * rotor_cmd + b * (rotor_cmd * (2.0 * k1) + b * k2)
@@ -55,15 +76,17 @@ def rigid_body_rows(
     prods: torch.Tensor,
     params: SimParams,
     c: Consts,
+    lag: Lag | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Advance the drone by one sub-step.
 
     pos, vel: (3, N) world; quat: (4, N); omega: (3, N) body; rotor, rotor_cmd: (4, N) rad/s;
     rot: (9, N) row-major rotation matrix of ``quat``; prods: (3, N) gyro products of ``omega``
-    (from the rate controller). Returns (pos, quat, vel, omega, rotor).
+    (from the rate controller); ``lag``: :func:`step_lag` (None: the nominal rotor lag).
+    Returns (pos, quat, vel, omega, rotor).
     """
     dt = params.dt
-    decay, k1, k2 = lag_coefficients(dt, params.quad.motor_time_constant)
+    decay, k1, k2 = step_lag(params, None) if lag is None else lag
     acc = c.wrench(mean_square_lag(rotor, rotor_cmd, k1, k2))  # (4, N): T/m, tau/J
     rotor = torch.lerp(rotor_cmd, rotor, decay)
     vel = torch.addcmul(vel + c.gravity_dt, rot[2::3], acc[0], value=dt)  # rot[2::3]: body z in world

@@ -19,7 +19,7 @@ from jugglerl.params import SimParams
 from jugglerl.physics.ball import ball_drag_k, ball_step_rows
 from jugglerl.physics.consts import Consts, consts
 from jugglerl.physics.fused import step_components
-from jugglerl.physics.quadrotor import hover_rotor_speed, rigid_body_rows
+from jugglerl.physics.quadrotor import hover_rotor_speed, rigid_body_rows, step_lag
 from jugglerl.physics.racket import EVENT_ROWS, body_coords_rows, contact_env, contact_gathered, contact_masked
 from jugglerl.physics.rate_controller import rate_control_rows, thrust_split
 from jugglerl.physics.rotations import quat_rows_to_matrix
@@ -48,13 +48,16 @@ def reset(
     e_sweet: float | torch.Tensor | None = None,
     e_outer: float | torch.Tensor | None = None,
     ball_mass: float | torch.Tensor | None = None,
+    motor_time_constant: torch.Tensor | None = None,
+    thrust_scale: torch.Tensor | None = None,
 ) -> SimState:
     """A hovering, motionless drone at ``pos`` (N, 3) and a ball at ``ball_pos`` (N, 3).
 
     The drone is level unless ``quat`` (N, 4) is given. Rotors spin at the hover speed, so a hover
     command (thrust m g, zero rates) holds the state. ``ball_vel`` (N, 3) defaults to rest;
     ``e_sweet``/``e_outer``/``ball_mass`` are scalars or (N,) tensors (defaults from params).
-    Device and dtype follow ``pos``.
+    ``motor_time_constant`` (s) and ``thrust_scale`` are optional (N,) tensors of per-env airframe
+    perturbations (None: the nominal airframe, ``SimState`` docs). Device and dtype follow ``pos``.
     """
     if pos.dim() != 2 or pos.shape[1] != 3:
         raise ValueError(f"reset: pos must have shape (N, 3) (got {tuple(pos.shape)})")
@@ -88,6 +91,8 @@ def reset(
         e_sweet=e_s,
         e_outer=e_o,
         ball_mass=mass,
+        motor_time_constant=None if motor_time_constant is None else _per_env(motor_time_constant, 0.0, n, pos),
+        thrust_scale=None if thrust_scale is None else _per_env(thrust_scale, 1.0, n, pos),
     )
 
 
@@ -108,15 +113,16 @@ def _step_rows(
     """Tensor-only step in rows layout (what ``torch.compile`` sees).
 
     rows: (pos, quat, vel, omega, rotor_speed, ball_pos, ball_vel, rate_integral, rate_filtered) as
-    contiguous (K, N) tensors; per_env: (e_sweet, e_outer, ball_mass), (N,) each; command: (4, N)
-    CTBR rows.
+    contiguous (K, N) tensors; per_env: (e_sweet, e_outer, ball_mass, motor_time_constant,
+    thrust_scale), (N,) each (the last two may be None); command: (4, N) CTBR rows.
     ``gather_contacts`` selects the eager-CPU contact driver (data-dependent shapes) instead of the
     masked one. Returns (new rows, events (S, 9, N), contact (N, S) bool).
     """
     p, q, v, w, r, bp, bv, integ, filt = rows
-    e_sweet, e_outer, ball_mass = per_env
+    e_sweet, e_outer, ball_mass, motor_tc, thrust_scale = per_env
     quad, dt, n_sub = params.quad, params.dt, params.substeps
-    base, headroom = thrust_split(command[0], quad)
+    base, headroom = thrust_split(command[0] if thrust_scale is None else command[0] * thrust_scale, quad)
+    lag = step_lag(params, motor_tc)
     rate_cmd = command[1:]
     env = contact_env(e_sweet, e_outer, ball_mass, params)
     k_drag = ball_drag_k(params.ball, ball_mass) if params.ball_drag else None
@@ -129,7 +135,7 @@ def _step_rows(
         events = []
     for k in range(n_sub):
         rotor_cmd, integ, filt, prods = rate_control_rows(rate_cmd, w, integ, filt, base, headroom, params, c)
-        p, q, v, w, r = rigid_body_rows(p, q, v, w, r, rotor_cmd, rot, prods, params, c)
+        p, q, v, w, r = rigid_body_rows(p, q, v, w, r, rotor_cmd, rot, prods, params, c, lag)
         rot = quat_rows_to_matrix(q, c.quat_from_outer)
         bp, bv = ball_step_rows(bp, bv, k_drag, c.gravity, dt)
         if gather_contacts:
@@ -145,7 +151,7 @@ def _step_rows(
 def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
     rows = tuple(_rows(x) for x in (state.pos, state.quat, state.vel, state.omega, state.rotor_speed,
                                    state.ball_pos, state.ball_vel, state.rate_integral, state.rate_filtered))
-    return rows, (state.e_sweet, state.e_outer, state.ball_mass)
+    return rows, (state.e_sweet, state.e_outer, state.ball_mass, state.motor_time_constant, state.thrust_scale)
 
 
 def _wrap(
@@ -175,7 +181,7 @@ def step(state: SimState, command: torch.Tensor, params: SimParams) -> tuple[Sim
     rows, per_env = _state_rows(state)
     cmd = _rows(command.to(state.dtype))
     gather = state.device.type == "cpu"
-    if torch.is_inference_mode_enabled() or any(t.requires_grad for t in (*rows, *per_env, cmd)):
+    if torch.is_inference_mode_enabled() or any(t is not None and t.requires_grad for t in (*rows, *per_env, cmd)):
         out_rows, ev, contact = _step_rows(params, c, rows, per_env, cmd, gather)
         return _wrap(out_rows, per_env, ev, contact)
     # The ~300 small ops of a step run ~15 % faster in inference mode (no autograd dispatch). Inference

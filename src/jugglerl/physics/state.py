@@ -6,6 +6,7 @@ Quaternions are (w, x, y, z), body-to-world.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
 import torch
@@ -39,6 +40,12 @@ class SimState:
     """(N,) per-env restitution in the outer annulus."""
     ball_mass: torch.Tensor
     """(N,) per-env ball mass, kg."""
+    motor_time_constant: torch.Tensor | None = None
+    """(N,) per-env rotor lag T_m, s, or None: every env uses ``QuadParams.motor_time_constant``
+    (domain randomisation of the airframe, ``DomainRandomization.motor_time_constant``)."""
+    thrust_scale: torch.Tensor | None = None
+    """(N,) per-env thrust delivered per thrust commanded (battery sag, thrust-constant error), or
+    None: 1 (the flight controller's model is exact)."""
 
     @property
     def num_envs(self) -> int:
@@ -53,7 +60,7 @@ class SimState:
         return self.pos.dtype
 
     def clone(self) -> SimState:
-        return SimState(**{f.name: getattr(self, f.name).clone() for f in fields(self)})
+        return SimState(**{f.name: _map(getattr(self, f.name), torch.Tensor.clone) for f in fields(self)})
 
     def replace(self, **changes: torch.Tensor) -> SimState:
         return replace(self, **changes)
@@ -63,7 +70,11 @@ class SimState:
         out = {}
         for f in fields(self):
             a, b = getattr(self, f.name), getattr(other, f.name)
-            if a.dim() == 2 and a.T.is_contiguous():  # keep the simulator's rows layout (no copy next step)
+            if a is None or b is None:
+                if (a is None) != (b is None):
+                    raise ValueError(f"SimState.where: {f.name} is set in one state and None in the other")
+                out[f.name] = None
+            elif a.dim() == 2 and a.T.is_contiguous():  # keep the simulator's rows layout (no copy next step)
                 rows = torch.empty_like(a.T, memory_format=torch.contiguous_format)
                 out[f.name] = torch.where(mask.view(1, -1), b.T, a.T, out=rows).T
             else:
@@ -71,7 +82,13 @@ class SimState:
         return SimState(**out)
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> SimState:
-        return SimState(**{f.name: getattr(self, f.name).to(device=device, dtype=dtype) for f in fields(self)})
+        return SimState(**{f.name: _map(getattr(self, f.name), lambda t: t.to(device=device, dtype=dtype))
+                           for f in fields(self)})
+
+
+def _map(x: torch.Tensor | None, fn: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor | None:
+    """``fn(x)``, or None for an unset optional field."""
+    return None if x is None else fn(x)
 
 
 @dataclass

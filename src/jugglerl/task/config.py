@@ -65,6 +65,43 @@ class DomainRandomization:
     """Drone start x and y (nominal 0)."""
     ball_mass: Range = ()
     """Ball mass, kg (off by default; nominal BallParams.mass)."""
+    motor_time_constant: Range = ()
+    """Rotor lag T_m as a multiple of ``QuadParams.motor_time_constant`` (off by default; not in the
+    paper: the twin's airframe perturbation, ``robust`` recipe)."""
+    thrust_scale: Range = ()
+    """Thrust delivered per thrust commanded (off by default; not in the paper: battery sag and a wrong
+    thrust constant or mass, ``robust`` recipe)."""
+
+
+@dataclass(frozen=True)
+class Perception:
+    """What the policy sees instead of the true state (off by default: the paper trains on the true
+    state). Applied to the policy observation only (the critic sees the truth) and to the stream the
+    bounce memory is built from, as the deployment estimators feed ``StreamObservation``. Not in the
+    paper: the ``robust`` recipe uses it to train for the twin's sensing (task/perception.py)."""
+
+    delay_steps: Range = ()
+    """Per-env observation latency, in control steps (U[lo, hi] at reset, hi <= 1): the policy sees
+    the state ``d`` steps old, linearly interpolated between the last two states (estimator lag)."""
+    quad_pos: float = 0.0
+    """Std of white noise on the drone position, m."""
+    rot: float = 0.0
+    """Std of white noise on each rotation-matrix entry (~ attitude error, rad)."""
+    quad_vel: float = 0.0
+    """Std of white noise on the drone velocity, m/s."""
+    ball_pos: float = 0.0
+    """Std of white noise on the ball position, m."""
+    ball_vel: float = 0.0
+    """Std of white noise on the ball velocity, m/s."""
+
+    @property
+    def enabled(self) -> bool:
+        """Any perturbation is on."""
+        return bool(self.delay_steps) or any(getattr(self, f) > 0 for f in NOISE_BLOCKS)
+
+
+NOISE_BLOCKS = ("quad_pos", "rot", "quad_vel", "ball_pos", "ball_vel")
+"""Observation blocks (task.interface.OBS_SLICES) that ``Perception`` can add noise to."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +146,8 @@ class TaskConfig:
     """Reward term weights."""
     dr: DomainRandomization = field(default_factory=DomainRandomization)
     """Domain randomisation at reset."""
+    perception: Perception = field(default_factory=Perception)
+    """Observation noise and latency in training (off: the policy sees the true state, the paper)."""
     privileged_physics: bool = False
     """Add restitution and ball mass to the critic observation."""
     bounce_features: bool = False
@@ -131,6 +170,18 @@ class TaskConfig:
             rng = getattr(self.dr, fname)
             if len(rng) not in (0, 2) or (len(rng) == 2 and rng[0] > rng[1]):
                 raise ValueError(f"DomainRandomization.{fname} must be () or (lo, hi) with lo <= hi (got {rng})")
+        for fname in ("motor_time_constant", "thrust_scale"):
+            rng = getattr(self.dr, fname)
+            if rng and rng[0] <= 0:
+                raise ValueError(f"DomainRandomization.{fname} must be > 0 (got {rng})")
+        pr = self.perception
+        if pr.delay_steps and (len(pr.delay_steps) != 2
+                               or not 0.0 <= pr.delay_steps[0] <= pr.delay_steps[1] <= 1.0):
+            raise ValueError(f"Perception.delay_steps must be () or (lo, hi) with 0 <= lo <= hi <= 1 "
+                             f"(got {pr.delay_steps})")
+        for fname in NOISE_BLOCKS:
+            if getattr(pr, fname) < 0:
+                raise ValueError(f"Perception.{fname} must be >= 0 (got {getattr(pr, fname)})")
         lo, hi = self.dr.restitution if self.dr.restitution else (0.0, 1.0)
         if not 0.0 <= lo <= hi <= 1.0:
             raise ValueError(f"DomainRandomization.restitution must lie in [0, 1] (got {self.dr.restitution})")

@@ -144,7 +144,7 @@ class JuggleEnv:
     # ----------------------------------------------------------------------------------------------
     def step(self, action: torch.Tensor) -> StepResult:
         """Advance all envs by one 50 Hz control step. action: (N, 4) in [-1, 1] (clipped)."""
-        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action)
+        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action, self.generator)
         episode = self._accumulate(tr)
         final_obs, final_critic = task_step.observe(self.cfg, after, tr.obs_base)
         done = tr.done

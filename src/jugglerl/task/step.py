@@ -30,6 +30,7 @@ from jugglerl.task.config import TaskConfig
 from jugglerl.task.events import HitTracker, StepEvents, update_events
 from jugglerl.task.interface import ACTION_DIM, action_to_ctbr, hover_action
 from jugglerl.task.observations import critic_observation, policy_observation
+from jugglerl.task.perception import perceive, sample_delay
 from jugglerl.task.rewards import reward_terms
 from jugglerl.task.terminations import termination_causes
 
@@ -51,6 +52,11 @@ class TaskState:
     """(N,) int64 control steps into the episode."""
     bounce: BounceMemory
     """Memory of the episode's bounces (the bounce features; updated only with ``cfg.bounce_features``)."""
+    seen: torch.Tensor | None = None
+    """(N, POLICY_OBS_DIM) what the policy perceives of the current state (``cfg.perception`` on), or
+    None: the true observation (task/perception.py)."""
+    obs_delay: torch.Tensor | None = None
+    """(N,) per-env observation latency in control steps (``cfg.perception.delay_steps``), or None."""
 
     @property
     def num_envs(self) -> int:
@@ -64,7 +70,16 @@ class TaskState:
             prev_action=torch.where(mask.unsqueeze(-1), other.prev_action, self.prev_action),
             episode_step=torch.where(mask, other.episode_step, self.episode_step),
             bounce=self.bounce.where(mask, other.bounce),
+            seen=_where_optional(mask, other.seen, self.seen),
+            obs_delay=_where_optional(mask, other.obs_delay, self.obs_delay),
         )
+
+
+def _where_optional(mask: torch.Tensor, a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
+    """``torch.where(mask, a, b)`` per row, for fields that are None when their feature is off."""
+    if a is None or b is None:
+        return None
+    return torch.where(mask.view(-1, *([1] * (a.dim() - 1))), a, b)
 
 
 @dataclass
@@ -103,33 +118,49 @@ class Transition:
 def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
                   dtype: torch.dtype = torch.float32) -> TaskState:
     """N fresh episodes: initial states from the domain randomisation, fresh hit memory, hover as the
-    previous action, step 0, empty bounce memory. Draws from ``gen`` exactly as ``sample_initial_state``."""
+    previous action, step 0, empty bounce memory. Draws from ``gen`` as ``sample_initial_state``, then
+    (``cfg.perception`` on) the observation latencies; the first perceived observation is the truth."""
+    sim = sample_initial_state(cfg, n, gen, device, dtype)
+    seen = delay = None
+    if cfg.perception.enabled:
+        delay = sample_delay(cfg.perception, n, gen, device, dtype)
+        seen = policy_observation(sim.pos, sim.quat, sim.vel, sim.ball_pos, sim.ball_vel)
     return TaskState(
-        sim=sample_initial_state(cfg, n, gen, device, dtype),
+        sim=sim,
         tracker=HitTracker.initial(n, device),
         prev_action=hover_action(cfg, device).expand(n, ACTION_DIM).clone(),
         episode_step=torch.zeros(n, dtype=torch.long, device=device),
         bounce=BounceMemory.initial(n, device, dtype),
+        seen=seen,
+        obs_delay=delay,
     )
 
 
 def observe(cfg: TaskConfig, state: TaskState, base: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(policy obs (N, D), critic obs (N, D + 1|3)) of ``state``; D = ``cfg.policy_obs_dim`` (24, or 26
-    with the bounce features). ``base``: the state's (N, POLICY_OBS_DIM) part if already built."""
+    with the bounce features). ``base``: the state's true (N, POLICY_OBS_DIM) part if already built.
+    The policy sees ``state.seen`` where perception is on; the critic always sees the truth."""
     s = state.sim
-    obs = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel) if base is None else base
+    true = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel) if base is None else base
+    obs = true if state.seen is None else state.seen
     if cfg.bounce_features:
-        obs = torch.cat((obs, state.bounce.features()), dim=-1)
+        features = state.bounce.features()
+        obs = torch.cat((obs, features), dim=-1)
+        true = obs if state.seen is None else torch.cat((true, features), dim=-1)
+    else:
+        true = obs if state.seen is None else true
     progress = state.episode_step.to(obs.dtype) / cfg.episode_length
     if cfg.privileged_physics:
-        return obs, critic_observation(obs, progress, s.e_sweet, s.ball_mass)
-    return obs, critic_observation(obs, progress)
+        return obs, critic_observation(true, progress, s.e_sweet, s.ball_mass)
+    return obs, critic_observation(true, progress)
 
 
-def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Tensor) -> tuple[TaskState, Transition]:
+def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Tensor,
+         gen: torch.Generator | None = None) -> tuple[TaskState, Transition]:
     """Advance every env by one control step; finished envs are *not* reset (see the module docstring).
 
-    action: (N, ACTION_DIM) in [-1, 1] (clipped); ``physics`` from ``physics.make_step(cfg.sim)``.
+    action: (N, ACTION_DIM) in [-1, 1] (clipped); ``physics`` from ``physics.make_step(cfg.sim)``;
+    ``gen``: where the observation noise is drawn from (``cfg.perception``; unused when it is off).
     Returns (state after the step, transition).
     """
     prev = state.sim
@@ -153,11 +184,17 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     truncated = (episode_step >= cfg.episode_length) & ~terminated
     causes["time_out"] = truncated
     base = policy_observation(sim.pos, sim.quat, sim.vel, sim.ball_pos, sim.ball_vel)
-    bounce = state.bounce
-    if cfg.bounce_features:
+    bounce, seen = state.bounce, None
+    if cfg.bounce_features or state.seen is not None:
         prev_base = policy_observation(prev.pos, prev.quat, prev.vel, prev.ball_pos, prev.ball_vel)
-        bounce = update_bounce_memory(bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity)
-    new = TaskState(sim=sim, tracker=tracker, prev_action=action, episode_step=episode_step, bounce=bounce)
+        before, after = prev_base, base
+        if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one
+            seen = perceive(cfg.perception, base, prev_base, state.obs_delay, gen)
+            before, after = state.seen, seen
+        if cfg.bounce_features:
+            bounce = update_bounce_memory(bounce, before, after, cfg.control_dt, cfg.sim.quad.gravity)
+    new = TaskState(sim=sim, tracker=tracker, prev_action=action, episode_step=episode_step, bounce=bounce,
+                    seen=seen, obs_delay=state.obs_delay)
     return new, Transition(reward, terms, terminated, truncated, causes, ev, contacts, action, base)
 
 
@@ -187,10 +224,18 @@ def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: 
 
     pos = torch.stack((u(dr.quad_xy, 0.0), u(dr.quad_xy, 0.0), u(dr.quad_z, 1.0)), dim=-1)
     ball = torch.stack((u(dr.ball_xy, 0.0), u(dr.ball_xy, 0.0), u(dr.ball_z, cfg.release_height)), dim=-1)
+    e_sweet = u(dr.restitution, cfg.sim.racket.e_sweet)
+    ball_mass = u(dr.ball_mass, cfg.sim.ball.mass)
+    # airframe perturbations (off by default: None keeps the nominal fast path); drawn last, so the
+    # random stream of the other fields does not depend on them
+    motor_tc = u(dr.motor_time_constant, 1.0) * cfg.sim.quad.motor_time_constant if dr.motor_time_constant else None
+    thrust_scale = u(dr.thrust_scale, 1.0) if dr.thrust_scale else None
     return sim_reset(
         cfg.sim, pos, ball,
-        e_sweet=u(dr.restitution, cfg.sim.racket.e_sweet),
+        e_sweet=e_sweet,
         e_outer=torch.full((n,), cfg.sim.racket.e_outer, device=device, dtype=dtype),
-        ball_mass=u(dr.ball_mass, cfg.sim.ball.mass),
+        ball_mass=ball_mass,
+        motor_time_constant=motor_tc,
+        thrust_scale=thrust_scale,
     )
 

@@ -66,7 +66,8 @@ class TrainConfig:
     """Named training recipe (RECIPES): task fields changed for training only. 'paper' trains on the
     preset exactly as the paper defines it; 'wide-release' widens the ball release x, y to U[-0.12,
     0.12] m (the previous default); 'adaptive' (default) adds the bounce-memory observation and the
-    apex-shaping reward (docs/training.md)."""
+    apex-shaping reward (docs/training.md); 'robust' is 'adaptive' trained for the twin: rotor-lag
+    and thrust randomisation, observation latency and noise (docs/training.md, "Robust recipe")."""
     task_overrides: tuple[str, ...] = ()
     """More task fields changed for training only, as ``FIELD=VALUE``, applied after the recipe's
     (``train --task`` appends to these; evaluation uses the preset as is)."""
@@ -168,6 +169,10 @@ RECIPES: dict[str, tuple[str, ...]] = {
     "paper": (),
     "wide-release": ("dr.ball_xy=-0.12,0.12",),
     "adaptive": ("dr.ball_xy=-0.12,0.12", "bounce_features=true", "rewards.apex_shaping=25"),
+    "robust": ("dr.ball_xy=-0.12,0.12", "bounce_features=true", "rewards.apex_shaping=25",
+               "dr.motor_time_constant=0.8,1.25", "dr.thrust_scale=0.9,1.04",
+               "perception.delay_steps=0,0.75", "perception.quad_pos=0.002", "perception.rot=0.005",
+               "perception.quad_vel=0.03", "perception.ball_pos=0.003", "perception.ball_vel=0.05"),
 }
 """Recipe name -> task overrides for training (see ``TrainConfig.recipe``)."""
 
