@@ -5,9 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
+from jugglerl.controllers import task_for_controller
 from jugglerl.overrides import OverrideError, apply_overrides, convert
 from jugglerl.registry import CONTROLLERS, ControllerOptions, UnknownNameError, make_controller, make_env, make_task
 from jugglerl.task.config import PRESETS, TaskConfig
+from jugglerl.task.env import JuggleEnv
 
 
 def test_unknown_names_list_the_valid_ones() -> None:
@@ -27,9 +29,10 @@ def test_make_task_fixed_values_switch_randomisation_off() -> None:
 
 def test_make_env_and_controllers_act_on_its_observation() -> None:
     env = make_env("real", 3, seed=1)
-    obs, _ = env.observations()
     for name in CONTROLLERS:
         ctrl, label = make_controller(name, env.cfg, 3, options=ControllerOptions(seed=1))
+        # the env a controller runs in carries the observation it needs (the shipped policy: bounce features)
+        obs, _ = JuggleEnv(task_for_controller(ctrl, env.cfg), 3, seed=1).observations()
         action = ctrl.act(obs)
         assert action.shape == (3, 4) and bool(torch.isfinite(action).all()) and label
     with pytest.raises(TypeError, match="preset name"):
