@@ -35,13 +35,16 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
     from jugglerl.deploy.export import OnnxPolicy
     from jugglerl.deploy.fake_vehicle import scripted_state
     from jugglerl.deploy.runtime import state_observation
+    from jugglerl.task.bounce_memory import StreamObservation
     from jugglerl.task.config import TaskConfig
     from jugglerl.task.interface import action_to_ctbr
 
     policy = OnnxPolicy(policy_path)
     task = TaskConfig.preset(policy.preset)
+    # the runtime's observation builder (24-d, + the bounce memory for policies trained with it)
+    observation = StreamObservation(getattr(policy, "bounce_features", False), 0.02, task.sim.quad.gravity)
     rng = np.random.default_rng(seed)
-    obs = rng.normal(size=(iters, 1, 24)).astype(np.float32)
+    obs = rng.normal(size=(iters, 1, observation.width)).astype(np.float32)
     for i in range(200):
         policy(obs[i])
     infer = np.empty(iters)
@@ -54,7 +57,7 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
     for i in range(cycle.size):
         msg = scripted_state(i * 0.02, cfg)
         t = time.perf_counter_ns()
-        a = policy(state_observation(msg))
+        a = policy(observation(state_observation(msg)))
         action_to_ctbr(torch.from_numpy(a), task)
         cycle[i] = time.perf_counter_ns() - t
     return {"bench": "onnx", "policy": str(policy_path), "iters": iters,
