@@ -4,22 +4,59 @@ from __future__ import annotations
 
 import torch
 
+from jugglerl.physics.state import ContactEvents
 from jugglerl.task.env import JuggleEnv
+from jugglerl.task.events import HitTracker, update_events
 from tests.task.conftest import AltitudeHold, fixed_task
 
+N_ENVS, SUBSTEPS = 2, 4
+"""Batch of the rule-level tests: two envs, four physics sub-steps per control step."""
 
-def run(task, steps: int, n: int = 1):
+
+def run(task, steps: int, n: int = 1, z_ref: float = 1.0, stop_when_done: bool = True):
+    """Step an altitude-hold controller (at ``z_ref``) for ``steps`` control steps; the step results.
+    Stops after env 0's episode ends unless ``stop_when_done`` is False (the env auto-resets)."""
     env = JuggleEnv(task, n, seed=0)
-    ctrl = AltitudeHold(task)
+    ctrl = AltitudeHold(task, z_ref=z_ref)
     obs, _ = env.observations()
     log = []
     for _ in range(steps):
         r = env.step(ctrl.act(obs))
         obs = r.obs
         log.append(r)
-        if bool(r.done[0]):
+        if stop_when_done and bool(r.done[0]):
             break
     return log
+
+
+def centre_contact(speed: float) -> ContactEvents:
+    """Every env's ball hits the racket centre in sub-step 1 at world z 1.05 m (inside the [0.8, 1.2] m
+    contact window), approach speed ``speed`` m/s, restitution 0.8."""
+    contact = torch.zeros(N_ENVS, SUBSTEPS, dtype=torch.bool)
+    contact[:, 1] = True
+    world = torch.zeros(N_ENVS, SUBSTEPS, 3)
+    world[:, :, 2] = 1.05
+    return ContactEvents(contact, torch.zeros(N_ENVS, SUBSTEPS, 2), torch.zeros(N_ENVS, SUBSTEPS),
+                         torch.full((N_ENVS, SUBSTEPS), speed), torch.full((N_ENVS, SUBSTEPS), 0.8), world)
+
+
+def no_contact() -> ContactEvents:
+    """A control step without racket contacts."""
+    zeros = torch.zeros(N_ENVS, SUBSTEPS)
+    return ContactEvents(torch.zeros(N_ENVS, SUBSTEPS, dtype=torch.bool), torch.zeros(N_ENVS, SUBSTEPS, 2), zeros,
+                         zeros, zeros, torch.zeros(N_ENVS, SUBSTEPS, 3))
+
+
+def ball_z_vel(*vz: float) -> torch.Tensor:
+    """(N_ENVS, 3) ball velocities (0, 0, vz); one value for all envs or one per env."""
+    vz = vz * N_ENVS if len(vz) == 1 else vz
+    return torch.tensor([[0.0, 0.0, v] for v in vz])
+
+
+def apex_step(tracker: HitTracker, task):
+    """A contact-free step in which the ball (at 1.70 m, in the apex window) turns from rising to falling."""
+    return update_events(tracker, no_contact(), torch.tensor([[0.0, 0.0, 1.70]] * N_ENVS), ball_z_vel(0.05),
+                         ball_z_vel(-0.15), task)
 
 
 def test_bounces_from_hovering_racket_are_scored_by_apex_window():
@@ -56,30 +93,16 @@ def test_dribbling_scores_no_successful_hits():
 def test_contact_outside_window_is_not_a_hit():
     # hold the drone at 1.3 m: contacts at ~1.36 m are above the [0.8, 1.2] window
     task = fixed_task(release=2.0, e=0.95, reaction=False)
-    env = JuggleEnv(task, 1, seed=0)
-    ctrl = AltitudeHold(task, z_ref=1.3)
-    obs, _ = env.observations()
-    contacts = hits = 0
-    for _ in range(120):
-        r = env.step(ctrl.act(obs))
-        obs = r.obs
-        contacts += int(r.events.contact[0])
-        hits += int(r.events.hit[0])
+    log = run(task, 120, z_ref=1.3, stop_when_done=False)
+    contacts = sum(int(r.events.contact[0]) for r in log)
+    hits = sum(int(r.events.hit[0]) for r in log)
     assert contacts >= 1 and hits == 0
 
 
 def test_double_contact_is_wrong_hit_and_terminates():
     task = fixed_task(release=1.3, e=0.3)
-    env = JuggleEnv(task, 1, seed=0)
-    ctrl = AltitudeHold(task)
-    obs, _ = env.observations()
-    ended = None
-    for _ in range(200):
-        r = env.step(ctrl.act(obs))
-        obs = r.obs
-        if bool(r.done[0]):
-            ended = {k: bool(v[0]) for k, v in r.causes.items()}
-            break
+    log = run(task, 200)
+    ended = {k: bool(v[0]) for k, v in log[-1].causes.items()} if bool(log[-1].done[0]) else None
     # a low-restitution bounce never reaches an apex high above the racket: the ball settles, and the
     # second contact before any apex... or after a tiny apex; either way the episode ends by a rule
     assert ended is not None
@@ -87,30 +110,17 @@ def test_double_contact_is_wrong_hit_and_terminates():
 
 
 def test_wrong_hit_rule_unit():
-    from jugglerl.physics.state import ContactEvents
-    from jugglerl.task.events import HitTracker, update_events
-
     task = fixed_task()
-    n, s = 2, 4
-    contact = torch.zeros(n, s, dtype=torch.bool)
-    contact[:, 1] = True
-    world = torch.zeros(n, s, 3)
-    world[:, :, 2] = 1.05
-    ev = ContactEvents(contact, torch.zeros(n, s, 2), torch.zeros(n, s), torch.full((n, s), 3.0),
-                       torch.full((n, s), 0.8), world)
-    tr = HitTracker.initial(n, torch.device("cpu"))
+    tr = HitTracker.initial(N_ENVS, torch.device("cpu"))
     tr.armed[1] = False  # env 1: ball was hit and has not passed an apex since
-    vel_in = torch.tensor([[0.0, 0.0, -3.0]] * n)
-    tr2, out = update_events(tr, ev, torch.zeros(n, 3), vel_in, -vel_in, task)
+    vel_in = ball_z_vel(-3.0)
+    tr2, out = update_events(tr, centre_contact(3.0), torch.zeros(N_ENVS, 3), vel_in, -vel_in, task)
     assert out.hit.tolist() == [True, False]
     assert out.wrong_hit.tolist() == [False, True]
     assert tr2.pending.tolist() == [True, False]
     assert tr2.armed.tolist() == [False, False]
     # apex: v_z turns + -> -, no contact; success because the apex is in the window
-    ev0 = ContactEvents(torch.zeros(n, s, dtype=torch.bool), *[torch.zeros_like(x) for x in ev.__dict__.values()][1:])
-    prev_pos = torch.tensor([[0.0, 0.0, 1.70]] * n)
-    tr3, out2 = update_events(tr2, ev0, prev_pos, torch.tensor([[0.0, 0.0, 0.05]] * n),
-                              torch.tensor([[0.0, 0.0, -0.15]] * n), task)
+    tr3, out2 = apex_step(tr2, task)
     assert out2.apex.tolist() == [True, True]
     assert out2.success.tolist() == [True, False]
     assert tr3.armed.tolist() == [True, True]
@@ -121,25 +131,13 @@ def test_slow_recovery_hit_counts_by_eq4_but_is_not_rewarded():
     """A contact inside the window after a low apex (the ball falls slower than the anti-dribble gate)
     is a hit by Eq. 4a; when its apex lands in the window it is a successful hit, although it pays no
     r_hit (the gate shapes the reward only)."""
-    from jugglerl.physics.state import ContactEvents
-    from jugglerl.task.events import HitTracker, update_events
-
     task = fixed_task()
-    n, s = 2, 4
-    contact = torch.zeros(n, s, dtype=torch.bool)
-    contact[:, 1] = True
-    world = torch.zeros(n, s, 3)
-    world[:, :, 2] = 1.05
-    ev = ContactEvents(contact, torch.zeros(n, s, 2), torch.zeros(n, s), torch.full((n, s), 1.0),
-                       torch.full((n, s), 0.8), world)
-    tr = HitTracker.initial(n, torch.device("cpu"))
+    tr = HitTracker.initial(N_ENVS, torch.device("cpu"))
     # env 0 falls slowly (1 m/s, below the ~2.2 m/s gate), env 1 fast (3 m/s)
-    vel_in = torch.tensor([[0.0, 0.0, -1.0], [0.0, 0.0, -3.0]])
     assert task.incoming_speed_gate > 1.0
-    tr2, out = update_events(tr, ev, torch.zeros(n, 3), vel_in, torch.tensor([[0.0, 0.0, 5.0]] * n), task)
+    tr2, out = update_events(tr, centre_contact(1.0), torch.zeros(N_ENVS, 3), ball_z_vel(-1.0, -3.0),
+                             ball_z_vel(5.0), task)
     assert out.hit.tolist() == [True, True]
     assert out.rewarded_hit.tolist() == [False, True]
-    ev0 = ContactEvents(torch.zeros(n, s, dtype=torch.bool), *[torch.zeros_like(x) for x in ev.__dict__.values()][1:])
-    _, out2 = update_events(tr2, ev0, torch.tensor([[0.0, 0.0, 1.70]] * n), torch.tensor([[0.0, 0.0, 0.05]] * n),
-                            torch.tensor([[0.0, 0.0, -0.15]] * n), task)
+    _, out2 = apex_step(tr2, task)
     assert out2.success.tolist() == [True, True]

@@ -3,7 +3,7 @@
 The position update uses p += v dt + a dt^2 / 2 with the acceleration at the start of the sub-step,
 which is exact for drag-free flight (so bounce heights are not biased by the integrator) and
 first-order accurate in the drag term (tests/physics/test_ball.py checks it against the closed-form
-v(t) = -v_t tanh(g t / v_t)).
+v(t) = -v_t tanh(g t / v_t)). Vectors in either layout of :mod:`jugglerl.physics.vec`.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import math
 import torch
 
 from jugglerl.params import BallParams
+from jugglerl.physics.vec import Vec
 
 
 def ball_drag_k(ball: BallParams, ball_mass: torch.Tensor) -> torch.Tensor:
@@ -21,12 +22,10 @@ def ball_drag_k(ball: BallParams, ball_mass: torch.Tensor) -> torch.Tensor:
     return (0.5 * ball.air_density * ball.drag_coefficient * area) / ball_mass
 
 
-def ball_step_rows(
-    pos: torch.Tensor, vel: torch.Tensor, k: torch.Tensor | None, gravity: torch.Tensor, dt: float
-) -> tuple[torch.Tensor, torch.Tensor]:
+def ball_step_rows(pos: Vec, vel: Vec, k: torch.Tensor | None, gravity: Vec, dt: float) -> tuple[Vec, Vec]:
     """Advance the ball by dt.
 
-    pos, vel: (3, N) world; k: (N,) drag constant or None (no drag); gravity: (3, 1) (0, 0, -g).
+    pos, vel: (3, N) world; k: (N,) drag constant or None (no drag); gravity: (0, 0, -g) (:attr:`Consts.gravity`).
     Returns (pos, vel), (3, N) each.
     """
     if k is None:

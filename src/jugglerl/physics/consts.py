@@ -1,6 +1,7 @@
 """Constants of the physics step derived once from :class:`SimParams` (rotor layout, PID + mixer
-matrix, wrench map, gravity, quaternion maps), shared by the rows-layout modules
-(rate_controller, quadrotor, sim) and the per-component compiled step (fused)."""
+matrix, wrench map, gravity, inertia, quaternion maps), in both vector layouts of
+:mod:`jugglerl.physics.vec`: (K, 1) tensors for the eager rows step, Python floats for the compiled
+components step (``Consts.components``). The matrices are :class:`LinearMap` s, which serve both."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import torch
 from jugglerl.params import QuadParams, SimParams
 from jugglerl.physics.linmap import LinearMap
 from jugglerl.physics.rotations import quat_pure_product_matrix
+from jugglerl.physics.vec import Comps, Vec
 
 ROTOR_ANGLES_DEG = (45.0, 135.0, 225.0, 315.0)
 """Rotor azimuths in the body frame (X layout); rotor j sits at arm * (cos, sin, 0)."""
@@ -35,33 +37,35 @@ def allocation_matrix(quad: QuadParams) -> torch.Tensor:
 
 @dataclass(frozen=True)
 class Consts:
-    """Tensors derived from :class:`SimParams` once per (params, device, dtype). Shapes in brackets."""
+    """Constants derived from :class:`SimParams` once per (params, device, dtype). Shapes in brackets;
+    a vector constant is a [K, 1] tensor here and a Comps of K floats in :attr:`components`."""
 
     pid_mix: LinearMap
     """[5, 12] maps [e; I; dw_f; gyro products] to [4 roll/pitch deltas; yaw delta] in Omega^2 units
     (rotor force / k_f, (rad/s)^2), so the mixer output feeds the square root directly."""
-    spin: torch.Tensor
+    spin: Vec
     """[4, 1] rotor spin signs."""
-    spin_half: torch.Tensor
+    spin_half: Vec
     """[4, 1] -spin * Omega_max^2 / 2 (for the yaw headroom)."""
     wrench: LinearMap
     """[4, 4] maps Omega^2 to [T / m; tau / J] (linear and angular accelerations)."""
-    gyro_inv_j: torch.Tensor
+    gyro_inv_j: Vec
     """[3, 1] ((J_z - J_y) / J_x, ...): (omega x J omega) / J = gyro_inv_j * (w_y w_z, w_z w_x, w_x w_y)."""
-    gyro_inv_j_f: tuple[float, float, float]
-    """The same as Python floats (for the per-component compiled step)."""
-    gravity_dt: torch.Tensor
+    gravity_dt: Vec
     """[3, 1] (0, 0, -g dt)."""
-    gravity: torch.Tensor
+    gravity: Vec
     """[3, 1] (0, 0, -g)."""
+    inertia: Vec
+    """[3, 1] (J_x, J_y, J_z), kg m^2."""
+    inv_inertia_xy: Vec
+    """[2, 1] (1 / J_x, -1 / J_y): the rate change per unit (y, x) lever of a normal impact impulse."""
     quat_from_outer: LinearMap
     """[9, 16] rotation matrix (row-major) from the outer product q q^T of a unit quaternion."""
-    quat_mul: torch.Tensor
+    quat_mul: LinearMap
     """[12, 4] E with q x (0, v) = sum_k v_k E_k q (rotations.quat_pure_product_matrix)."""
-    x_layout: dict[str, float]
-    """Python-float coefficients of the X layout for the per-component compiled step: roll/pitch
-    deltas rp0 = a01 tau_x + a02 tau_y, rp1 = a11 tau_x + a12 tau_y (rp2 = -rp0, rp3 = -rp1), yaw delta
-    y0 tau_z (Omega^2 units per N m), and wrench gains w_t, w_x, w_y, w_z (see fused.py)."""
+    components: Consts | None = None
+    """The same constants for the components layout (vectors as Comps of Python floats); None on
+    that set itself."""
 
 
 @lru_cache(maxsize=64)
@@ -88,10 +92,10 @@ def consts(params: SimParams, device: torch.device, dtype: torch.dtype) -> Const
                 m[:4, col] = a_inv[:, 1 + axis] * blocks[term, axis]
             else:
                 m[4, col] = y0 * blocks[term, axis]
+    kw = {"device": device, "dtype": dtype}
     wrench = a * quad.k_f
     wrench[0] /= quad.mass
     wrench[1:] /= j.unsqueeze(-1)
-    nominal_wrench = wrench.clone()
     wrench = wrench * torch.tensor(quad.rotor_thrust_scale, dtype=torch.float64)  # the mixer keeps a_inv
     b = torch.zeros(9, 4, 4, dtype=torch.float64)
     w, x, y, z = range(4)
@@ -108,32 +112,14 @@ def consts(params: SimParams, device: torch.device, dtype: torch.dtype) -> Const
     }.items():
         for p, q, coef in terms:
             b[3 * r + cc, p, q] += coef
-    x_layout = _x_layout(a_inv, nominal_wrench, y0, quad.k_f)
-    kw = {"device": device, "dtype": dtype}
-    return Consts(
-        pid_mix=LinearMap(m.to(**kw)),
-        spin=spin.unsqueeze(-1).to(**kw),
-        spin_half=(-0.5 * quad.omega_max**2 * spin).unsqueeze(-1).to(**kw),
-        wrench=LinearMap(wrench.to(**kw)),
-        gyro_inv_j=(gyro / j).unsqueeze(-1).to(**kw),
-        gyro_inv_j_f=tuple(float(x) for x in gyro / j),
-        gravity_dt=torch.tensor(((0.0,), (0.0,), (-quad.gravity * params.dt,)), **kw),
-        gravity=torch.tensor(((0.0,), (0.0,), (-quad.gravity,)), **kw),
-        quat_from_outer=LinearMap(b.reshape(9, 16).to(**kw)),
-        quat_mul=quat_pure_product_matrix().to(**kw),
-        x_layout=x_layout,
-    )
-
-
-def _x_layout(a_inv: torch.Tensor, wrench: torch.Tensor, y0: float, k_f: float) -> dict[str, float]:
-    """Scalar coefficients of the X layout (checks the sign pattern the compiled step relies on)."""
-    rp = a_inv[:, 1:3] / k_f
-    pattern = {1: (1.0, 1.0, -1.0, -1.0), 2: (-1.0, 1.0, 1.0, -1.0), 3: ROTOR_SPIN}
-    ok = torch.allclose(rp[2], -rp[0]) and torch.allclose(rp[3], -rp[1])
-    for row, signs in pattern.items():
-        ok = ok and torch.allclose(wrench[row], abs(float(wrench[row, 0])) * torch.tensor(signs, dtype=wrench.dtype))
-    if not ok:
-        raise ValueError("rotor layout: the compiled step assumes the X layout of ROTOR_ANGLES_DEG/ROTOR_SPIN")
-    return {"a01": float(rp[0, 0]), "a02": float(rp[0, 1]), "a11": float(rp[1, 0]), "a12": float(rp[1, 1]),
-            "y0": y0 / k_f, "w_t": float(wrench[0, 0]), "w_x": abs(float(wrench[1, 0])),
-            "w_y": abs(float(wrench[2, 0])), "w_z": abs(float(wrench[3, 0]))}
+    vectors = {
+        "spin": spin, "spin_half": -0.5 * quad.omega_max**2 * spin, "gyro_inv_j": gyro / j,
+        "gravity_dt": torch.tensor((0.0, 0.0, -quad.gravity * params.dt), dtype=torch.float64),
+        "gravity": torch.tensor((0.0, 0.0, -quad.gravity), dtype=torch.float64), "inertia": j,
+        "inv_inertia_xy": torch.tensor((1.0 / quad.inertia[0], -1.0 / quad.inertia[1]), dtype=torch.float64),
+    }
+    maps = {"pid_mix": LinearMap(m.to(**kw)), "wrench": LinearMap(wrench.to(**kw)),
+            "quat_from_outer": LinearMap(b.reshape(9, 16).to(**kw)),
+            "quat_mul": LinearMap(quat_pure_product_matrix().to(**kw))}
+    components = Consts(**maps, **{k: Comps(float(x) for x in v) for k, v in vectors.items()})
+    return Consts(**maps, **{k: v.unsqueeze(-1).to(**kw) for k, v in vectors.items()}, components=components)

@@ -7,7 +7,9 @@ thrust impulse of a sub-step equals that of the continuous first-order rotor (us
 speed instead would make the rotors lead by about one sub-step: an effective T_m of ~22 ms instead
 of 27 ms at dt = 5 ms, found by the SysID motor-step fit); velocity is updated before position
 (semi-implicit/symplectic Euler), the attitude with the exact exponential map of the new rate.
-Rows layout: (3, N) vectors, (4, N) quaternions/rotors, (9, N) row-major rotation matrices.
+Vectors are component-major, (3, N) vectors, (4, N) quaternions/rotors, (9, N) row-major rotation
+matrices, in either layout of :mod:`jugglerl.physics.vec` (the eager and the compiled step both
+call :func:`rigid_body_rows`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import torch
 from jugglerl.params import QuadParams, SimParams
 from jugglerl.physics.consts import Consts
 from jugglerl.physics.rotations import integrate_quat_rows
+from jugglerl.physics.vec import Vec
 
 
 def hover_rotor_speed(quad: QuadParams) -> float:
@@ -58,26 +61,25 @@ def step_lag(params: SimParams, time_constant: torch.Tensor | None) -> Lag:
     return lag_coefficients_per_env(params.dt, time_constant)
 
 
-def mean_square_lag(rotor: torch.Tensor, rotor_cmd: torch.Tensor, k1: float | torch.Tensor,
-                    k2: float | torch.Tensor) -> torch.Tensor:
+def mean_square_lag(rotor: Vec, rotor_cmd: Vec, k1: float | torch.Tensor, k2: float | torch.Tensor) -> Vec:
     """Exact sub-step mean of Omega^2 for rotor speeds ``rotor`` at the start and command ``rotor_cmd``."""
     b = rotor - rotor_cmd
     return rotor_cmd * rotor_cmd + b * (rotor_cmd * (2.0 * k1) + b * k2)
 
 
 def rigid_body_rows(
-    pos: torch.Tensor,
-    quat: torch.Tensor,
-    vel: torch.Tensor,
-    omega: torch.Tensor,
-    rotor: torch.Tensor,
-    rotor_cmd: torch.Tensor,
-    rot: torch.Tensor,
-    prods: torch.Tensor,
+    pos: Vec,
+    quat: Vec,
+    vel: Vec,
+    omega: Vec,
+    rotor: Vec,
+    rotor_cmd: Vec,
+    rot: Vec,
+    prods: Vec,
     params: SimParams,
     c: Consts,
     lag: Lag | None = None,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+) -> tuple[Vec, Vec, Vec, Vec, Vec]:
     """Advance the drone by one sub-step.
 
     pos, vel: (3, N) world; quat: (4, N); omega: (3, N) body; rotor, rotor_cmd: (4, N) rad/s;

@@ -1,4 +1,4 @@
-"""Ball-racket impact: swept detection within a sub-step and a two-body impulse, rows layout.
+"""Ball-racket impact: swept detection within a sub-step and a two-body impulse.
 
 Detection (no tunnelling): the ball centre's height above the racket plane is evaluated at the start
 (d0) and end (d1) of the sub-step, each in its own racket pose (body-frame coordinates
@@ -18,10 +18,12 @@ is neglected, see docs/physics.md). Restitution depends on the contact radius: e
 drop-test values (``RacketParams.restitution_meaning``), converted to the impulse's own coefficient by
 :func:`restitution_factor`.
 
-Two drivers share :func:`resolve_contacts`, so they give the same numbers:
-:func:`contact_masked` runs it on every env with a 0/1 float mask (fixed shapes, no host sync: used
-by ``torch.compile`` and on CUDA); :func:`contact_gathered` (eager CPU) first finds the few envs whose
-ball crossed the racket plane, gathers them, resolves only those and scatters the result back.
+The equations (:func:`resolve_contacts`, :func:`friction_impulse`, :func:`body_coords_rows`) take
+vectors in either layout of :mod:`jugglerl.physics.vec`. Two drivers share them, so they give the
+same numbers: :func:`contact_masked` runs them on every env with a 0/1 float mask (fixed shapes, no
+host sync: the compiled step on components, and the eager step on CUDA); :func:`contact_gathered`
+(eager CPU, rows tensors) first finds the few envs whose ball crossed the racket plane, gathers
+them, resolves only those and scatters the result back.
 """
 
 from __future__ import annotations
@@ -29,12 +31,14 @@ from __future__ import annotations
 import torch
 
 from jugglerl.params import SimParams
+from jugglerl.physics.consts import Consts
+from jugglerl.physics.vec import Vec, cat, stack
 
 EVENT_ROWS = 9
 """Rows of the per-sub-step event tensor: contact, x, y, radius, speed, e, world x, y, z."""
 
 
-def body_coords_rows(ball_pos: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+def body_coords_rows(ball_pos: Vec, pos: Vec, rot: Vec) -> Vec:
     """R^T (ball_pos - pos): (3, N) ball centre in body coordinates (from the CoG). rot: (9, N)."""
     rel = ball_pos - pos
     return torch.addcmul(torch.addcmul(rot[0:3] * rel[0], rot[3:6], rel[1]), rot[6:9], rel[2])
@@ -56,23 +60,25 @@ def restitution_factor(e: torch.Tensor, k_n: torch.Tensor, inv_mb: torch.Tensor,
 
 
 def resolve_contacts(
-    loc0: torch.Tensor,
-    loc1: torch.Tensor,
-    ball_pos: torch.Tensor,
-    ball_vel: torch.Tensor,
-    pos: torch.Tensor,
-    rot: torch.Tensor,
-    vel: torch.Tensor,
-    omega: torch.Tensor,
+    loc0: Vec,
+    loc1: Vec,
+    ball_pos: Vec,
+    ball_vel: Vec,
+    pos: Vec,
+    rot: Vec,
+    vel: Vec,
+    omega: Vec,
     env: torch.Tensor,
     params: SimParams,
+    c: Consts,
     prefiltered: bool = False,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+) -> tuple[Vec, Vec, Vec, Vec, torch.Tensor, Vec]:
     """Impact test and impulse for n envs (pure; n = N or a gathered subset).
 
     loc0, loc1: (3, n) ball in body coordinates at the sub-step start and end; ball_pos, ball_vel:
     (3, n) world after free flight; pos (3, n), rot (9, n), vel (3, n) world and omega (3, n) body:
-    the drone at the sub-step end. env: (4, n) per-env constants from :func:`contact_env`.
+    the drone at the sub-step end. env: (4, n) per-env constants from :func:`contact_env`; ``c``: the
+    constants of the vectors' layout.
     ``prefiltered``: every env already started above the racket plane and ended within a ball radius
     of it (the gathered candidates), so those two tests are skipped.
 
@@ -111,19 +117,18 @@ def resolve_contacts(
 
     if racket.friction > 0:
         ball_vel, vel, omega = friction_impulse(ball_vel - vel, rot, omega, xy, j_neg, inv_mb, ball_vel,
-                                                 vel, params)
+                                                 vel, params, c)
     ball_vel = torch.addcmul(ball_vel, normal, j_neg * inv_mb, value=-1.0)
     if params.ball_reaction:
         vel = torch.addcmul(vel, normal, j_neg, value=1.0 / params.quad.mass)
         # omega -= J^-1 (r x (0, 0, j)) = J^-1 (y j, -x j, 0)
-        inv_j = torch.tensor(((1.0 / ix,), (-1.0 / iy,)), dtype=xy.dtype, device=xy.device)
-        omega = torch.cat((torch.addcmul(omega[:2], xy.flip(0), j_neg * inv_j), omega[2:]))
+        omega = cat((torch.addcmul(omega[:2], xy.flip(0), j_neg * c.inv_inertia_xy), omega[2:]))
     # push the ball out of the racket: reflect the penetration, scaled by e (outgoing speed ratio)
     depth = pen.clamp_min(0.0) * ep1 * mask
     ball_pos = torch.addcmul(ball_pos, normal, depth)
 
     world = torch.addcmul(torch.addcmul(torch.add(pos, normal, alpha=off), rot[0::3], xy[0]), rot[1::3], xy[1])
-    events = torch.cat((mask.unsqueeze(0), xy, radius.unsqueeze(0), (-u_n).unsqueeze(0), e.unsqueeze(0), world))
+    events = cat((mask, xy, radius, -u_n, e, world))
     return ball_pos, ball_vel, vel, omega, depth, events * mask
 
 
@@ -138,24 +143,25 @@ def contact_env(
 
 
 def contact_masked(
-    loc0: torch.Tensor, ball_pos: torch.Tensor, ball_vel: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor,
-    vel: torch.Tensor, omega: torch.Tensor, env: torch.Tensor, params: SimParams,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Branch-free contact for all N envs. Shapes as :func:`resolve_contacts` with n = N.
+    loc0: Vec, ball_pos: Vec, ball_vel: Vec, pos: Vec, rot: Vec, vel: Vec, omega: Vec, env: torch.Tensor,
+    params: SimParams, c: Consts,
+) -> tuple[Vec, Vec, Vec, Vec, Vec, Vec]:
+    """Branch-free contact for all N envs (either layout). Shapes as :func:`resolve_contacts` with n = N.
     Returns (ball_pos, ball_vel, vel, omega, loc1, events)."""
     loc1 = body_coords_rows(ball_pos, pos, rot)
     ball_pos, ball_vel, vel, omega, depth, events = resolve_contacts(
-        loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, env, params
+        loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, env, params, c
     )
-    loc1 = torch.cat((loc1[:2], (loc1[2] + depth).unsqueeze(0)))
+    loc1 = cat((loc1[:2], loc1[2] + depth))
     return ball_pos, ball_vel, vel, omega, loc1, events
 
 
 def contact_gathered(
     loc0: torch.Tensor, ball_pos: torch.Tensor, ball_vel: torch.Tensor, pos: torch.Tensor, rot: torch.Tensor,
-    vel: torch.Tensor, omega: torch.Tensor, env: torch.Tensor, params: SimParams, events_out: torch.Tensor,
+    vel: torch.Tensor, omega: torch.Tensor, env: torch.Tensor, params: SimParams, c: Consts,
+    events_out: torch.Tensor,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Eager contact on the candidate envs only (data-dependent shapes; host sync, cheap on CPU).
+    """Eager contact on the candidate envs only (rows tensors; data-dependent shapes; host sync, cheap on CPU).
 
     Candidates are the envs whose ball centre started above the racket plane and ended within a
     radius of it, a superset of the impacts. ``ball_pos``, ``ball_vel``, ``vel`` and ``omega`` must be
@@ -169,7 +175,7 @@ def contact_gathered(
     if idx.numel() == 0:
         return ball_pos, ball_vel, vel, omega, loc1
     sub = [t.index_select(1, idx) for t in (loc0, loc1, ball_pos, ball_vel, pos, rot, vel, omega, env)]
-    bp, bv, v, w, depth, ev = resolve_contacts(*sub, params, prefiltered=True)
+    bp, bv, v, w, depth, ev = resolve_contacts(*sub, params, c, prefiltered=True)
     ball_pos.index_copy_(1, idx, bp)
     ball_vel.index_copy_(1, idx, bv)
     vel.index_copy_(1, idx, v)
@@ -180,23 +186,24 @@ def contact_gathered(
 
 
 def friction_impulse(
-    dv: torch.Tensor,
-    rot: torch.Tensor,
-    omega: torch.Tensor,
-    xy: torch.Tensor,
+    dv: Vec,
+    rot: Vec,
+    omega: Vec,
+    xy: Vec,
     j_neg: torch.Tensor,
     inv_mb: torch.Tensor,
-    ball_vel: torch.Tensor,
-    vel: torch.Tensor,
+    ball_vel: Vec,
+    vel: Vec,
     params: SimParams,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Coulomb friction impulse (only built when ``racket.friction > 0``), shared by both step layouts.
+    c: Consts,
+) -> tuple[Vec, Vec, Vec]:
+    """Coulomb friction impulse (only built when ``racket.friction > 0``), either layout.
 
     dv: (3, n) ball minus drone velocity (world); rot: (9, n); omega: (3, n) body; xy: (2, n) contact
     point; j_neg, inv_mb: (n,); ball_vel, vel: (3, n) world. Returns (ball_vel, vel, omega).
     """
     off, mu = params.racket.offset, params.racket.friction
-    m, inertia = params.quad.mass, params.quad.inertia
+    m = params.quad.mass
     # tangential relative velocity in body coordinates: R^T dv - omega x (x, y, off)
     dvb = torch.addcmul(torch.addcmul(rot[0:3] * dv[0], rot[3:6], dv[1]), rot[6:9], dv[2])
     ut_x = dvb[0] - (omega[1] * off - omega[2] * xy[1])
@@ -212,7 +219,6 @@ def friction_impulse(
     if reaction:
         vel = vel - imp_w / m
         # omega -= J^-1 (r x i), r = (x, y, off), i = (imp_x, imp_y, 0)
-        cross = torch.stack((-off * imp_y, off * imp_x, xy[0] * imp_y - xy[1] * imp_x))
-        j_body = torch.tensor(inertia, dtype=omega.dtype, device=omega.device).unsqueeze(-1)
-        omega = omega - cross / j_body
+        cross = stack((-off * imp_y, off * imp_x, xy[0] * imp_y - xy[1] * imp_x), like=omega)
+        omega = omega - cross / c.inertia
     return ball_vel, vel, omega

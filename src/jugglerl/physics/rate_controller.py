@@ -13,10 +13,11 @@ collective thrust first (it is feasible whenever 0 <= T <= 4 f_max), then roll/p
 (scaled down uniformly so every rotor force stays in [0, f_max]), then yaw torque (clipped to the
 headroom left).
 
-Internally every quantity is stored component-major, "rows" layout: a 3-vector field of N envs is a
-(3, N) tensor, a per-env scalar is (N,). Each op then works on contiguous length-N rows, which is
-several times faster on CPU than (N, 3) tensors with size-3 inner reductions. The linear parts (gains,
-inertia, gyroscopic coefficients and the inverse allocation) are folded into one (5, 12) matrix.
+Every quantity is component-major ("rows"): a 3-vector field of N envs is 3 rows of N values, a
+per-env scalar is (N,). The functions take vectors in either layout of :mod:`jugglerl.physics.vec`
+(a (K, N) tensor eagerly, a Comps of (N,) tensors in the compiled step), so this is the only copy of
+these equations. The linear parts (gains, inertia, gyroscopic coefficients and the inverse
+allocation) are folded into one (5, 12) matrix.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import torch
 
 from jugglerl.params import QuadParams, SimParams
 from jugglerl.physics.consts import Consts
+from jugglerl.physics.vec import Vec, cat
 
 
 def thrust_split(thrust: torch.Tensor, quad: QuadParams) -> tuple[torch.Tensor, torch.Tensor]:
@@ -39,9 +41,9 @@ def thrust_split(thrust: torch.Tensor, quad: QuadParams) -> tuple[torch.Tensor, 
 
 
 def mix_rows(
-    base: torch.Tensor, headroom: torch.Tensor, rp: torch.Tensor, yaw: torch.Tensor, c: Consts, top: float
-) -> torch.Tensor:
-    """Prioritised mixing in rows layout, in Omega^2 units (force / k_f).
+    base: torch.Tensor, headroom: torch.Tensor, rp: Vec, yaw: torch.Tensor, c: Consts, top: float
+) -> Vec:
+    """Prioritised mixing, in Omega^2 units (force / k_f).
 
     base, headroom: (N,) from :func:`thrust_split`; rp: (4, N) roll/pitch deltas (they sum to zero);
     yaw: (N,) yaw delta per rotor (rotor j gets spin_j * yaw); top = Omega_max^2.
@@ -58,16 +60,16 @@ def mix_rows(
 
 
 def rate_control_rows(
-    rate_cmd: torch.Tensor,
-    omega: torch.Tensor,
-    integral: torch.Tensor,
-    filtered: torch.Tensor,
+    rate_cmd: Vec,
+    omega: Vec,
+    integral: Vec,
+    filtered: Vec,
     base: torch.Tensor,
     headroom: torch.Tensor,
     params: SimParams,
     c: Consts,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """PID + mixer for one sub-step, rows layout.
+) -> tuple[Vec, Vec, Vec, Vec]:
+    """PID + mixer for one sub-step (either vector layout; ``c`` the constants of that layout).
 
     rate_cmd, omega, integral, filtered: (3, N) body frame. base, headroom: (N,).
     Returns (rotor-speed command (4, N) rad/s, new integral (3, N), new filtered (3, N),
@@ -77,9 +79,9 @@ def rate_control_rows(
     err = rate_cmd - omega
     integral = torch.add(integral, err, alpha=dt).clamp(-ctrl.integral_limit, ctrl.integral_limit)
     new_filtered = torch.lerp(filtered, omega, ctrl.rate_filter_alpha)
-    w2 = torch.cat((omega, omega[:2]))
+    w2 = cat((omega, omega[:2]))
     prods = w2[1:4] * w2[2:5]
-    feats = torch.cat((err, integral, new_filtered - filtered, prods))
+    feats = cat((err, integral, new_filtered - filtered, prods))
     out = c.pid_mix(feats)
     top = quad.omega_max**2
     rotor_cmd = mix_rows(base, headroom, out[:4], out[4], c, top).clamp(0.0, top).sqrt()

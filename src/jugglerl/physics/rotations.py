@@ -1,10 +1,16 @@
-"""Quaternion helpers on batched tensors. Quaternions are (w, x, y, z), body to world."""
+"""Quaternion helpers. Quaternions are (w, x, y, z), body to world.
+
+(N, 4) helpers for the task and tests (``quat_to_matrix``, ``yaw_from_quat``, ``quat_from_euler``) and
+the simulator's attitude equations on vectors of either layout (:mod:`jugglerl.physics.vec`):
+``quat_rows_to_matrix`` and ``integrate_quat_rows``, the only attitude update of the simulator.
+"""
 
 from __future__ import annotations
 
 import torch
 
 from jugglerl.physics.linmap import LinearMap
+from jugglerl.physics.vec import Vec, outer
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
@@ -22,35 +28,6 @@ def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
         dim=-1,
     )
     return r.view(*q.shape[:-1], 3, 3)
-
-
-def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product a * b of (..., 4) quaternions."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ),
-        dim=-1,
-    )
-
-
-def integrate_quat(q: torch.Tensor, omega_body: torch.Tensor, dt: float) -> torch.Tensor:
-    """Advance q by body rates over dt with the exact exponential map, then renormalise.
-
-    q: (N, 4); omega_body: (N, 3) rad/s. Returns (N, 4) unit quaternions.
-    """
-    angle = torch.linalg.vector_norm(omega_body, dim=-1, keepdim=True) * dt
-    half = 0.5 * angle
-    # sin(half)/angle * dt, safe at zero rate (limit dt/2)
-    scale = torch.where(angle > 1e-9, torch.sin(half) / angle.clamp_min(1e-9), 0.5 * torch.ones_like(angle)) * dt
-    dq = torch.cat((torch.cos(half), omega_body * scale), dim=-1)
-    out = quat_mul(q, dq)
-    return out / torch.linalg.vector_norm(out, dim=-1, keepdim=True)
 
 
 def yaw_from_quat(q: torch.Tensor) -> torch.Tensor:
@@ -75,17 +52,16 @@ def quat_from_euler(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor) 
     )
 
 
-# ---- rows layout (component-major: (4, N) quaternions, (3, N) vectors, (9, N) matrices) -----------
+# ---- the simulator's vectors ((4, N) quaternions, (3, N) rates, (9, N) matrices; either layout) ---
 
 
-def quat_rows_to_matrix(q: torch.Tensor, from_outer: LinearMap) -> torch.Tensor:
+def quat_rows_to_matrix(q: Vec, from_outer: LinearMap) -> Vec:
     """(4, N) unit quaternions -> (9, N) row-major rotation matrices (entry 3 i + j is R_ij).
 
     ``from_outer`` is the (9, 16) constant :attr:`Consts.quat_from_outer`: every entry of R is a
-    quadratic form of q, so R = B (q q^T) flattened, two ops for the whole batch.
+    quadratic form of q, so R = B (q q^T) flattened (two ops for the whole batch in rows layout).
     """
-    n = q.shape[-1]
-    return from_outer((q.unsqueeze(1) * q.unsqueeze(0)).view(16, n))
+    return from_outer(outer(q))
 
 
 def quat_pure_product_matrix() -> torch.Tensor:
@@ -100,18 +76,7 @@ def quat_pure_product_matrix() -> torch.Tensor:
     return e.reshape(12, 4)
 
 
-def _quat_times_pure(q: torch.Tensor, omega: torch.Tensor, mul: torch.Tensor) -> torch.Tensor:
-    """q x (0, omega) for (4, N) q and (3, N) omega -> (4, N); ``mul``: :func:`quat_pure_product_matrix`."""
-    if torch.compiler.is_compiling():  # explicit formulas fuse best
-        w, x, y, z = q.unbind(0)
-        a, b, c = omega.unbind(0)
-        return torch.stack((-x * a - y * b - z * c, w * a - z * b + y * c, z * a + w * b - x * c,
-                            -y * a + x * b + w * c))
-    eq = (mul @ q).view(3, 4, q.shape[-1])  # E_k q, one GEMM for the batch
-    return torch.addcmul(torch.addcmul(eq[0] * omega[0], eq[1], omega[1]), eq[2], omega[2])
-
-
-def integrate_quat_rows(q: torch.Tensor, omega: torch.Tensor, dt: float, mul: torch.Tensor) -> torch.Tensor:
+def integrate_quat_rows(q: Vec, omega: Vec, dt: float, mul: LinearMap) -> Vec:
     """Exact exponential-map update q <- q x (cos(|w| dt/2), sin(|w| dt/2) w/|w|), then renormalise.
 
     q: (4, N); omega: (3, N) body rates, rad/s; mul: :attr:`Consts.quat_mul` (see
@@ -120,5 +85,7 @@ def integrate_quat_rows(q: torch.Tensor, omega: torch.Tensor, dt: float, mul: to
     rate = torch.linalg.vecdot(omega, omega, dim=0).sqrt()
     half = rate * (0.5 * dt)
     sin_over_rate = torch.sin(half) / rate.clamp_min(1e-30)  # -> dt/2 as rate -> 0; 0 * (w = 0) is exact
-    out = torch.addcmul(q * torch.cos(half), _quat_times_pure(q, omega, mul), sin_over_rate)
+    eq = mul(q)  # (12, N): E_k q stacked, one GEMM for the batch; q x (0, w) = sum_k w_k E_k q
+    q_times_w = torch.addcmul(torch.addcmul(eq[0:4] * omega[0], eq[4:8], omega[1]), eq[8:12], omega[2])
+    out = torch.addcmul(q * torch.cos(half), q_times_w, sin_over_rate)
     return out * torch.linalg.vecdot(out, out, dim=0).rsqrt()

@@ -6,7 +6,9 @@ Device and dtype follow the state tensors.
 
 Internally the step transposes the state to component-major "rows" (a (3, N) tensor per 3-vector
 field), runs the sub-steps there and transposes back, so the public :class:`SimState` keeps its
-(N, ...) fields. See ``docs/physics.md`` for the model and ``BENCHMARKS.md`` for speed.
+(N, ...) fields. The sub-step loop and its equations (:mod:`jugglerl.physics.substeps`) are shared
+with the compiled step, which runs them on the (N,) components of the same rows
+(:mod:`jugglerl.physics.fused`). See ``docs/physics.md`` for the model and ``BENCHMARKS.md`` for speed.
 """
 
 from __future__ import annotations
@@ -16,14 +18,11 @@ from collections.abc import Callable
 import torch
 
 from jugglerl.params import SimParams
-from jugglerl.physics.ball import ball_drag_k, ball_step_rows
 from jugglerl.physics.consts import Consts, consts
 from jugglerl.physics.fused import step_components
-from jugglerl.physics.quadrotor import hover_rotor_speed, rigid_body_rows, step_lag
-from jugglerl.physics.racket import EVENT_ROWS, body_coords_rows, contact_env, contact_gathered, contact_masked
-from jugglerl.physics.rate_controller import rate_control_rows, thrust_split
-from jugglerl.physics.rotations import quat_rows_to_matrix
+from jugglerl.physics.quadrotor import hover_rotor_speed
 from jugglerl.physics.state import ContactEvents, SimState
+from jugglerl.physics.substeps import step_vectors
 
 StepFn = Callable[[SimState, torch.Tensor], tuple[SimState, ContactEvents]]
 
@@ -110,7 +109,7 @@ def _step_rows(
     command: torch.Tensor,
     gather_contacts: bool,
 ) -> tuple[tuple[torch.Tensor, ...], torch.Tensor, torch.Tensor]:
-    """Tensor-only step in rows layout (what ``torch.compile`` sees).
+    """Tensor-only step in rows layout (the eager step): :func:`substeps.step_vectors` on rows tensors.
 
     rows: (pos, quat, vel, omega, rotor_speed, ball_pos, ball_vel, rate_integral, rate_filtered) as
     contiguous (K, N) tensors; per_env: (e_sweet, e_outer, ball_mass, motor_time_constant,
@@ -118,34 +117,7 @@ def _step_rows(
     ``gather_contacts`` selects the eager-CPU contact driver (data-dependent shapes) instead of the
     masked one. Returns (new rows, events (S, 9, N), contact (N, S) bool).
     """
-    p, q, v, w, r, bp, bv, integ, filt = rows
-    e_sweet, e_outer, ball_mass, motor_tc, thrust_scale = per_env
-    quad, dt, n_sub = params.quad, params.dt, params.substeps
-    base, headroom = thrust_split(command[0] if thrust_scale is None else command[0] * thrust_scale, quad)
-    lag = step_lag(params, motor_tc)
-    rate_cmd = command[1:]
-    env = contact_env(e_sweet, e_outer, ball_mass, params)
-    k_drag = ball_drag_k(params.ball, ball_mass) if params.ball_drag else None
-
-    rot = quat_rows_to_matrix(q, c.quat_from_outer)
-    loc = body_coords_rows(bp, p, rot)
-    if gather_contacts:
-        ev = p.new_zeros(n_sub, EVENT_ROWS, p.shape[1])
-    else:
-        events = []
-    for k in range(n_sub):
-        rotor_cmd, integ, filt, prods = rate_control_rows(rate_cmd, w, integ, filt, base, headroom, params, c)
-        p, q, v, w, r = rigid_body_rows(p, q, v, w, r, rotor_cmd, rot, prods, params, c, lag)
-        rot = quat_rows_to_matrix(q, c.quat_from_outer)
-        bp, bv = ball_step_rows(bp, bv, k_drag, c.gravity, dt)
-        if gather_contacts:
-            bp, bv, v, w, loc = contact_gathered(loc, bp, bv, p, rot, v, w, env, params, ev[k])
-        else:
-            bp, bv, v, w, loc, e_k = contact_masked(loc, bp, bv, p, rot, v, w, env, params)
-            events.append(e_k)
-    if not gather_contacts:
-        ev = torch.stack(events)  # (S, 9, N)
-    return (p, q, v, w, r, bp, bv, integ, filt), ev, (ev[:, 0] > 0.5).T
+    return step_vectors(params, c, rows, per_env, command, gather_contacts)
 
 
 def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
@@ -208,9 +180,8 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     Compiled functions are cached per (params, num_envs, device, dtype, torch threads): a new batch
     shape gets its own compiled graph (``dynamic=False``, one graph without breaks) instead of
     recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
-    on-disk cache makes later processes faster). The compiled path runs :mod:`jugglerl.physics.fused`
-    (the same equations written per component, which Inductor fuses into one loop) unless the rotors
-    have a thrust spread (``QuadParams.rotor_thrust_scale``), which only the rows implementation has.
+    on-disk cache makes later processes faster). The compiled path runs the eager step's equations on
+    components (:func:`jugglerl.physics.fused.step_components`), which Inductor fuses into one loop.
     """
     if not compiled:
         return lambda state, command: step(state, command, params)
@@ -222,14 +193,8 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
         if fn is None:
             c = consts(params, state.device, state.dtype)
 
-            if params.quad.rotor_thrust_scale == (1.0, 1.0, 1.0, 1.0):
-
-                def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                    return step_components(params, c, rows, per_env, cmd)[:2]
-            else:  # a per-rotor thrust spread is only in the rows implementation
-
-                def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                    return _step_rows(params, c, rows, per_env, cmd, False)[:2]
+            def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
+                return step_components(params, c, rows, per_env, cmd)[:2]
 
             options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
             keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
