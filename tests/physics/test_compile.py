@@ -51,6 +51,23 @@ def test_component_implementation_matches_rows_eagerly(params: SimParams) -> Non
         assert torch.allclose(a, b, atol=1e-8)
 
 
+def test_component_implementation_matches_rows_with_a_rotor_thrust_spread() -> None:
+    """The per-rotor thrust spread (``QuadParams.rotor_thrust_scale``, the twin's) runs in the components
+    path too (it used to fall back to compiling the rows step)."""
+    params = SimParams(quad=replace(SimParams().quad, rotor_thrust_scale=(1.03, 0.98, 1.0, 0.97)))
+    state, commands = _scenario(params, 64, F64, seed=2)
+    c = consts(params, state.device, F64)
+    rows_a, per_env = _state_rows(state)
+    rows_b = rows_a
+    for cmd in commands:
+        rows_a, ev_a, ct_a = _step_rows(params, c, rows_a, per_env, _rows(cmd), True)
+        rows_b, ev_b, ct_b = step_components(params, c, rows_b, per_env, _rows(cmd))
+        assert torch.equal(ct_a, ct_b)
+        assert torch.allclose(ev_a, ev_b, atol=1e-9)
+    for a, b in zip(rows_a, rows_b, strict=True):
+        assert torch.allclose(a, b, atol=1e-8)
+
+
 def _compiler_available() -> bool:
     return shutil.which("gcc") is not None or shutil.which("g++") is not None or shutil.which("cc") is not None
 
