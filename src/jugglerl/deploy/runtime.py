@@ -40,9 +40,9 @@ import torch
 from jugglerl.deploy.export import OnnxPolicy
 from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg, StateMsg
 from jugglerl.deploy.telemetry import TelemetryWriter
-from jugglerl.task.bounce_memory import StreamObservation
+from jugglerl.task.bounce_memory import BounceMemory, update_bounce_memory
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.interface import action_to_ctbr
+from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM, action_to_ctbr
 from jugglerl.task.observations import policy_observation
 
 log = logging.getLogger("jugglerl.deploy")
@@ -91,27 +91,71 @@ class RuntimeConfig:
                 raise ValueError(f"RuntimeConfig.{name} must be a finite number > 0 (got {v})")
 
 
-def state_observation(msg: StateMsg) -> np.ndarray:
-    """A received state -> (1, 24) float32 observation, built by the training code."""
-    t = torch.tensor([msg.values()], dtype=torch.float32)
+def state_observations(values: np.ndarray) -> np.ndarray:
+    """(k, 19) received states (``StateMsg.values()`` order) -> (k, 24) float32 observations, built by the
+    training code."""
+    t = torch.as_tensor(np.asarray(values, np.float64)).to(torch.float32)
     obs = policy_observation(t[:, 0:3], t[:, 3:7], t[:, 7:10], t[:, 13:16], t[:, 16:19])
     return obs.numpy()
 
 
+def state_observation(msg: StateMsg) -> np.ndarray:
+    """A received state -> (1, 24) float32 observation, built by the training code."""
+    return state_observations(np.array([msg.values()]))
+
+
+def implausible_rows(values: np.ndarray, task: TaskConfig, cfg: RuntimeConfig) -> list[str | None]:
+    """Why each of (k, 19) states cannot be a real state of this task (a short phrase), or None if plausible."""
+    v = np.asarray(values, np.float64)
+    m = cfg.workspace_margin
+    checks = []
+    for what, cols, xy_bound, (z_lo, z_hi) in (("drone", slice(0, 3), task.quad_xy_bound, task.quad_z_bounds),
+                                               ("ball", slice(13, 16), task.ball_xy_bound, task.ball_z_bounds)):
+        x = v[:, cols]
+        bad = (np.maximum(np.abs(x[:, 0]), np.abs(x[:, 1])) > xy_bound + m) | ~((z_lo - m <= x[:, 2]) &
+                                                                               (x[:, 2] <= z_hi + m))
+        checks.append((f"{what} outside the workspace", bad))
+    checks += [("drone speed", np.hypot.reduce(v[:, 7:10], axis=1) > cfg.max_speed),
+               ("body rate", np.abs(v[:, 10:13]).max(axis=1) > cfg.max_rate),
+               ("ball speed", np.hypot.reduce(v[:, 16:19], axis=1) > cfg.max_ball_speed)]
+    out: list[str | None] = [None] * v.shape[0]
+    for why, bad in reversed(checks):  # the first failing check names the row
+        for i in np.flatnonzero(bad):
+            out[i] = why
+    return out
+
+
 def implausible(msg: StateMsg, task: TaskConfig, cfg: RuntimeConfig) -> str | None:
     """Why ``msg`` cannot be a real state of this task (a short phrase), or None if it is plausible."""
-    m = cfg.workspace_margin
-    for what, (x, y, z), xy_bound, (z_lo, z_hi) in (("drone", msg.pos, task.quad_xy_bound, task.quad_z_bounds),
-                                                     ("ball", msg.ball_pos, task.ball_xy_bound, task.ball_z_bounds)):
-        if max(abs(x), abs(y)) > xy_bound + m or not z_lo - m <= z <= z_hi + m:
-            return f"{what} outside the workspace"
-    if math.hypot(*msg.vel) > cfg.max_speed:
-        return "drone speed"
-    if max(abs(w) for w in msg.omega) > cfg.max_rate:
-        return "body rate"
-    if math.hypot(*msg.ball_vel) > cfg.max_ball_speed:
-        return "ball speed"
-    return None
+    return implausible_rows(np.array([msg.values()]), task, cfg)[0]
+
+
+class RowObservation:
+    """The policy observation of N vehicles (row i's consecutive calls ``dt`` apart): the 24-d one, + the
+    bounce memory when ``bounce_features`` (``task.bounce_memory.update_bounce_memory``, the training code;
+    per row exactly what ``StreamObservation`` computes for one stream)."""
+
+    def __init__(self, bounce_features: bool, dt: float, gravity: float, n: int = 1) -> None:
+        self.bounce_features, self.dt, self.gravity, self.n = bounce_features, dt, gravity, n
+        self.memory = BounceMemory.initial(n)
+        self._prev = torch.zeros(n, POLICY_OBS_DIM)
+        self._has_prev = torch.zeros(n, dtype=torch.bool)
+
+    @property
+    def width(self) -> int:
+        return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
+
+    def __call__(self, rows: np.ndarray, obs24: np.ndarray) -> np.ndarray:
+        """(k, 24) observations of distinct ``rows`` (k,) -> (k, width) float32 policy observations."""
+        if not self.bounce_features:
+            return obs24
+        r = torch.as_tensor(np.asarray(rows, np.int64))
+        t = torch.as_tensor(np.asarray(obs24, np.float32))
+        mem = BounceMemory(seen=self.memory.seen[r], restitution=self.memory.restitution[r])
+        mem = mem.where(self._has_prev[r], update_bounce_memory(mem, self._prev[r], t, self.dt, self.gravity))
+        self.memory.seen[r], self.memory.restitution[r] = mem.seen, mem.restitution
+        self._prev[r], self._has_prev[r] = t, True
+        return torch.cat((t, mem.features().to(t.dtype)), dim=-1).numpy()
 
 
 def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
@@ -124,6 +168,149 @@ def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
         if k not in stored or not math.isclose(float(stored[k]), v, rel_tol=1e-9):
             raise ValueError(f"{policy.path}: action_mapping.{k} = {stored.get(k)} but preset "
                              f"{task.name!r} uses {v}; export the policy for this preset")
+
+
+@dataclass
+class Decisions:
+    """One control cycle's outcome for k vehicles (the rows given to ``ControlRows.decide``)."""
+
+    reasons: list[str | None]
+    """Failsafe reason per row (``FAILSAFE_REASONS``), None where the policy flies."""
+    age_s: np.ndarray
+    """(k,) age of the state acted on, s (NaN without a state)."""
+    actions: np.ndarray
+    """(k, 4) float32 policy actions (NaN where the policy was not run)."""
+    mode: np.ndarray
+    """(k,) command mode (``MODE_CTBR`` or ``MODE_HOVER``)."""
+    thrust: np.ndarray
+    """(k,) collective thrust, N."""
+    rates: np.ndarray
+    """(k, 3) body rates, rad/s."""
+    quat: np.ndarray
+    """(k, 4) attitude target (hover: the last attitude seen; CTBR: identity)."""
+
+    def command(self, j: int) -> CommandMsg:
+        """Row ``j`` as the command message the sink sends."""
+        return CommandMsg(float(self.thrust[j]), tuple(float(x) for x in self.rates[j]),
+                          tuple(float(x) for x in self.quat[j]), int(self.mode[j]))
+
+
+class ControlRows:
+    """The control cycle's decision for N vehicles (row = vehicle): the failsafe checks, observation, policy
+    and action mapping of the module docstring. :class:`Runtime` is one vehicle (N = 1); the lockstep twin
+    runs N trials through the same code.
+
+    ``policy`` is called once per ``decide`` on the (k, D) observations of the rows that fly (an
+    ``OnnxPolicy``: rows are independent); with ``row_policies`` (one per row, e.g. stateful
+    controllers) each row's own policy is called on its (1, D) observation instead.
+    """
+
+    def __init__(self, policy, task: TaskConfig, cfg: RuntimeConfig, n: int = 1,
+                 row_policies: list | None = None) -> None:
+        self.policy, self.row_policies, self.task, self.cfg, self.n = policy, row_policies, task, cfg, n
+        self.period = 1.0 / cfg.rate_hz
+        self.hover_thrust = task.sim.quad.mass * task.sim.quad.gravity
+        self.failsafe = np.zeros((n, len(FAILSAFE_REASONS)), dtype=np.int64)
+        """(N, len(FAILSAFE_REASONS)) failsafe cycles per row and reason."""
+        self.in_failsafe = np.zeros(n, dtype=bool)
+        self.last_quat = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
+        self.seq_seen = np.full(n, -1, dtype=np.int64)
+        self._delays: list[deque[tuple[int, int]]] = [deque() for _ in range(n)]
+        # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
+        # code as training, task/bounce_memory.py), updated once per control cycle
+        bounce = getattr(policy if row_policies is None else row_policies[0], "bounce_features", False)
+        self.observation = RowObservation(bounce, self.period, task.sim.quad.gravity, n)
+
+    def failsafe_counts(self, row: int = 0) -> dict[str, int]:
+        """Failsafe cycles of ``row`` by reason."""
+        return dict(zip(FAILSAFE_REASONS, (int(x) for x in self.failsafe[row]), strict=True))
+
+    def excess_delay_ns(self, row: int, rx_ns: int, stamp_ns: int, fresh: bool) -> int:
+        """How much later than the fastest datagram of the last ``OFFSET_WINDOW_NS`` this one travelled.
+
+        ``rx_ns - stamp_ns`` is the transport delay plus the (unknown) offset between the two clocks;
+        its minimum over a sliding window estimates the offset (plus the smallest delay), so the
+        excess is the extra delay of this datagram, whatever the clocks' offset and slow drift. A
+        forged or jumped timestamp can only make states look older (a failsafe), never fresher.
+        """
+        if not stamp_ns or not rx_ns:
+            return 0
+        sample = rx_ns - stamp_ns
+        win = self._delays[row]
+        if fresh:
+            while win and win[-1][1] >= sample:  # monotonic deque: the sliding minimum at win[0]
+                win.pop()
+            win.append((rx_ns, sample))
+            while win[0][0] < rx_ns - OFFSET_WINDOW_NS:
+                win.popleft()
+        return max(0, sample - win[0][1]) if win else 0
+
+    def decide(self, rows, now_ns, seq, rx_ns, stamp_ns, values: np.ndarray, new_rejects) -> Decisions:
+        """One cycle of distinct ``rows`` (k,) at ``now_ns`` (k,) (receiver clock, ns) on their newest states:
+        ``seq`` (k,) sequence numbers (-1: no state yet), ``rx_ns`` / ``stamp_ns`` (k,) arrival and sender
+        times, ns, ``values`` (k, 19) the states (``StateMsg.values()`` order), ``new_rejects`` (k,)
+        datagrams rejected as malformed since the row's last cycle."""
+        rows = np.asarray(rows, np.int64)
+        k = rows.size
+        seq = np.asarray(seq, np.int64)
+        has = seq >= 0
+        fresh = has & (seq != self.seq_seen[rows])
+        self.seq_seen[rows] = seq
+        age = np.full(k, np.nan)
+        for j in np.flatnonzero(has):
+            excess = self.excess_delay_ns(int(rows[j]), int(rx_ns[j]), int(stamp_ns[j]), bool(fresh[j]))
+            age[j] = (int(now_ns[j]) - int(rx_ns[j]) + excess) * 1e-9
+        reasons: list[str | None] = [None] * k
+        why: list[str | None] = [None] * k
+        for j in range(k):
+            if not has[j]:
+                reasons[j] = "no_state"
+            elif new_rejects[j] > 0 and not fresh[j]:
+                reasons[j] = "malformed"
+            elif age[j] > self.cfg.stale_after:
+                reasons[j] = "stale"
+        actions = np.full((k, ACTION_DIM), np.nan, dtype=np.float32)
+        live = np.array([r is None for r in reasons], dtype=bool)
+        if live.any():
+            vals = np.asarray(values, np.float64)[live]
+            for j, w in zip(np.flatnonzero(live), implausible_rows(vals, self.task, self.cfg), strict=True):
+                if w is not None:
+                    reasons[j], why[j] = "implausible", w
+            live = np.array([r is None for r in reasons], dtype=bool)
+        if live.any():
+            lr = rows[live]
+            vals = np.asarray(values, np.float64)[live]
+            self.last_quat[lr] = vals[:, 3:7]
+            obs = self.observation(lr, state_observations(vals))
+            if self.row_policies is None:
+                act = self.policy(obs)
+            else:
+                act = np.concatenate([self.row_policies[r](obs[i:i + 1]) for i, r in enumerate(lr)])
+            actions[live] = act
+            for j in np.flatnonzero(live & ~np.isfinite(actions).all(axis=1)):
+                reasons[j] = "non_finite_action"
+        ok = np.array([r is None for r in reasons], dtype=bool)
+        mode = np.where(ok, MODE_CTBR, MODE_HOVER)
+        thrust = np.full(k, self.hover_thrust)
+        rates = np.zeros((k, 3))
+        quat = self.last_quat[rows].copy()
+        if ok.any():
+            ctbr = action_to_ctbr(torch.from_numpy(actions[ok]), self.task).double().numpy()
+            thrust[ok], rates[ok], quat[ok] = ctbr[:, 0], ctbr[:, 1:4], (1.0, 0.0, 0.0, 0.0)
+        for j in np.flatnonzero(~ok):
+            self.failsafe[rows[j], FAILSAFE_REASONS.index(reasons[j])] += 1
+        for j in np.flatnonzero(~ok != self.in_failsafe[rows]):
+            if reasons[j] is not None:
+                log.warning("failsafe: %s%s (state age %s s); sending level hover", reasons[j],
+                            f" ({why[j]})" if why[j] else "", "n/a" if np.isnan(age[j]) else f"{age[j]:.3f}")
+            else:
+                log.info("failsafe cleared: fresh state (age %.3f s)", age[j])
+        self.in_failsafe[rows] = ~ok
+        return Decisions(reasons, age, actions, mode, thrust, rates, quat)
+
+
+_ROW0 = np.zeros(1, dtype=np.int64)
+_NO_STATE = np.zeros((1, 19))
 
 
 class Runtime:
@@ -143,50 +330,28 @@ class Runtime:
         self.telemetry = TelemetryWriter(telemetry) if telemetry is not None else None
         self.period = 1.0 / self.cfg.rate_hz
         self.hover_thrust = task.sim.quad.mass * task.sim.quad.gravity
-        self.failsafe_counts = dict.fromkeys(FAILSAFE_REASONS, 0)
+        self.core = ControlRows(policy, task, self.cfg, 1)
+        self.observation = self.core.observation
         self.cycles = 0
         self.overruns = 0
-        self.in_failsafe = False
         self._stop = False
-        self._last_yaw_quat = (1.0, 0.0, 0.0, 0.0)
         self._rejected_seen = 0
-        self._seq_seen: int | None = None
         self._errors_logged: set[str] = set()
-        self._delays: deque[tuple[int, int]] = deque()
-        # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
-        # code as training, task/bounce_memory.py), updated once per control cycle
-        self.observation = StreamObservation(getattr(policy, "bounce_features", False), self.period,
-                                             task.sim.quad.gravity)
         # warm up onnxruntime so the first cycle is not slow
         self.policy(np.zeros((1, self.observation.width), dtype=np.float32))
 
-    def _excess_delay_ns(self, dg, fresh: bool) -> int:
-        """How much later than the fastest datagram of the last ``OFFSET_WINDOW_NS`` this one travelled.
+    @property
+    def failsafe_counts(self) -> dict[str, int]:
+        """Failsafe cycles by reason."""
+        return self.core.failsafe_counts(0)
 
-        ``rx_ns - stamp_ns`` is the transport delay plus the (unknown) offset between the two clocks;
-        its minimum over a sliding window estimates the offset (plus the smallest delay), so the
-        excess is the extra delay of this datagram, whatever the clocks' offset and slow drift. A
-        forged or jumped timestamp can only make states look older (a failsafe), never fresher.
-        """
-        if not dg.stamp_ns or not dg.rx_ns:
-            return 0
-        sample = dg.rx_ns - dg.stamp_ns
-        if fresh:
-            win = self._delays
-            while win and win[-1][1] >= sample:  # monotonic deque: the sliding minimum at win[0]
-                win.pop()
-            win.append((dg.rx_ns, sample))
-            while win[0][0] < dg.rx_ns - OFFSET_WINDOW_NS:
-                win.popleft()
-        return max(0, sample - self._delays[0][1]) if self._delays else 0
+    @property
+    def in_failsafe(self) -> bool:
+        return bool(self.core.in_failsafe[0])
 
     def stop(self) -> None:
         """Ask the loop to end after the current wait (safe from a signal handler)."""
         self._stop = True
-
-    # ----------------------------------------------------------------------------------------------
-    def _hover(self) -> CommandMsg:
-        return CommandMsg(self.hover_thrust, (0.0, 0.0, 0.0), self._last_yaw_quat, MODE_HOVER)
 
     def cycle(self, now_ns: int | None = None) -> tuple[CommandMsg, dict]:
         """One control cycle on the newest state at ``now_ns`` (monotonic clock, default now); returns the
@@ -202,40 +367,17 @@ class Runtime:
         rejected = sum(v for k, v in counts.items() if k not in ("stale_seq", "duplicate_seq"))
         new_rejects = rejected - self._rejected_seen
         self._rejected_seen = rejected
-        fresh_dg = dg is not None and dg.seq != self._seq_seen
-        self._seq_seen = dg.seq if dg is not None else None
-        age = None if dg is None else (now_ns - dg.rx_ns + self._excess_delay_ns(dg, fresh_dg)) * 1e-9
-        reason = None
-        why = None
-        action = np.full(4, np.nan, dtype=np.float32)
         if dg is None:
-            reason = "no_state"
-        elif new_rejects > 0 and not fresh_dg:
-            reason = "malformed"
-        elif age > self.cfg.stale_after:
-            reason = "stale"
-        elif (why := implausible(dg.msg, self.task, self.cfg)) is not None:
-            reason = "implausible"
+            d = self.core.decide(_ROW0, [now_ns], [-1], [0], [0], _NO_STATE, [new_rejects])
         else:
-            self._last_yaw_quat = dg.msg.quat
-            action = self.policy(self.observation(state_observation(dg.msg)))[0]
-            if not np.isfinite(action).all():
-                reason = "non_finite_action"
-        if reason is None:
-            ctbr = action_to_ctbr(torch.from_numpy(action[None, :].astype(np.float32)), self.task)[0].tolist()
-            cmd = CommandMsg(ctbr[0], (ctbr[1], ctbr[2], ctbr[3]), (1.0, 0.0, 0.0, 0.0), MODE_CTBR)
-        else:
-            cmd = self._hover()
-            self.failsafe_counts[reason] += 1
-        if (reason is not None) != self.in_failsafe:
-            if reason is not None:
-                log.warning("failsafe: %s%s (state age %s s); sending level hover", reason,
-                            f" ({why})" if why else "", "n/a" if age is None else f"{age:.3f}")
-            else:
-                log.info("failsafe cleared: fresh state (age %.3f s)", age)
-            self.in_failsafe = reason is not None
+            d = self.core.decide(_ROW0, [now_ns], [dg.seq], [dg.rx_ns], [dg.stamp_ns], np.array([dg.msg.values()]),
+                                 [new_rejects])
+        cmd = d.command(0)
         self.sink.send(cmd)
+        age = None if dg is None else float(d.age_s[0])
+        action = d.actions[0]
         link = None if dg is None or not dg.stamp_ns else (time.time_ns() - (now_ns - dg.rx_ns) - dg.stamp_ns) * 1e-9
+        reason = d.reasons[0]
         row = {"state_age_s": age, "link_delay_s": link, "state_seq": None if dg is None else dg.seq,
                "failsafe": int(reason is not None),
                "reason": reason or "", "a0": action[0], "a1": action[1], "a2": action[2], "a3": action[3],

@@ -53,16 +53,31 @@ class BallFilterConfig:
                 raise ValueError(f"BallFilterConfig.{name} must be >= 0 (got {getattr(self, name)})")
 
 
-def ball_flight(pos: torch.Tensor, vel: torch.Tensor, dt: float, drag_k: float, gravity: float,
+def ball_flight(pos: torch.Tensor, vel: torch.Tensor, dt: float | torch.Tensor, drag_k: float, gravity: float,
                 max_substep: float = 0.005) -> tuple[torch.Tensor, torch.Tensor]:
     """Integrate (..., 3) ball positions/velocities by ``dt`` s (gravity + quadratic drag).
 
     Same update as the simulator (p += v h + a h^2 / 2, v += a h), in sub-steps h <= max_substep.
+    ``dt`` may be a tensor of per-row times (..., 1): each row takes its own ceil(|dt| / max_substep)
+    equal sub-steps, as it would alone.
     """
-    n_sub = max(1, int(-(-abs(dt) // max_substep)))
-    h = dt / n_sub
     g = torch.zeros(3, dtype=pos.dtype, device=pos.device)
     g[2] = -gravity
+    if isinstance(dt, torch.Tensor):
+        dt = dt.to(pos.dtype)
+        n_sub = torch.ceil(dt.abs() / max_substep).clamp_min(1.0)
+        h = dt / n_sub
+        for k in range(int(n_sub.max())):
+            acc = g - drag_k * vel.norm(dim=-1, keepdim=True) * vel
+            new_pos, new_vel = pos + vel * h + acc * (0.5 * h * h), vel + acc * h
+            if k == 0 or bool((n_sub > k).all()):
+                pos, vel = new_pos, new_vel
+            else:
+                step = n_sub > k
+                pos, vel = torch.where(step, new_pos, pos), torch.where(step, new_vel, vel)
+        return pos, vel
+    n_sub = max(1, int(-(-abs(dt) // max_substep)))
+    h = dt / n_sub
     for _ in range(n_sub):
         acc = g - drag_k * vel.norm(dim=-1, keepdim=True) * vel
         pos = pos + vel * h + acc * (0.5 * h * h)
@@ -156,11 +171,20 @@ class BallKalmanFilter:
                torch.full_like(pos, cfg.init_vel_sigma**2))
         self._assign(new, m)
 
-    def predict(self, dt: float) -> None:
-        """Propagate every row by ``dt`` s (mean: gravity + drag in sub-steps; covariance: linearised
-        per axis at the start of the interval, F = [[1, dt + dt^2 d/2], [0, 1 + dt d]] with
-        d = -k (|v| + v_i^2 / |v|))."""
-        if dt <= 0:
+    def predict(self, dt: float | torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Propagate the rows in ``mask`` (default all) by ``dt`` s: one time, or (N,) per-row times (> 0 on
+        those rows). Mean: gravity + drag in sub-steps; covariance: linearised per axis at the start of the
+        interval, F = [[1, dt + dt^2 d/2], [0, 1 + dt d]] with d = -k (|v| + v_i^2 / |v|)."""
+        m = self._mask(mask)
+        if isinstance(dt, torch.Tensor):
+            if dt.shape != (self.num_envs,):
+                raise ValueError(f"dt must be a number or have shape ({self.num_envs},) (got {tuple(dt.shape)})")
+            dt = dt.to(device=self.device, dtype=self.dtype).unsqueeze(-1)
+            if m is not None:
+                dt = torch.where(m, dt, torch.ones_like(dt))
+            if not bool((dt > 0).all()):
+                raise ValueError("dt must be > 0 on the predicted rows")
+        elif dt <= 0:
             raise ValueError(f"dt must be > 0 (got {dt})")
         cfg = self.cfg
         vel = self._vel
@@ -174,8 +198,8 @@ class BallKalmanFilter:
         new_ppp = ppp + 2.0 * f_pv * ppv + f_pv * f_pv * pvv + q * dt**3 / 3.0
         new_ppv = f_vv * ppv + f_pv * f_vv * pvv + q * dt * dt / 2.0
         new_pvv = f_vv * f_vv * pvv + q * dt
-        self._ppp, self._ppv, self._pvv = new_ppp, new_ppv, new_pvv
-        self._pos, self._vel = ball_flight(self._pos, vel, dt, cfg.drag_k, cfg.gravity, cfg.max_substep)
+        pos, vel = ball_flight(self._pos, vel, dt, cfg.drag_k, cfg.gravity, cfg.max_substep)
+        self._assign((pos, vel, new_ppp, new_ppv, new_pvv), m)
 
     def update(self, pos_meas: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Fuse (N, 3) position measurements into the rows in ``mask`` (default all)."""

@@ -4,10 +4,15 @@ A racket hit is a velocity jump the smooth flight model cannot follow; when a ma
 more than ``reset_gate`` from the filter's prediction, the filter restarts at that position with the
 velocity of the last two markers as its prior. ``estimate(t)`` extrapolates the filtered state to
 time ``t`` with the same flight model, so the state can be published at 200 Hz from 120 Hz markers.
+
+:class:`BallTrackerBank` tracks N balls (row i = one ball, each with its own marker clock; calls name
+the rows they feed) with one batched :class:`BallKalmanFilter`; :class:`BallTracker` is one ball, a
+bank of one (the deployment's tracker), so the lockstep twin and ``deploy run`` share this code.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -34,35 +39,98 @@ class BallTrackerConfig:
             raise ValueError(f"BallTrackerConfig.max_gap must be > 0 s (got {self.max_gap})")
 
 
+class BallTrackerBank:
+    """N balls from mocap marker positions (see module docstring), float64 on the CPU.
+
+    Per row: ``t`` (N,) time of the last marker (NaN before one), ``resets`` (N,) filter restarts; the
+    filtered state is ``kf.pos`` / ``kf.vel`` (N, 3).
+    """
+
+    def __init__(self, n: int, cfg: BallTrackerConfig | None = None) -> None:
+        self.cfg = cfg or BallTrackerConfig()
+        self.n = n
+        self.kf = BallKalmanFilter(self.cfg.filter, num_envs=n, dtype=torch.float64)
+        self.t = np.full(n, np.nan)
+        self.last_pos = np.zeros((n, 3))
+        self.resets = np.zeros(n, dtype=np.int64)
+
+    def marker(self, rows, t, pos: np.ndarray) -> None:
+        """Marker positions (k, 3, m, world) of distinct ``rows`` (k,) measured at times ``t`` (k,) s."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        t = np.broadcast_to(np.asarray(t, float), rows.shape).astype(float)
+        pos = np.asarray(pos, float).reshape(-1, 3)
+        t_last = self.t[rows]
+        seen = ~np.isnan(t_last)
+        gap = np.where(seen, t - np.where(seen, t_last, 0.0), np.inf)
+        fresh = ~seen | (gap > self.cfg.max_gap)  # start at the marker, at rest
+        later = ~fresh & (t > t_last)  # predict, then update or (a racket hit) restart
+        use = fresh | later  # out of order: ignored
+        n = self.n
+        z = np.zeros((n, 3))
+        z[rows] = pos
+        zt = torch.from_numpy(z)
+        if later.any():
+            lr = rows[later]
+            dt = np.ones(n)
+            dt[lr] = t[later] - t_last[later]
+            pred = np.zeros(n, dtype=bool)
+            pred[lr] = True
+            pm = torch.from_numpy(pred)
+            self.kf.predict(torch.from_numpy(dt), pm)
+            jump = pm & ((zt - self.kf.pos).norm(dim=-1) > self.cfg.reset_gate)
+            if bool(jump.any()):
+                v0 = np.zeros((n, 3))
+                v0[lr] = (pos[later] - self.last_pos[lr]) / dt[lr, None]
+                self.kf.reset(zt, mask=jump, vel=torch.from_numpy(v0))
+                self.resets += jump.numpy()
+            self.kf.update(zt, mask=pm & ~jump)
+        if fresh.any():
+            m = np.zeros(n, dtype=bool)
+            m[rows[fresh]] = True
+            self.kf.reset(zt, mask=torch.from_numpy(m))
+        ur = rows[use]
+        self.t[ur] = t[use]
+        self.last_pos[ur] = pos[use]
+
+    def extrapolate(self, t0: np.ndarray, pos: np.ndarray, vel: np.ndarray,
+                    t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Filtered states (k, 3) of marker times ``t0`` (k,) flown to times ``t`` (k,) s (not back in time)."""
+        dt = np.maximum(np.asarray(t, float) - np.asarray(t0, float), 0.0)
+        c = self.cfg.filter
+        p, v = ball_flight(torch.as_tensor(np.asarray(pos, float)), torch.as_tensor(np.asarray(vel, float)),
+                           torch.from_numpy(dt[:, None]), c.drag_k, c.gravity, c.max_substep)
+        return p.numpy(), v.numpy()
+
+
+_ROW0 = np.zeros(1, dtype=np.int64)
+
+
 class BallTracker:
-    """One ball from mocap marker positions (see module docstring)."""
+    """One ball from mocap marker positions (see module docstring): a :class:`BallTrackerBank` of one."""
 
     def __init__(self, cfg: BallTrackerConfig | None = None) -> None:
-        self.cfg = cfg or BallTrackerConfig()
-        self.kf = BallKalmanFilter(self.cfg.filter, num_envs=1, dtype=torch.float64)
-        self.t: float | None = None
-        self._last: tuple[float, np.ndarray] | None = None
-        self.resets = 0
+        self.bank = BallTrackerBank(1, cfg)
+        self.cfg = self.bank.cfg
+
+    @property
+    def kf(self) -> BallKalmanFilter:
+        """The filter (one row)."""
+        return self.bank.kf
+
+    @property
+    def t(self) -> float | None:
+        """Time of the last marker, s (None before one)."""
+        t = float(self.bank.t[0])
+        return None if math.isnan(t) else t
+
+    @property
+    def resets(self) -> int:
+        """Filter restarts (racket hits, lost markers)."""
+        return int(self.bank.resets[0])
 
     def marker(self, t: float, pos: np.ndarray) -> None:
         """Marker position (3, m, world) measured at time ``t`` (s)."""
-        z = torch.as_tensor(np.asarray(pos, float)[None, :], dtype=torch.float64)
-        if self.t is None or t - self.t > self.cfg.max_gap:
-            self.kf.reset(z)
-        elif t > self.t:
-            self.kf.predict(t - self.t)
-            if float((z - self.kf.pos).norm()) > self.cfg.reset_gate:
-                lt, lp = self._last
-                v0 = torch.as_tensor(((np.asarray(pos, float) - lp) / (t - lt))[None, :], dtype=torch.float64)
-                self.kf = BallKalmanFilter(self.cfg.filter, num_envs=1, dtype=torch.float64)
-                self.kf.reset(z, vel=v0)
-                self.resets += 1
-            else:
-                self.kf.update(z)
-        else:
-            return  # out of order: ignore
-        self.t = t
-        self._last = (t, np.asarray(pos, float).copy())
+        self.bank.marker(_ROW0, t, np.asarray(pos, float)[None])
 
     def snapshot(self) -> tuple[float, torch.Tensor, torch.Tensor]:
         """(time of the last marker s, filtered position (1, 3), velocity (1, 3)), copied: a state that
@@ -74,10 +142,8 @@ class BallTracker:
     def extrapolate(self, snap: tuple[float, torch.Tensor, torch.Tensor], t: float) -> tuple[np.ndarray, np.ndarray]:
         """(position (3,), velocity (3,)) of a :meth:`snapshot` extrapolated to time ``t`` (s)."""
         t0, p, v = snap
-        if t > t0:
-            c = self.cfg.filter
-            p, v = ball_flight(p, v, t - t0, c.drag_k, c.gravity, c.max_substep)
-        return p[0].numpy().copy(), v[0].numpy().copy()
+        p, v = self.bank.extrapolate(np.array([t0]), p.numpy(), v.numpy(), np.array([t]))
+        return p[0], v[0]
 
     def estimate(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(position (3,), velocity (3,)) extrapolated to time ``t`` (s) with the flight model."""

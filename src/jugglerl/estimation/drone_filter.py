@@ -1,4 +1,8 @@
-"""Drone state estimator: an error-state Kalman filter fusing mocap pose with an IMU (one vehicle, numpy).
+"""Drone state estimator: an error-state Kalman filter fusing mocap pose with an IMU (numpy).
+
+:class:`DroneFilterBank` runs N independent filters as arrays (row i = one vehicle, each row with its
+own clock: calls name the rows they feed); :class:`DroneKalmanFilter` is one vehicle, a bank of one
+(the deployment's estimator), so the lockstep twin's batched filters and ``deploy run`` share this code.
 
 Nominal state: position p (3, m, world), velocity v (3, m/s, world), attitude q (w, x, y, z,
 body->world), accelerometer bias b_a (3, m/s^2) and gyro bias b_g (3, rad/s). World z is up,
@@ -63,173 +67,260 @@ class DroneFilterConfig:
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    """(..., 3) vectors -> (..., 3, 3) cross-product matrices."""
+    x, y, z = np.moveaxis(np.asarray(v, float), -1, 0)
+    o = np.zeros_like(x)
+    return np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (4,) quaternions (w, x, y, z)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+    """Hamilton product of (..., 4) quaternions (w, x, y, z)."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
 
 
 def quat_exp(theta: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) rad -> unit quaternion."""
-    angle = float(np.linalg.norm(theta))
-    if angle < 1e-12:
-        return np.array([1.0, *(0.5 * theta)]) / math.sqrt(1.0 + 0.25 * angle * angle)
-    axis = theta / angle
-    return np.array([math.cos(angle / 2.0), *(math.sin(angle / 2.0) * axis)])
+    """Rotation vectors (..., 3) rad -> unit quaternions (..., 4)."""
+    theta = np.asarray(theta, float)
+    angle = np.linalg.norm(theta, axis=-1, keepdims=True)
+    small = angle < 1e-12
+    safe = np.where(small, 1.0, angle)
+    big = np.concatenate([np.cos(safe / 2.0), np.sin(safe / 2.0) * (theta / safe)], -1)
+    tiny = np.concatenate([np.ones_like(angle), 0.5 * theta], -1) / np.sqrt(1.0 + 0.25 * angle * angle)
+    return np.where(small, tiny, big)
 
 
 def quat_log(q: np.ndarray) -> np.ndarray:
-    """Unit quaternion -> rotation vector (3,) rad (shortest rotation)."""
-    q = q if q[0] >= 0 else -q
-    s = float(np.linalg.norm(q[1:]))
-    if s < 1e-12:
-        return 2.0 * q[1:]
-    return 2.0 * math.atan2(s, q[0]) * q[1:] / s
+    """Unit quaternions (..., 4) -> rotation vectors (..., 3) rad (shortest rotation)."""
+    q = np.asarray(q, float)
+    q = np.where(q[..., :1] >= 0, q, -q)
+    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    small = s < 1e-12
+    safe = np.where(small, 1.0, s)
+    return np.where(small, 2.0 * q[..., 1:], 2.0 * np.arctan2(s, q[..., :1]) * q[..., 1:] / safe)
 
 
 def quat_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternion -> (3, 3) rotation matrix (v_world = R v_body)."""
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """Unit quaternions (..., 4) -> (..., 3, 3) rotation matrices (v_world = R v_body)."""
+    w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
+    """Conjugate of (..., 4) quaternions."""
+    return np.asarray(q, float) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+_POSE = np.array([0, 1, 2, 6, 7, 8])
+"""Error-state indices the mocap pose observes (position, attitude)."""
+
+
+def _rows_times(rows, t, n: int) -> tuple[np.ndarray, np.ndarray]:
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+    return rows, np.broadcast_to(np.asarray(t, float), rows.shape).astype(float)
+
+
+class DroneFilterBank:
+    """N independent mocap + IMU error-state Kalman filters (see module docstring), as arrays.
+
+    State per row: ``p``, ``v`` (N, 3), ``q`` (N, 4), ``b_a``, ``b_g`` (N, 3), ``cov`` (N, 15, 15), the
+    filter time ``t`` (N,), ``initialised`` (N,) bool and ``ignored`` (N,) int. ``imu`` and ``mocap``
+    take ``rows`` (k,) distinct row indices, times (k,) (or one time for all) and (k, ...) samples; each
+    row does exactly what a one-vehicle filter does with that sample.
+    """
+
+    def __init__(self, n: int, cfg: DroneFilterConfig | None = None) -> None:
+        if n < 1:
+            raise ValueError(f"DroneFilterBank: n must be >= 1 (got {n})")
+        self.cfg = c = cfg or DroneFilterConfig()
+        self.n = n
+        self.initialised = np.zeros(n, dtype=bool)
+        self.t = np.full(n, -math.inf)
+        self.p, self.v = np.zeros((n, 3)), np.zeros((n, 3))
+        self.q = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
+        self.b_a, self.b_g = np.zeros((n, 3)), np.zeros((n, 3))
+        self.cov = np.tile(np.eye(15), (n, 1, 1))
+        self.has_imu = np.zeros(n, dtype=bool)
+        self.acc, self.gyro = np.zeros((n, 3)), np.zeros((n, 3))
+        """The held IMU sample per row (valid where ``has_imu``)."""
+        self.ignored = np.zeros(n, dtype=np.int64)
+        self._g = np.array([0.0, 0.0, -c.gravity])
+        self._init_cov = np.diag(np.concatenate([[c.mocap_pos_sigma] * 3, [c.init_vel_sigma] * 3,
+                                                 [c.mocap_att_sigma] * 3, [c.init_accel_bias_sigma] * 3,
+                                                 [c.init_gyro_bias_sigma] * 3]) ** 2)
+        # per-sample noise std at the nominal IMU rate -> density; times dt gives the process noise
+        self._qd_rate = np.concatenate([[0.0] * 3, [c.accel_sigma**2 / c.imu_rate] * 3,
+                                        [c.gyro_sigma**2 / c.imu_rate] * 3, [c.accel_bias_walk**2] * 3,
+                                        [c.gyro_bias_walk**2] * 3])
+        self._rm = np.diag([c.mocap_pos_sigma**2] * 3 + [c.mocap_att_sigma**2] * 3)
+
+    @property
+    def omega(self) -> np.ndarray:
+        """(N, 3) body angular velocity, rad/s (last gyro sample minus the estimated bias; 0 before one)."""
+        return np.where(self.has_imu[:, None], self.gyro - self.b_g, 0.0)
+
+    def _initialise(self, rows: np.ndarray, t: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
+        self.t[rows], self.p[rows], self.v[rows] = t, pos, 0.0
+        self.q[rows] = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        self.b_a[rows], self.b_g[rows] = 0.0, 0.0
+        self.cov[rows] = self._init_cov
+        self.initialised[rows] = True
+
+    def _propagate(self, rows: np.ndarray, t: np.ndarray) -> None:
+        """Integrate nominal state and covariance of ``rows`` from their time to ``t`` with the held IMU sample."""
+        dt = t - self.t[rows]
+        go = (dt > 0) & self.has_imu[rows]
+        if not go.all():
+            stay = rows[~go]
+            self.t[stay] = np.maximum(self.t[stay], t[~go])
+            rows, t, dt = rows[go], t[go], dt[go]
+            if rows.size == 0:
+                return
+        d = dt[:, None]
+        r = quat_matrix(self.q[rows])
+        f_b = self.acc[rows] - self.b_a[rows]
+        w_b = self.gyro[rows] - self.b_g[rows]
+        a_w = (r @ f_b[..., None])[..., 0] + self._g
+        self.p[rows] = self.p[rows] + self.v[rows] * d + 0.5 * a_w * d * d
+        self.v[rows] = self.v[rows] + a_w * d
+        dq = quat_exp(w_b * d)
+        q = quat_mul(self.q[rows], dq)
+        self.q[rows] = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        d3 = d[:, :, None]
+        f = np.tile(np.eye(15), (rows.size, 1, 1))
+        f[:, 0:3, 3:6] = np.eye(3) * d3
+        f[:, 3:6, 6:9] = -(r @ _skew(f_b)) * d3
+        f[:, 3:6, 9:12] = -r * d3
+        f[:, 6:9, 6:9] = np.swapaxes(quat_matrix(dq), -1, -2)
+        f[:, 6:9, 12:15] = -np.eye(3) * d3
+        cov = f @ self.cov[rows] @ np.swapaxes(f, -1, -2)
+        i = np.arange(15)
+        cov[:, i, i] += self._qd_rate * d
+        self.cov[rows] = cov
+        self.t[rows] = t
+
+    def imu(self, rows, t, acc: np.ndarray, gyro: np.ndarray) -> None:
+        """IMU samples of ``rows`` at times ``t`` (s): specific force (k, 3, m/s^2, body), body rate (k, 3, rad/s)."""
+        rows, t = _rows_times(rows, t, self.n)
+        acc, gyro = np.asarray(acc, float).reshape(-1, 3), np.asarray(gyro, float).reshape(-1, 3)
+        init = self.initialised[rows]
+        old = init & (t < self.t[rows])
+        self.ignored[rows[old]] += 1
+        gap = init & ~old & (t - self.t[rows] > self.cfg.max_dt)
+        self.initialised[rows[gap]] = False  # sensor gap: wait for the next mocap sample
+        prop = init & ~old & ~gap  # integrate the interval with the mean of the held and the new sample
+        pr = rows[prop]
+        held = pr[self.has_imu[pr]]
+        hm = self.has_imu[pr]
+        self.acc[held] = 0.5 * (self.acc[held] + acc[prop][hm])
+        self.gyro[held] = 0.5 * (self.gyro[held] + gyro[prop][hm])
+        self._propagate(pr, t[prop])
+        keep = ~old
+        kr = rows[keep]
+        self.acc[kr], self.gyro[kr], self.has_imu[kr] = acc[keep], gyro[keep], True
+        lost = keep & ~self.initialised[rows]
+        self.t[rows[lost]] = t[lost]
+
+    def mocap(self, rows, t, pos: np.ndarray, quat: np.ndarray) -> None:
+        """Mocap poses of ``rows`` at times ``t`` (s): positions (k, 3, m), attitude quaternions (k, 4, w x y z)."""
+        rows, t = _rows_times(rows, t, self.n)
+        pos, quat = np.asarray(pos, float).reshape(-1, 3), np.asarray(quat, float).reshape(-1, 4)
+        init = self.initialised[rows]
+        if not init.all():
+            self._initialise(rows[~init], t[~init], pos[~init], quat[~init])
+        old = init & (t < self.t[rows])
+        self.ignored[rows[old]] += 1
+        upd = init & ~old
+        if not upd.any():
+            return
+        rows, t, pos, quat = rows[upd], t[upd], pos[upd], quat[upd]
+        self._propagate(rows, t)
+        qm = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        innov = np.concatenate([pos - self.p[rows], quat_log(quat_mul(quat_conj(self.q[rows]), qm))], -1)
+        cov = self.cov[rows]
+        hp = cov[:, _POSE, :]  # H P, (k, 6, 15)
+        s = hp[:, :, _POSE] + self._rm
+        k = np.swapaxes(np.linalg.solve(s, hp), -1, -2)  # (k, 15, 6)
+        dx = (k @ innov[..., None])[..., 0]
+        ikh = np.tile(np.eye(15), (rows.size, 1, 1))
+        ikh[:, :, _POSE] -= k
+        cov = ikh @ cov @ np.swapaxes(ikh, -1, -2) + k @ self._rm @ np.swapaxes(k, -1, -2)
+        self.cov[rows] = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+        self.p[rows] = self.p[rows] + dx[:, 0:3]
+        self.v[rows] = self.v[rows] + dx[:, 3:6]
+        q = quat_mul(self.q[rows], quat_exp(dx[:, 6:9]))
+        self.q[rows] = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        self.b_a[rows] = self.b_a[rows] + dx[:, 9:12]
+        self.b_g[rows] = self.b_g[rows] + dx[:, 12:15]
+
+
+_ROW0 = np.zeros(1, dtype=np.int64)
 
 
 class DroneKalmanFilter:
-    """Mocap + IMU error-state Kalman filter for one vehicle (see module docstring)."""
+    """Mocap + IMU error-state Kalman filter for one vehicle: a :class:`DroneFilterBank` of one."""
 
     def __init__(self, cfg: DroneFilterConfig | None = None) -> None:
-        self.cfg = cfg or DroneFilterConfig()
-        self.initialised = False
-        self.t = -math.inf
-        self.p = np.zeros(3)
-        self.v = np.zeros(3)
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.b_a = np.zeros(3)
-        self.b_g = np.zeros(3)
-        self.cov = np.eye(15)
-        self._imu: tuple[np.ndarray, np.ndarray] | None = None
-        self.ignored = 0
-        self._g = np.array([0.0, 0.0, -self.cfg.gravity])
+        self.bank = DroneFilterBank(1, cfg)
+        self.cfg = self.bank.cfg
 
-    # ----------------------------------------------------------------------------------------------
+    @property
+    def initialised(self) -> bool:
+        return bool(self.bank.initialised[0])
+
+    @property
+    def t(self) -> float:
+        """Filter time, s."""
+        return float(self.bank.t[0])
+
+    @property
+    def ignored(self) -> int:
+        """Samples older than the filter time (ignored)."""
+        return int(self.bank.ignored[0])
+
     @property
     def pos(self) -> np.ndarray:
         """(3,) position, world, m."""
-        return self.p.copy()
+        return self.bank.p[0].copy()
 
     @property
     def vel(self) -> np.ndarray:
         """(3,) velocity, world, m/s."""
-        return self.v.copy()
+        return self.bank.v[0].copy()
 
     @property
     def quat(self) -> np.ndarray:
         """(4,) attitude (w, x, y, z), body->world."""
-        return self.q.copy()
+        return self.bank.q[0].copy()
 
     @property
     def omega(self) -> np.ndarray:
         """(3,) body angular velocity, rad/s (last gyro sample minus the estimated bias)."""
-        return np.zeros(3) if self._imu is None else self._imu[1] - self.b_g
+        return self.bank.omega[0]
 
-    def _initialise(self, t: float, pos: np.ndarray, quat: np.ndarray) -> None:
-        c = self.cfg
-        self.t, self.p, self.v, self.q = t, pos.copy(), np.zeros(3), quat / np.linalg.norm(quat)
-        self.b_a, self.b_g = np.zeros(3), np.zeros(3)
-        sig = np.concatenate([[c.mocap_pos_sigma] * 3, [c.init_vel_sigma] * 3, [c.mocap_att_sigma] * 3,
-                              [c.init_accel_bias_sigma] * 3, [c.init_gyro_bias_sigma] * 3])
-        self.cov = np.diag(sig**2)
-        self.initialised = True
+    @property
+    def b_a(self) -> np.ndarray:
+        """(3,) accelerometer bias estimate, m/s^2."""
+        return self.bank.b_a[0].copy()
 
-    def _propagate(self, t: float) -> None:
-        """Integrate nominal state and covariance from ``self.t`` to ``t`` with the held IMU sample."""
-        dt = t - self.t
-        if dt <= 0 or self._imu is None:
-            self.t = max(self.t, t)
-            return
-        c = self.cfg
-        acc, gyro = self._imu
-        r = quat_matrix(self.q)
-        f_b = acc - self.b_a
-        w_b = gyro - self.b_g
-        a_w = r @ f_b + self._g
-        self.p = self.p + self.v * dt + 0.5 * a_w * dt * dt
-        self.v = self.v + a_w * dt
-        dq = quat_exp(w_b * dt)
-        self.q = quat_mul(self.q, dq)
-        self.q /= np.linalg.norm(self.q)
-        f = np.eye(15)
-        f[0:3, 3:6] = np.eye(3) * dt
-        f[3:6, 6:9] = -r @ _skew(f_b) * dt
-        f[3:6, 9:12] = -r * dt
-        f[6:9, 6:9] = quat_matrix(dq).T
-        f[6:9, 12:15] = -np.eye(3) * dt
-        # per-sample noise std at the nominal IMU rate -> density, integrated over dt
-        sa2 = c.accel_sigma**2 / c.imu_rate
-        sg2 = c.gyro_sigma**2 / c.imu_rate
-        qd = np.zeros(15)
-        qd[3:6] = sa2 * dt
-        qd[6:9] = sg2 * dt
-        qd[9:12] = c.accel_bias_walk**2 * dt
-        qd[12:15] = c.gyro_bias_walk**2 * dt
-        self.cov = f @ self.cov @ f.T + np.diag(qd)
-        self.t = t
+    @property
+    def b_g(self) -> np.ndarray:
+        """(3,) gyro bias estimate, rad/s."""
+        return self.bank.b_g[0].copy()
 
-    # ----------------------------------------------------------------------------------------------
+    @property
+    def cov(self) -> np.ndarray:
+        """(15, 15) error-state covariance."""
+        return self.bank.cov[0].copy()
+
     def imu(self, t: float, acc: np.ndarray, gyro: np.ndarray) -> None:
         """IMU sample at time ``t`` (s): specific force (3, m/s^2, body) and body rate (3, rad/s)."""
-        acc, gyro = np.asarray(acc, float), np.asarray(gyro, float)
-        if self.initialised:
-            if t < self.t:
-                self.ignored += 1
-                return
-            if t - self.t > self.cfg.max_dt:
-                self.initialised = False  # sensor gap: wait for the next mocap sample
-            else:  # integrate the interval with the mean of the held and the new sample
-                held = self._imu
-                if held is not None:
-                    self._imu = (0.5 * (held[0] + acc), 0.5 * (held[1] + gyro))
-                self._propagate(t)
-        self._imu = (acc, gyro)
-        if not self.initialised:
-            self.t = t
+        self.bank.imu(_ROW0, t, np.asarray(acc, float)[None], np.asarray(gyro, float)[None])
 
     def mocap(self, t: float, pos: np.ndarray, quat: np.ndarray) -> None:
         """Mocap pose at time ``t`` (s): position (3, m) and attitude quaternion (4, w x y z)."""
-        pos, quat = np.asarray(pos, float), np.asarray(quat, float)
-        if not self.initialised:
-            self._initialise(t, pos, quat)
-            return
-        if t < self.t:
-            self.ignored += 1
-            return
-        self._propagate(t)
-        c = self.cfg
-        dq = quat_mul(quat_conj(self.q), quat / np.linalg.norm(quat))
-        innov = np.concatenate([pos - self.p, quat_log(dq)])
-        h = np.zeros((6, 15))
-        h[0:3, 0:3] = np.eye(3)
-        h[3:6, 6:9] = np.eye(3)
-        rm = np.diag([c.mocap_pos_sigma**2] * 3 + [c.mocap_att_sigma**2] * 3)
-        s = h @ self.cov @ h.T + rm
-        k = np.linalg.solve(s, h @ self.cov).T
-        dx = k @ innov
-        ikh = np.eye(15) - k @ h
-        self.cov = ikh @ self.cov @ ikh.T + k @ rm @ k.T
-        self.cov = 0.5 * (self.cov + self.cov.T)
-        self.p = self.p + dx[0:3]
-        self.v = self.v + dx[3:6]
-        self.q = quat_mul(self.q, quat_exp(dx[6:9]))
-        self.q /= np.linalg.norm(self.q)
-        self.b_a = self.b_a + dx[9:12]
-        self.b_g = self.b_g + dx[12:15]
+        self.bank.mocap(_ROW0, t, np.asarray(pos, float)[None], np.asarray(quat, float)[None])
