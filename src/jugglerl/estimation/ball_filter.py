@@ -181,7 +181,7 @@ class BallKalmanFilter:
                 raise ValueError(f"dt must be a number or have shape ({self.num_envs},) (got {tuple(dt.shape)})")
             dt = dt.to(device=self.device, dtype=self.dtype).unsqueeze(-1)
             if m is not None:
-                dt = torch.where(m, dt, torch.ones_like(dt))
+                dt = torch.where(m, dt, torch.full_like(dt, self.cfg.max_substep))  # one cheap step, discarded
             if not bool((dt > 0).all()):
                 raise ValueError("dt must be > 0 on the predicted rows")
         elif dt <= 0:

@@ -71,7 +71,7 @@ class BallTrackerBank:
         zt = torch.from_numpy(z)
         if later.any():
             lr = rows[later]
-            dt = np.ones(n)
+            dt = np.full(n, self.cfg.filter.max_substep)  # rows not predicted: one sub-step, discarded
             dt[lr] = t[later] - t_last[later]
             pred = np.zeros(n, dtype=bool)
             pred[lr] = True
@@ -94,12 +94,18 @@ class BallTrackerBank:
 
     def extrapolate(self, t0: np.ndarray, pos: np.ndarray, vel: np.ndarray,
                     t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Filtered states (k, 3) of marker times ``t0`` (k,) flown to times ``t`` (k,) s (not back in time)."""
-        dt = np.maximum(np.asarray(t, float) - np.asarray(t0, float), 0.0)
-        c = self.cfg.filter
-        p, v = ball_flight(torch.as_tensor(np.asarray(pos, float)), torch.as_tensor(np.asarray(vel, float)),
-                           torch.from_numpy(dt[:, None]), c.drag_k, c.gravity, c.max_substep)
-        return p.numpy(), v.numpy()
+        """Filtered states (k, 3) of marker times ``t0`` (k,) flown to times ``t`` (k,) s (:func:`fly_ball`)."""
+        return fly_ball(self.cfg.filter, t0, pos, vel, t)
+
+
+def fly_ball(cfg: BallFilterConfig, t0: np.ndarray, pos: np.ndarray, vel: np.ndarray,
+             t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 3) ball states at times ``t0`` (k,) flown with the filter's flight model to times ``t`` (k,) s
+    (never back in time: rows with t <= t0 stay as they are)."""
+    dt = np.maximum(np.asarray(t, float) - np.asarray(t0, float), 0.0)
+    p, v = ball_flight(torch.as_tensor(np.asarray(pos, float)), torch.as_tensor(np.asarray(vel, float)),
+                       torch.from_numpy(dt[:, None]), cfg.drag_k, cfg.gravity, cfg.max_substep)
+    return p.numpy(), v.numpy()
 
 
 _ROW0 = np.zeros(1, dtype=np.int64)

@@ -68,35 +68,49 @@ class DroneFilterConfig:
 
 def _skew(v: np.ndarray) -> np.ndarray:
     """(..., 3) vectors -> (..., 3, 3) cross-product matrices."""
-    x, y, z = np.moveaxis(np.asarray(v, float), -1, 0)
-    o = np.zeros_like(x)
-    return np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
+    v = np.asarray(v, float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -z, y, -x
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = z, -y, x
+    return out
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of (..., 4) quaternions (w, x, y, z)."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def quat_exp(theta: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) rad -> unit quaternions (..., 4)."""
     theta = np.asarray(theta, float)
-    angle = np.linalg.norm(theta, axis=-1, keepdims=True)
+    angle = np.sqrt(np.einsum("...i,...i->...", theta, theta))[..., None]
+    out = np.empty(theta.shape[:-1] + (4,))
     small = angle < 1e-12
-    safe = np.where(small, 1.0, angle)
-    big = np.concatenate([np.cos(safe / 2.0), np.sin(safe / 2.0) * (theta / safe)], -1)
-    tiny = np.concatenate([np.ones_like(angle), 0.5 * theta], -1) / np.sqrt(1.0 + 0.25 * angle * angle)
-    return np.where(small, tiny, big)
+    if small.any():  # first order, normalised
+        norm = np.sqrt(1.0 + 0.25 * angle * angle)
+        safe = np.where(small, 1.0, angle)
+        out[..., :1] = np.where(small, 1.0 / norm, np.cos(safe / 2.0))
+        out[..., 1:] = np.where(small, 0.5 * theta / norm, np.sin(safe / 2.0) * (theta / safe))
+        return out
+    out[..., :1] = np.cos(angle / 2.0)
+    out[..., 1:] = np.sin(angle / 2.0) * (theta / angle)
+    return out
 
 
 def quat_log(q: np.ndarray) -> np.ndarray:
     """Unit quaternions (..., 4) -> rotation vectors (..., 3) rad (shortest rotation)."""
     q = np.asarray(q, float)
     q = np.where(q[..., :1] >= 0, q, -q)
-    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    s = np.sqrt(np.einsum("...i,...i->...", q[..., 1:], q[..., 1:]))[..., None]
     small = s < 1e-12
     safe = np.where(small, 1.0, s)
     return np.where(small, 2.0 * q[..., 1:], 2.0 * np.arctan2(s, q[..., :1]) * q[..., 1:] / safe)
@@ -104,17 +118,22 @@ def quat_log(q: np.ndarray) -> np.ndarray:
 
 def quat_matrix(q: np.ndarray) -> np.ndarray:
     """Unit quaternions (..., 4) -> (..., 3, 3) rotation matrices (v_world = R v_body)."""
-    w, x, y, z = np.moveaxis(np.asarray(q, float), -1, 0)
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    q = np.asarray(q, float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return out
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
     """Conjugate of (..., 4) quaternions."""
-    return np.asarray(q, float) * np.array([1.0, -1.0, -1.0, -1.0])
+    return np.asarray(q, float) * _CONJ
 
 
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+_EYE15 = np.eye(15)
 _POSE = np.array([0, 1, 2, 6, 7, 8])
 """Error-state indices the mocap pose observes (position, attitude)."""
 
@@ -143,7 +162,7 @@ class DroneFilterBank:
         self.p, self.v = np.zeros((n, 3)), np.zeros((n, 3))
         self.q = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
         self.b_a, self.b_g = np.zeros((n, 3)), np.zeros((n, 3))
-        self.cov = np.tile(np.eye(15), (n, 1, 1))
+        self.cov = np.tile(_EYE15, (n, 1, 1))
         self.has_imu = np.zeros(n, dtype=bool)
         self.acc, self.gyro = np.zeros((n, 3)), np.zeros((n, 3))
         """The held IMU sample per row (valid where ``has_imu``)."""
@@ -191,7 +210,7 @@ class DroneFilterBank:
         q = quat_mul(self.q[rows], dq)
         self.q[rows] = q / np.linalg.norm(q, axis=-1, keepdims=True)
         d3 = d[:, :, None]
-        f = np.tile(np.eye(15), (rows.size, 1, 1))
+        f = np.tile(_EYE15, (rows.size, 1, 1))
         f[:, 0:3, 3:6] = np.eye(3) * d3
         f[:, 3:6, 6:9] = -(r @ _skew(f_b)) * d3
         f[:, 3:6, 9:12] = -r * d3
@@ -246,7 +265,7 @@ class DroneFilterBank:
         s = hp[:, :, _POSE] + self._rm
         k = np.swapaxes(np.linalg.solve(s, hp), -1, -2)  # (k, 15, 6)
         dx = (k @ innov[..., None])[..., 0]
-        ikh = np.tile(np.eye(15), (rows.size, 1, 1))
+        ikh = np.tile(_EYE15, (rows.size, 1, 1))
         ikh[:, :, _POSE] -= k
         cov = ikh @ cov @ np.swapaxes(ikh, -1, -2) + k @ self._rm @ np.swapaxes(k, -1, -2)
         self.cov[rows] = 0.5 * (cov + np.swapaxes(cov, -1, -2))

@@ -23,11 +23,11 @@ file (``preset: NAME`` to start from, then any nested field overrides; unknown k
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from jugglerl.params import from_dict, to_dict
@@ -301,10 +301,20 @@ def with_changes(cfg: TwinConfig, **groups: dict[str, Any]) -> TwinConfig:
     return replace(cfg, **{g: replace(getattr(cfg, g), **ch) for g, ch in groups.items()})
 
 
+def sample_latencies(quantiles: tuple[tuple[float, float], ...], u: np.ndarray) -> np.ndarray:
+    """Inverse CDF of the latency table at uniforms ``u`` (k,) in [0, 1]: log-linear between points, s (k,)."""
+    q = np.array([p for p, _ in quantiles], dtype=float)
+    log_l = np.log(np.array([lat for _, lat in quantiles], dtype=float))
+    u = np.asarray(u, dtype=float)
+    seg = np.searchsorted(q[1:], u, side="left")  # first segment whose upper quantile is >= u
+    beyond = seg >= len(q) - 1
+    seg = np.minimum(seg, len(q) - 2)
+    q0, q1 = q[seg], q[seg + 1]
+    w = np.where(q1 == q0, 0.0, (u - q0) / np.where(q1 == q0, 1.0, q1 - q0))
+    out = np.exp(log_l[seg] + w * (log_l[seg + 1] - log_l[seg]))
+    return np.where(beyond, np.exp(log_l[-1]), out)
+
+
 def sample_latency(quantiles: tuple[tuple[float, float], ...], u: float) -> float:
     """Inverse CDF of the latency table at uniform ``u`` in [0, 1]: log-linear between points, s."""
-    for (q0, l0), (q1, l1) in zip(quantiles, quantiles[1:], strict=False):
-        if u <= q1:
-            w = 0.0 if q1 == q0 else (u - q0) / (q1 - q0)
-            return math.exp(math.log(l0) + w * (math.log(l1) - math.log(l0)))
-    return quantiles[-1][1]
+    return float(sample_latencies(quantiles, np.array([u]))[0])

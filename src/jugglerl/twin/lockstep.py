@@ -1,9 +1,12 @@
 """Lockstep twin runs: N trials in simulated time, batched, through the deployment runtime's own code.
 
-Each trial has its own ``deploy.runtime.Runtime`` (observation builder, policy, action mapping and
-failsafe exactly as ``jugglerl deploy run`` runs them; ``Runtime.cycle`` is called at simulated
-times), its own estimators and its own state channel; the physics of all trials is one batched
-:class:`twin.plant.Plant`. Timing per trial:
+The trials are the rows of one batch: one :class:`twin.plant.Plant` (physics), one
+:class:`twin.sensing.SensorSuite` (sensors and the deployment's filters, ``DroneFilterBank`` /
+``BallTrackerBank``), one :class:`twin.sensing.ChannelBank` (state transport) and one
+``deploy.runtime.ControlRows`` (failsafe checks, observation builder, policy, action mapping: per row
+the code ``jugglerl deploy run``'s ``Runtime.cycle`` runs for its one vehicle). A shared ONNX policy
+is called once per sub-step on the rows that tick; per-trial policies (stateful controllers such as
+MBPP) are called row by row. Timing per trial:
 
 * physics and IMU every 5 ms sub-step; mocap at 120 Hz; the estimator publishes every sub-step;
 * the runtime ticks every 20 ms at a random clock phase, on the newest state that has arrived;
@@ -29,12 +32,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from jugglerl.deploy.lcp import MODE_CTBR, CommandMsg
-from jugglerl.deploy.runtime import Runtime, RuntimeConfig
+from jugglerl.deploy.lcp import MODE_CTBR
+from jugglerl.deploy.runtime import ControlRows, RuntimeConfig, check_action_mapping
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import TwinConfig
-from jugglerl.twin.plant import Plant, flight_controller_command
-from jugglerl.twin.sensing import Channel, SensorSuite
+from jugglerl.twin.plant import Plant, hover_rates
+from jugglerl.twin.sensing import ChannelBank, SensorSuite
 
 CONTROL_PERIOD_S = 0.02
 """The runtime's period (50 Hz)."""
@@ -78,16 +81,6 @@ class TrialResult:
         return d
 
 
-class _Sink:
-    """The runtime's command sink: the lockstep loop takes the command from ``cycle``'s return value."""
-
-    def send(self, cmd: CommandMsg) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 class ControllerPolicy:
     """A ``controllers.Controller`` for one vehicle, callable like ``deploy.export.OnnxPolicy``."""
 
@@ -128,20 +121,23 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
     dt, sub = plant.dt, task.sim.substeps
     rng = np.random.default_rng([seed, 0x10C5])
     seeds = [int(s) for s in rng.integers(0, 2**31, n)]
-    channels = [Channel(cfg.transport, np.random.default_rng([s, 0xC4A7])) for s in seeds]
-    rcfg = RuntimeConfig(stale_after=cfg.stale_after_s)
-    runtimes = []
-    for i in range(n):
-        pol = make_policy(i)
-        check = hasattr(pol, "session")
-        rt = Runtime(pol, channels[i], _Sink(), task, RuntimeConfig(stale_after=rcfg.stale_after, check_mapping=check))
+    channels = ChannelBank(cfg.transport, n, seeds, dt, drain_s=CONTROL_PERIOD_S)
+    policies = [make_policy(i) for i in range(n)]
+    shared = all(p is policies[0] for p in policies)
+    for pol in ({id(p): p for p in policies}).values():
+        if hasattr(pol, "session"):  # an OnnxPolicy: its stored action mapping must be the task's
+            check_action_mapping(pol, task)
         if hasattr(pol, "reset"):
-            pol.reset()  # forget the runtime's warm-up call
-        runtimes.append(rt)
+            pol.reset()
+    core = ControlRows(policies[0], task, RuntimeConfig(stale_after=cfg.stale_after_s), n,
+                       row_policies=None if shared else policies)
     hover = task.sim.quad.mass * task.sim.quad.gravity
     command = np.tile(np.array([hover, 0.0, 0.0, 0.0]), (n, 1))
-    flown: list[CommandMsg] = [CommandMsg(hover, (0.0, 0.0, 0.0))] * n
+    # what each flight controller flies: the last command that reached it (mode, thrust, rates, target)
+    fl_mode = np.full(n, MODE_CTBR)
+    fl_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
     pending: list[deque] = [deque() for _ in range(n)]
+    head_due = np.full(n, np.iinfo(np.int64).max)
     warm = int(round(cfg.sensing.warmup_s / dt)) if cfg.sensing.enabled else 0
     sensors = SensorSuite(cfg.sensing, n, seeds, dt, task.sim.quad.gravity, t_start=-warm * dt)
     phases = rng.uniform(0.0, CONTROL_PERIOD_S, n)
@@ -149,43 +145,49 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
         delay = cfg.transport.compute_s + cfg.transport.command_latency_s
     else:  # no transport: ticks on the sub-step grid and commands flown at once, as in the simulator's env
         delay, phases = 0.0, np.zeros(n)
-    next_tick = [-warm * dt + float(p) for p in phases]
+    next_tick = -warm * dt + phases
     ages: list[list[float]] = [[] for _ in range(n)]
     release = plant.state.ball_pos[:, 2].tolist()
     xy_sum, xy_cnt = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64)
     apexes: list[list[float]] = [[] for _ in range(n)]
     hits_xy: list[list[tuple[float, float]]] = [[] for _ in range(n)]
-    traj = [{"t": [], "drone": [], "ball": []} for _ in range(n)] if record else None
+    frames: list[tuple[float, torch.Tensor, torch.Tensor, np.ndarray]] = []
     rate_max = task.rate_max
+    no_rejects = np.zeros(n, dtype=np.int64)
     j = -warm
+    active = np.arange(n)
     if not cfg.sensing.enabled:  # the true initial state is there at once
-        for i, p in enumerate(sensors.step(j * dt - dt, plant.state, plant.state, list(range(n)))):
-            channels[i].send(j * dt, p)
+        channels.send(sensors.step(j * dt - dt, plant.state, plant.state, active))
     wall0, last_report = time.time(), 0.0
-    active = list(range(n))
-    while active:
+    while active.size:
         t0 = j * dt
-        for i in active:
-            while next_tick[i] <= t0 + 1e-12:
-                tick = next_tick[i]
-                channels[i].deliver(tick)
-                cmd, row = runtimes[i].cycle(now_ns=int(round(tick * 1e9)))
-                if row["state_age_s"] is not None:
-                    ages[i].append(row["state_age_s"])
-                pending[i].append((math.ceil((tick + delay) / dt - 1e-9), cmd))
-                next_tick[i] = tick + CONTROL_PERIOD_S
-        quats = None
-        for i in active:
+        ticking = active[next_tick[active] <= t0 + 1e-12]
+        if ticking.size:  # the runtimes whose 50 Hz deadline falls in this sub-step
+            tick = next_tick[ticking]
+            channels.deliver(ticking, tick)
+            seq = channels.latest_seq[ticking]
+            values = sensors.read(channels.latest_values[ticking], channels.latest_ball_t[ticking],
+                                  channels.latest_stamp_ns[ticking] * 1e-9)
+            d = core.decide(ticking, np.round(tick * 1e9).astype(np.int64), seq, channels.latest_rx_ns[ticking],
+                            channels.latest_stamp_ns[ticking], values, no_rejects[: ticking.size])
+            due = np.ceil((tick + delay) / dt - 1e-9).astype(np.int64)
+            for k, i in enumerate(ticking.tolist()):
+                if seq[k] >= 0:
+                    ages[i].append(float(d.age_s[k]))
+                pending[i].append((int(due[k]), int(d.mode[k]), d.thrust[k], d.rates[k], d.quat[k]))
+                head_due[i] = pending[i][0][0]
+            next_tick[ticking] = tick + CONTROL_PERIOD_S
+        arrived = active[head_due[active] <= j]
+        for i in arrived.tolist():  # commands reaching the flight controllers now
             q = pending[i]
-            changed = False
             while q and q[0][0] <= j:
-                flown[i] = q.popleft()[1]
-                changed = True
-            if flown[i].mode != MODE_CTBR:  # hover: the flight controller closes the attitude loop
-                quats = plant.state.quat.double().numpy() if quats is None else quats
-                command[i] = flight_controller_command(flown[i], quats[i], cfg.hover_gain, rate_max)
-            elif changed:
-                command[i] = (flown[i].thrust, *flown[i].rates)
+                _, fl_mode[i], thrust, rates, fl_target[i] = q.popleft()
+                command[i, 0], command[i, 1:] = thrust, rates
+            head_due[i] = q[0][0] if q else np.iinfo(np.int64).max
+        held = active[fl_mode[active] != MODE_CTBR]
+        if held.size:  # hover: the flight controller closes the attitude loop
+            quats = plant.state.quat.double().numpy()[held]
+            command[held, 1:] = hover_rates(quats, fl_target[held], cfg.hover_gain, rate_max)
         prev = plant.state
         if j >= 0:
             ended = plant.step(torch.from_numpy(command).float())
@@ -206,39 +208,37 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
                 xy_sum += src.ball_pos[:, :2].norm(dim=-1).double() * live
                 xy_cnt += live
                 if record:
-                    for i in active:
-                        traj[i]["t"].append(round(t0 + dt, 6))
-                        traj[i]["drone"].append(src.pos[i].tolist())
-                        traj[i]["ball"].append(src.ball_pos[i].tolist())
+                    frames.append((round(t0 + dt, 6), src.pos.clone(), src.ball_pos.clone(), active.copy()))
             if any_ended:
-                gone = set(ended.nonzero().flatten().tolist())
-                active = [i for i in active if i not in gone]
+                gone = ended.nonzero().flatten().numpy()
+                active = active[~np.isin(active, gone)]
                 if progress is not None:
-                    for i in sorted(gone):
+                    for i in sorted(gone.tolist()):
                         progress({"event": "trial_end", "trial": i, "n": n, "hits": int(plant.successful_hits[i]),
-                                  "end": plant.end[i], "seconds": plant.end_t[i], "finished": n - len(active),
+                                  "end": plant.end[i], "seconds": plant.end_t[i], "finished": n - active.size,
                                   "hits_so_far": int(plant.successful_hits.sum())})
         else:
             state = prev
-        t1 = t0 + dt
-        published = sensors.step(t0, prev, state, active)
-        for i, p in zip(active, published, strict=True):
-            channels[i].send(t1, p)
+        channels.send(sensors.step(t0, prev, state, active))
         j += 1
         if progress is not None and plant.t - last_report >= 30.0:
             last_report = plant.t
-            progress({"event": "tick", "t": plant.t, "n": n, "finished": n - len(active),
+            progress({"event": "tick", "t": plant.t, "n": n, "finished": n - active.size,
                       "hits_so_far": int(plant.successful_hits.sum()), "wall_s": time.time() - wall0})
     out = []
     for i in range(n):
         a = np.asarray(ages[i]) * 1e3
+        traj = None
+        if record:
+            mine = [(t, p[i].tolist(), b[i].tolist()) for t, p, b, act in frames if i in act]
+            traj = {"t": [m[0] for m in mine], "drone": [m[1] for m in mine], "ball": [m[2] for m in mine]}
         out.append(TrialResult(
             successful_hits=int(plant.successful_hits[i]), hits=int(plant.hits[i]),
             contacts=int(plant.contacts[i]), seconds=float(plant.end_t[i]), end=plant.end[i],
             release_height=float(release[i]), mean_ball_xy_m=float(xy_sum[i] / max(float(xy_cnt[i]), 1.0)),
             apex_z=apexes[i], contact_xy=hits_xy[i],
-            failsafe={k: v for k, v in runtimes[i].failsafe_counts.items() if v},
+            failsafe={k: v for k, v in core.failsafe_counts(i).items() if v},
             state_age_ms_p50=float(np.percentile(a, 50)) if a.size else math.nan,
             state_age_ms_p99=float(np.percentile(a, 99)) if a.size else math.nan,
-            trajectory=traj[i] if record else None))
+            trajectory=traj))
     return out

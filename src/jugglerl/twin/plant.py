@@ -78,16 +78,23 @@ def termination_causes(task: TaskConfig, state: SimState, ev: StepEvents) -> dic
     return task_termination_causes(task, state, ev)
 
 
+def hover_rates(quat: np.ndarray, target: np.ndarray, hover_gain: float, rate_max: float) -> np.ndarray:
+    """The flight controller's attitude hold: (k, 3) body rates = gain * Log(q^-1 q_target), clipped to
+    ``rate_max``, for (k, 4) attitudes ``quat`` and targets ``target`` (w, x, y, z)."""
+    rates = hover_gain * quat_log(quat_mul(quat_conj(np.asarray(quat, float)), np.asarray(target, float)))
+    return np.clip(rates, -rate_max, rate_max)
+
+
 def flight_controller_command(cmd: CommandMsg, quat: np.ndarray, hover_gain: float, rate_max: float) -> list[float]:
     """What the flight controller flies for a runtime command: [thrust N, body rates rad/s].
 
-    CTBR passes through; ``MODE_HOVER`` holds the commanded attitude: rates = gain * Log(q^-1 q_target)
-    (clipped to ``rate_max``) at the commanded thrust. ``quat``: (4,) the vehicle's attitude (w, x, y, z).
+    CTBR passes through; ``MODE_HOVER`` holds the commanded attitude (:func:`hover_rates`) at the
+    commanded thrust. ``quat``: (4,) the vehicle's attitude (w, x, y, z).
     """
     if cmd.mode != MODE_HOVER:
         return [cmd.thrust, *cmd.rates]
-    rates = hover_gain * quat_log(quat_mul(quat_conj(np.asarray(quat, float)), np.asarray(cmd.quat, float)))
-    return [cmd.thrust, *np.clip(rates, -rate_max, rate_max).tolist()]
+    return [cmd.thrust, *hover_rates(np.asarray(quat, float)[None], np.asarray(cmd.quat, float)[None], hover_gain,
+                                     rate_max)[0].tolist()]
 
 
 class Plant:

@@ -54,6 +54,9 @@ class RealtimeConfig:
             raise ValueError(f"RealtimeConfig.time_scale must be in (0, 1] (got {self.time_scale})")
 
 
+_ROW0 = np.zeros(1, dtype=np.int64)
+
+
 class RealtimeTwin:
     """Binds ``command_url`` (``lcp://``, or ``mavlink://``: SET_ATTITUDE_TARGET, the twin as the flight
     controller), sends estimated state to ``state_url`` (``lcp://`` or ``json+tcp://``), under ``security``."""
@@ -84,9 +87,9 @@ class RealtimeTwin:
         self.apex_z: list[float] = []
 
     def _publish(self, t0: float, prev, state) -> None:
-        (snap,) = self.sensors.step(t0, prev, state, [0])
-        if snap is not None:
-            self.tx.send(snap.msg())
+        pub = self.sensors.step(t0, prev, state, _ROW0)
+        if pub.rows.size:  # the estimators are ready
+            self.tx.send(pub.msg(0))
 
     def _command(self) -> torch.Tensor:
         cmd: CommandMsg = self.rx.latest.msg

@@ -1,52 +1,95 @@
 """The twin's sensors, the deployment estimators they feed, and the state transport to the runtime.
 
-Per trial, every physics sub-step (the IMU rate, 200 Hz) :class:`SensorSuite`:
+Everything is batched over the trials (row i = trial i): per physics sub-step (the IMU rate, 200 Hz)
+:class:`SensorSuite`
 
 * samples the mocap (``mocap_rate``, per-trial clock phase) at the sample times that fall inside the
   sub-step, interpolating the true state linearly between the sub-step's ends (quaternions by
   normalised lerp), adds noise, drops samples with the dropout probabilities, and feeds the drone pose
-  and the ball marker to the trial's ``deploy.state_estimator.StateEstimator`` (the filters the
-  deployment runs);
+  and the ball marker to the deployment's filters (``estimation.drone_filter.DroneFilterBank`` and
+  ``estimation.ball_tracker.BallTrackerBank``: per row the code ``deploy.state_estimator`` runs for one
+  vehicle);
 * samples the IMU at the sub-step end (specific force R^T (dv/dt - g) of the sub-step, body rates,
   noise and constant biases) and feeds it;
-* publishes the estimator's state stamped with the sub-step end (``StateEstimator.snapshot``).
+* publishes the estimate stamped with the sub-step end (:class:`Published`: the drone filter's state and
+  the ball tracker's last filtered state; the ball is flown to the stamp when the state is read, as
+  ``StateEstimator.snapshot(t).msg()`` does).
 
 With sensing off the published state is the true state (the ideal simulator).
 
-:class:`Channel` delivers published states to the runtime with a latency drawn per message from the
-transport's quantile table: LCP delivers each datagram independently (the receiver keeps the newest
-sequence number); the baseline TCP stream delivers in order, so a late message holds back the ones
-behind it. ``latest(now)`` is what a runtime draining its socket at ``now`` holds.
+Random draws come from per-trial streams (:class:`RowStreams`), so a trial's noise does not depend on
+which other trials share the batch.
+
+:class:`ChannelBank` delivers published states to each trial's runtime with a latency drawn per message
+from the transport's quantile table: LCP delivers each datagram independently (the receiver keeps the
+newest sequence number); the baseline TCP stream delivers in order, so a late message holds back the
+ones behind it. ``deliver(rows, now)`` leaves in ``latest_*`` what a runtime draining its socket at
+``now`` holds.
 """
 
 from __future__ import annotations
 
-from collections import deque
+import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from jugglerl.deploy.lcp import StateMsg
-from jugglerl.deploy.state_estimator import StateEstimator
-from jugglerl.estimation.ball_tracker import BallTrackerConfig, with_noise
-from jugglerl.estimation.drone_filter import DroneFilterConfig, quat_exp, quat_mul
+from jugglerl.estimation.ball_tracker import BallTrackerBank, BallTrackerConfig, fly_ball, with_noise
+from jugglerl.estimation.drone_filter import DroneFilterBank, DroneFilterConfig, quat_exp, quat_matrix, quat_mul
 from jugglerl.physics.state import SimState
-from jugglerl.twin.config import SensingEffects, TransportEffects, sample_latency
+from jugglerl.twin.config import SensingEffects, TransportEffects, sample_latencies
+
+STATE_WIDTH = 19
+"""Columns of a published state: pos, quat, vel, omega, ball_pos, ball_vel (the ``StateMsg`` order)."""
 
 
-class TrueState:
-    """A published true state (sensing off): same interface as ``deploy.state_estimator.StateSnapshot``."""
-
-    def __init__(self, values: tuple[float, ...]) -> None:
-        self._values = values
-
-    def msg(self) -> StateMsg:
-        return StateMsg.from_values(self._values)
-
-
-def _state_rows(s: SimState) -> np.ndarray:
-    """(N, 19) float64: pos, quat, vel, omega, ball_pos, ball_vel (the StateMsg order)."""
+def state_rows(s: SimState) -> np.ndarray:
+    """(N, 19) float64 true states in the ``StateMsg`` order."""
     return torch.cat((s.pos, s.quat, s.vel, s.omega, s.ball_pos, s.ball_vel), dim=-1).double().numpy()
+
+
+class RowStreams:
+    """Per-row random streams (``numpy`` generators seeded ``[seed_i, salt]``), drawn in blocks of
+    ``block`` rows of ``width`` values; ``take(rows)`` -> (k, width), the next draw of each row."""
+
+    def __init__(self, seeds: list[int], salt: int, width: int, normal: bool, block: int = 256) -> None:
+        self.rngs = [np.random.default_rng([int(s), salt]) for s in seeds]
+        self.width, self.normal, self.block = width, normal, block
+        self.buf = np.stack([self._draw(r) for r in self.rngs]) if seeds else np.zeros((0, block, width))
+        self.pos = np.zeros(len(seeds), dtype=np.int64)
+
+    def _draw(self, rng: np.random.Generator) -> np.ndarray:
+        shape = (self.block, self.width)
+        return rng.standard_normal(shape) if self.normal else rng.random(shape)
+
+    def take(self, rows: np.ndarray) -> np.ndarray:
+        out = self.buf[rows, self.pos[rows]]
+        self.pos[rows] += 1
+        for i in rows[self.pos[rows] >= self.block]:
+            self.buf[i], self.pos[i] = self._draw(self.rngs[i]), 0
+        return out
+
+
+@dataclass
+class Published:
+    """States published by the ``rows`` (k,) that have an estimate, stamped ``t`` (s)."""
+
+    rows: np.ndarray
+    """(k,) trial indices."""
+    values: np.ndarray
+    """(k, 19) drone estimate and the ball tracker's filtered state (at ``ball_t``)."""
+    ball_t: np.ndarray
+    """(k,) time of the ball state (the last marker; = ``t`` for true states), s."""
+    t: float
+    """The stamp, s."""
+    suite: SensorSuite
+
+    def msg(self, j: int) -> StateMsg:
+        """Row ``j`` as the state message read at its stamp (the ball flown to ``t``)."""
+        v = self.suite.read(self.values[j:j + 1], self.ball_t[j:j + 1], np.array([self.t]))[0]
+        return StateMsg.from_values(tuple(float(x) for x in v))
 
 
 class SensorSuite:
@@ -56,124 +99,148 @@ class SensorSuite:
     def __init__(self, cfg: SensingEffects, n: int, seeds: list[int], dt: float, gravity: float = 9.81,
                  t_start: float = 0.0) -> None:
         self.cfg, self.n, self.dt = cfg, n, dt
-        self.rngs = [np.random.default_rng([s, 0x5E45]) for s in seeds]
         self.g = np.array([0.0, 0.0, -gravity])
-        if cfg.enabled:
-            dcfg = DroneFilterConfig(mocap_pos_sigma=max(cfg.mocap_pos_sigma, 1e-5),
-                                     mocap_att_sigma=max(cfg.mocap_att_sigma, 1e-5),
-                                     accel_sigma=max(cfg.accel_sigma, 1e-4), gyro_sigma=max(cfg.gyro_sigma, 1e-5),
-                                     imu_rate=1.0 / dt)
-            bcfg = with_noise(BallTrackerConfig(), max(cfg.ball_marker_sigma, 1e-5))
-            self.estimators = [StateEstimator(dcfg, bcfg) for _ in range(n)]
-            period = 1.0 / cfg.mocap_rate
-            self.period = period
-            self.next_mocap = np.array([t_start + r.uniform(0.0, period) for r in self.rngs])
         self.ba = np.asarray(cfg.accel_bias, float)
         self.bg = np.asarray(cfg.gyro_bias, float)
+        self.ball_cfg = with_noise(BallTrackerConfig(), max(cfg.ball_marker_sigma, 1e-5))
+        if not cfg.enabled:
+            return
+        dcfg = DroneFilterConfig(mocap_pos_sigma=max(cfg.mocap_pos_sigma, 1e-5),
+                                 mocap_att_sigma=max(cfg.mocap_att_sigma, 1e-5),
+                                 accel_sigma=max(cfg.accel_sigma, 1e-4), gyro_sigma=max(cfg.gyro_sigma, 1e-5),
+                                 imu_rate=1.0 / dt)
+        self.drone = DroneFilterBank(n, dcfg)
+        self.ball = BallTrackerBank(n, self.ball_cfg)
+        self.period = 1.0 / cfg.mocap_rate
+        phase = [np.random.default_rng([int(s), 0x5E45]).uniform(0.0, self.period) for s in seeds]
+        self.next_mocap = t_start + np.array(phase, dtype=float)
+        self.imu_noise = RowStreams(seeds, 0x1A0, 6, normal=True)
+        self.mocap_noise = RowStreams(seeds, 0x3C0, 9, normal=True)  # pose position, attitude, ball marker
+        self.mocap_drop = RowStreams(seeds, 0xD20, 2, normal=False)  # pose, ball marker
 
-    def step(self, t0: float, prev: SimState, state: SimState, active: list[int]) -> list:
-        """Sense the sub-step [t0, t0 + dt] of the ``active`` trials; returns one published state per
-        active trial (``StateSnapshot`` / ``TrueState``, or None while the estimator is not ready)."""
-        t1 = t0 + self.dt
-        b = _state_rows(state)
+    def read(self, values: np.ndarray, ball_t: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """(k, 19) published states read at times ``t`` (k,): the ball flown from ``ball_t`` to ``t``."""
         if not self.cfg.enabled:
-            return [TrueState(tuple(b[i].tolist())) for i in active]
-        a = _state_rows(prev)
-        c, out = self.cfg, []
-        lat = c.mocap_latency_s
-        for i in active:
-            est, rng = self.estimators[i], self.rngs[i]
-            tm = self.next_mocap[i]
-            while tm <= t1:  # mocap samples inside this sub-step (at most one at 120 Hz / 200 Hz)
-                w = (tm - t0) / self.dt
-                row = a[i] + w * (b[i] - a[i])
-                if rng.random() >= c.mocap_dropout:
-                    q = row[3:7] / np.linalg.norm(row[3:7])
-                    q = quat_mul(q, quat_exp(c.mocap_att_sigma * rng.standard_normal(3)))
-                    est.drone_pose(tm + lat, row[0:3] + c.mocap_pos_sigma * rng.standard_normal(3), q)
-                if rng.random() >= c.ball_dropout:
-                    est.ball_marker(tm + lat, row[13:16] + c.ball_marker_sigma * rng.standard_normal(3))
-                tm += self.period
-            self.next_mocap[i] = tm
-            q = b[i, 3:7]
-            w_, x, y, z = q
-            rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w_ * z), 2 * (x * z + w_ * y)],
-                            [2 * (x * y + w_ * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w_ * x)],
-                            [2 * (x * z - w_ * y), 2 * (y * z + w_ * x), 1 - 2 * (x * x + y * y)]])
-            acc = (b[i, 7:10] - a[i, 7:10]) / self.dt
-            f = rot.T @ (acc - self.g) + self.ba + c.accel_sigma * rng.standard_normal(3)
-            gyro = b[i, 10:13] + self.bg + c.gyro_sigma * rng.standard_normal(3)
-            est.imu(t1, f, gyro)
-            out.append(est.snapshot(t1))
+            return values
+        out = values.copy()
+        out[:, 13:16], out[:, 16:19] = fly_ball(self.ball_cfg.filter, ball_t, values[:, 13:16], values[:, 16:19], t)
         return out
 
+    def step(self, t0: float, prev: SimState, state: SimState, active: np.ndarray) -> Published:
+        """Sense the sub-step [t0, t0 + dt] of the ``active`` (k,) trials; returns what they publish."""
+        active = np.asarray(active, dtype=np.int64)
+        t1 = t0 + self.dt
+        b = state_rows(state)
+        if not self.cfg.enabled:
+            return Published(active, b[active], np.full(active.size, t1), t1, self)
+        a = state_rows(prev)
+        c = self.cfg
+        tm = self.next_mocap[active]
+        due = tm <= t1
+        while due.any():  # mocap samples inside this sub-step (at most one at 120 Hz / 200 Hz)
+            rows, ts = active[due], tm[due]
+            w = ((ts - t0) / self.dt)[:, None]
+            row = a[rows] + w * (b[rows] - a[rows])
+            z, u = self.mocap_noise.take(rows), self.mocap_drop.take(rows)
+            pose = u[:, 0] >= c.mocap_dropout
+            if pose.any():
+                q = row[pose, 3:7] / np.linalg.norm(row[pose, 3:7], axis=-1, keepdims=True)
+                q = quat_mul(q, quat_exp(c.mocap_att_sigma * z[pose, 3:6]))
+                self.drone.mocap(rows[pose], ts[pose] + c.mocap_latency_s,
+                                 row[pose, 0:3] + c.mocap_pos_sigma * z[pose, 0:3], q)
+            marker = u[:, 1] >= c.ball_dropout
+            if marker.any():
+                self.ball.marker(rows[marker], ts[marker] + c.mocap_latency_s,
+                                 row[marker, 13:16] + c.ball_marker_sigma * z[marker, 6:9])
+            self.next_mocap[rows] = ts + self.period
+            tm = self.next_mocap[active]
+            due = tm <= t1
+        ba_ = b[active]
+        rot = quat_matrix(ba_[:, 3:7])
+        acc = (ba_[:, 7:10] - a[active, 7:10]) / self.dt
+        z = self.imu_noise.take(active)
+        f = (np.swapaxes(rot, -1, -2) @ (acc - self.g)[..., None])[..., 0] + self.ba + c.accel_sigma * z[:, 0:3]
+        gyro = ba_[:, 10:13] + self.bg + c.gyro_sigma * z[:, 3:6]
+        self.drone.imu(active, t1, f, gyro)
+        ready = self.drone.initialised[active] & ~np.isnan(self.ball.t[active])
+        rows = active[ready]
+        d, kf = self.drone, self.ball.kf
+        values = np.concatenate([d.p[rows], d.q[rows], d.v[rows], d.omega[rows], kf.pos.numpy()[rows],
+                                 kf.vel.numpy()[rows]], axis=-1)
+        return Published(rows, values, self.ball.t[rows], t1, self)
 
-class Datagram:
-    """What the runtime's state source holds: ``seq``, ``stamp_ns``, ``msg`` and ``rx_ns`` (the arrival
-    on the receiver's clock, here simulated time: the runtime judges staleness on it), as
-    ``deploy.lcp.Datagram``."""
 
-    def __init__(self, seq: int, stamp_ns: int, published) -> None:
-        self.seq, self.stamp_ns, self._published, self._msg = seq, stamp_ns, published, None
-        self.rx_ns = 0
+class ChannelBank:
+    """The state transports of N trials + their runtimes' receive side (see module docstring).
 
-    @property
-    def msg(self) -> StateMsg:
-        if self._msg is None:
-            self._msg = self._published.msg()
-        return self._msg
+    ``latest_seq`` (N,) newest delivered sequence number (-1: none yet), ``latest_rx_ns`` /
+    ``latest_stamp_ns`` (N,) its arrival and sender time (ns, simulated), ``latest_values`` (N, 19) and
+    ``latest_ball_t`` (N,) its payload; ``accepted`` / ``rejected_stale`` (N,) receive counters.
+    ``send`` is called once per ``dt`` at most; ``drain_s``: the longest time between two ``deliver`` calls
+    of a trial, s.
+    """
 
-
-class _Filter:
-    """Receive counters with the interface the runtime reads (``transport`` receivers' ``filter``)."""
-
-    def __init__(self) -> None:
-        self.accepted = 0
-        self.rejected: dict[str, int] = {"stale_seq": 0}
-
-    @property
-    def rejected_total(self) -> int:
-        return sum(self.rejected.values())
-
-
-class Channel:
-    """One trial's state transport + the runtime's receive side (``latest``, ``filter``)."""
-
-    def __init__(self, cfg: TransportEffects, rng: np.random.Generator) -> None:
-        self.cfg, self.rng = cfg, rng
+    def __init__(self, cfg: TransportEffects, n: int, seeds: list[int], dt: float, drain_s: float) -> None:
+        self.cfg, self.n = cfg, n
         self.q = cfg.quantiles()
         self.in_order = cfg.kind == "baseline"
-        self.pending: deque[tuple[float, Datagram]] = deque()
-        self.latest: Datagram | None = None
-        self.filter = _Filter()
-        self.seq = 0
-        self._last_arrival = -np.inf
-        self.latencies: list[float] = []
+        self.latency = RowStreams(seeds, 0xC4A7, 1, normal=False)
+        max_lat = max(lat for _, lat in self.q) if cfg.enabled else 0.0
+        self.slots = int(math.ceil((max_lat + drain_s) / dt)) + 4
+        """Ring of undelivered messages per trial (one is held at most the table's maximum latency plus the
+        longest time between two ``deliver`` calls, ``drain_s``)."""
+        k = self.slots
+        self.arrival = np.full((n, k), np.inf)
+        self.seq = np.zeros((n, k), dtype=np.int64)
+        self.stamp = np.zeros((n, k))
+        self.values = np.zeros((n, k, STATE_WIDTH))
+        self.ball_t = np.zeros((n, k))
+        self.in_flight = np.zeros((n, k), dtype=bool)
+        self.sent = np.zeros(n, dtype=np.int64)
+        self._last_arrival = np.full(n, -np.inf)
+        self.latest_seq = np.full(n, -1, dtype=np.int64)
+        self.latest_rx_ns = np.zeros(n, dtype=np.int64)
+        self.latest_stamp_ns = np.zeros(n, dtype=np.int64)
+        self.latest_values = np.zeros((n, STATE_WIDTH))
+        self.latest_ball_t = np.zeros(n)
+        self.accepted = np.zeros(n, dtype=np.int64)
+        self.rejected_stale = np.zeros(n, dtype=np.int64)
 
-    def send(self, t: float, published) -> None:
-        """Publish a state stamped ``t`` (s)."""
-        if published is None:
+    def send(self, pub: Published) -> None:
+        """Publish ``pub``'s states (stamped ``pub.t``, s)."""
+        rows = pub.rows
+        if rows.size == 0:
             return
-        lat = sample_latency(self.q, float(self.rng.random())) if self.cfg.enabled else 0.0
-        arrival = t + lat
+        lat = sample_latencies(self.q, self.latency.take(rows)[:, 0]) if self.cfg.enabled else np.zeros(rows.size)
+        arrival = pub.t + lat
         if self.in_order:
-            arrival = max(arrival, self._last_arrival)
-            self._last_arrival = arrival
-        self.seq += 1
-        self.pending.append((arrival, Datagram(self.seq, int(round(t * 1e9)), published)))
+            arrival = np.maximum(arrival, self._last_arrival[rows])
+            self._last_arrival[rows] = arrival
+        self.sent[rows] += 1
+        seq = self.sent[rows]
+        slot = seq % self.slots
+        if self.in_flight[rows, slot].any():
+            raise RuntimeError("ChannelBank: an undelivered message outlived its ring slot (deliver more often)")
+        self.arrival[rows, slot], self.seq[rows, slot], self.stamp[rows, slot] = arrival, seq, pub.t
+        self.values[rows, slot], self.ball_t[rows, slot] = pub.values, pub.ball_t
+        self.in_flight[rows, slot] = True
 
-    def deliver(self, now: float) -> None:
-        """Receive everything that arrived by ``now`` (s); the newest sequence number wins."""
-        keep: deque = deque()
-        for arrival, dg in self.pending:
-            if arrival <= now:
-                if self.latest is None or dg.seq > self.latest.seq:
-                    dg.rx_ns = int(round(arrival * 1e9))
-                    self.latest = dg
-                    self.filter.accepted += 1
-                    self.latencies.append(arrival - dg.stamp_ns * 1e-9)
-                else:
-                    self.filter.rejected["stale_seq"] += 1
-            else:
-                keep.append((arrival, dg))
-        self.pending = keep
+    def deliver(self, rows: np.ndarray, now: np.ndarray) -> None:
+        """Receive, for each of ``rows`` (k,), everything that arrived by its ``now`` (k,) s; the newest
+        sequence number wins."""
+        arrived = self.in_flight[rows] & (self.arrival[rows] <= now[:, None])
+        if not arrived.any():
+            return
+        seq = self.seq[rows]
+        newer = arrived & (seq > self.latest_seq[rows][:, None])
+        self.accepted[rows] += newer.sum(axis=1)
+        self.rejected_stale[rows] += (arrived & ~newer).sum(axis=1)
+        self.in_flight[rows] &= ~arrived
+        got = newer.any(axis=1)
+        if got.any():
+            r = rows[got]
+            slot = np.where(newer[got], seq[got], -1).argmax(axis=1)
+            self.latest_seq[r] = self.seq[r, slot]
+            self.latest_rx_ns[r] = np.round(self.arrival[r, slot] * 1e9).astype(np.int64)
+            self.latest_stamp_ns[r] = np.round(self.stamp[r, slot] * 1e9).astype(np.int64)
+            self.latest_values[r], self.latest_ball_t[r] = self.values[r, slot], self.ball_t[r, slot]
