@@ -62,3 +62,52 @@ def test_ideal_twin_is_the_simulator_env(onnx_policy):
     # so trajectories drift apart slowly; the counts agree within one hit at the cut-off
     for t, h in zip(res, hits.tolist(), strict=True):
         assert abs(t.successful_hits - h) <= 1 and h >= 3
+
+
+def _reference_run(cfg, task, policy, n, seed):
+    from tests.reference.lockstep_v1 import run_lockstep as per_trial
+
+    return per_trial(cfg, task, lambda i: policy, n, seed=seed)
+
+
+def test_batched_run_is_the_per_trial_path_without_noise(onnx_policy):
+    """The ideal twin has no random effects: the batched lockstep and the previous per-trial implementation
+    (one Runtime, StateEstimator and channel per trial) give the same trials."""
+    cfg = replace(twin_preset("ideal"), trial_cap_s=3.0)
+    new = run_lockstep(cfg, _task(), lambda i: onnx_policy, 3, seed=5)
+    old = _reference_run(cfg, _task(), onnx_policy, 3, seed=5)
+    assert [r.summary() for r in new] == [r.summary() for r in old]
+    assert [len(r.apex_z) for r in new] == [len(r.apex_z) for r in old]
+    assert sum((r.apex_z for r in new), []) == pytest.approx(sum((r.apex_z for r in old), []))
+
+
+def test_batched_run_matches_the_per_trial_path_in_the_full_twin(onnx_policy):
+    """In the full twin the trials draw their sensor noise from other streams than before (per-trial
+    streams drawn in blocks), so hits agree statistically; the transport latencies and runtime clock
+    phases are the same streams, so the state ages each runtime saw are the same."""
+    import numpy as np
+
+    cfg = replace(twin_preset("paper"), trial_cap_s=4.0)
+    n = 8
+    new = run_lockstep(cfg, _task(), lambda i: onnx_policy, n, seed=4)
+    old = _reference_run(cfg, _task(), onnx_policy, n, seed=4)
+    assert [r.state_age_ms_p50 for r in new] == pytest.approx([r.state_age_ms_p50 for r in old], abs=1e-6)
+    a, b = np.array([r.successful_hits for r in new], float), np.array([r.successful_hits for r in old], float)
+    se = np.sqrt(a.var(ddof=1) / n + b.var(ddof=1) / n)
+    assert abs(a.mean() - b.mean()) <= 3 * se + 1.0
+    assert a.mean() >= 2 and b.mean() >= 2  # both juggle
+
+
+def test_settings_with_different_release_heights_share_one_batch(onnx_policy):
+    from jugglerl.twin.experiments import FIXED_RELEASE_M, VARYING_RELEASE_M
+    from jugglerl.twin.experiments import _task as experiment_task
+
+    tw = replace(twin_preset("ideal"), trial_cap_s=0.5)
+    fixed, varying = experiment_task(tw, FIXED_RELEASE_M), experiment_task(tw, VARYING_RELEASE_M)
+    res = run_lockstep(tw, fixed, lambda i: onnx_policy, 6, seed=0, start_tasks=[fixed] * 3 + [varying] * 3)
+    assert [r.release_height for r in res[:3]] == pytest.approx([FIXED_RELEASE_M] * 3)
+    assert all(VARYING_RELEASE_M[0] <= r.release_height <= VARYING_RELEASE_M[1] for r in res[3:])
+    assert len({round(r.release_height, 6) for r in res[3:]}) == 3
+    heavy = replace(fixed, sim=replace(fixed.sim, ball=replace(fixed.sim.ball, mass=0.005)))
+    with pytest.raises(ValueError, match="release_height and dr.ball_z"):
+        run_lockstep(tw, fixed, lambda i: onnx_policy, 2, seed=0, start_tasks=[fixed, heavy])

@@ -25,8 +25,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "lcp (LCP vs baseline transport), behaviour (plots of the longest trial)")
     p.add_argument("--trials", type=int, default=10, help="trials per setting (default 10, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same trials")
-    p.add_argument("--policy", default="default",
-                   help="'default' (the shipped policy), a policy.pt / model_*.pt, or a policy.onnx (default: default)")
+    p.add_argument("--checkpoint", "--policy", dest="policy", default="default",
+                   help="'default' (the shipped policy), a policy.pt / model_*.pt (24-d or 26-d observation: the "
+                        "twin builds what the policy needs), or a policy.onnx (default: default)")
     p.add_argument("--twin", default="paper",
                    help=f"twin preset ({', '.join(sorted(TWIN_PRESETS))}) or a YAML twin config file (default paper)")
     p.add_argument("--cap", type=float, default=None,

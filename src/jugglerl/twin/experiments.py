@@ -71,6 +71,10 @@ class ExperimentConfig:
             raise ValueError(f"ExperimentConfig.trials must be >= 1 (got {self.trials})")
 
 
+Setting = tuple[str, TwinConfig, TaskConfig, bool]
+"""(name, twin config, task, uses MBPP)."""
+
+
 def _task(twin: TwinConfig, release: float | tuple[float, float], ball_mass: float | None = None) -> TaskConfig:
     task = TaskConfig.preset(twin.task_preset)
     if isinstance(release, tuple):
@@ -82,7 +86,7 @@ def _task(twin: TwinConfig, release: float | tuple[float, float], ball_mass: flo
     return task
 
 
-def _settings(name: str, twin: TwinConfig) -> list[tuple[str, TwinConfig, TaskConfig, bool]]:
+def _settings(name: str, twin: TwinConfig) -> list[Setting]:
     """(setting, twin config, task, uses MBPP) for experiment ``name``."""
     fixed = _task(twin, FIXED_RELEASE_M)
     if name == "real-world":
@@ -118,20 +122,43 @@ def stats(trials: list[float]) -> dict[str, float]:
     return {"mean": float(a.mean()), "std": std, "max": float(a.max()), "min": float(a.min())}
 
 
+def _same_but_release(a: TaskConfig, b: TaskConfig) -> bool:
+    return replace(b, release_height=a.release_height, dr=replace(b.dr, ball_z=a.dr.ball_z)) == a
+
+
+def _batches(settings: list[Setting]) -> list[list[Setting]]:
+    """Settings grouped into lockstep batches: consecutive policy settings on the same twin whose tasks differ
+    only in the release (``real-world``'s fixed and varying heights) run as one batch of trials."""
+    out: list[list] = []
+    for st in settings:
+        last = out[-1][-1] if out else None
+        if (last is not None and not st[3] and not last[3] and st[1] is last[1]
+                and _same_but_release(last[2], st[2])):
+            out[-1].append(st)
+        else:
+            out.append([st])
+    return out
+
+
 def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = None,
                    progress: Callable[[str, dict], None] | None = None) -> tuple[dict, dict[str, list[TrialResult]]]:
-    """Run experiment ``name``; returns (the JSON-able result, trial results per setting)."""
+    """Run experiment ``name``; returns (the JSON-able result, trial results per setting).
+
+    Settings that differ only in the release height run as one lockstep batch (``_batches``): their
+    ``wall_s`` is the batch's, and ``batch`` names the settings that shared it."""
     from jugglerl.baseline import MBPPConfig, MBPPController
     from jugglerl.deploy.export import OnnxPolicy
 
     cfg = cfg or ExperimentConfig()
-    settings = _settings(name, twin)
     out: dict = {"experiment": name, "settings": {}, "paper": PAPER[name]}
     trials_by_setting: dict[str, list[TrialResult]] = {}
     t_start = time.time()
+    m = cfg.trials
     with tempfile.TemporaryDirectory() as tmp:
         onnx = None
-        for setting, tw, task, mbpp in settings:
+        for group in _batches(_settings(name, twin)):
+            _, tw, task, mbpp = group[0]
+            names = [g[0] for g in group]
             if mbpp:
                 def make(i: int, task: TaskConfig = task):
                     return ControllerPolicy(MBPPController(task, 1, MBPPConfig(mocap_sigma=0.0, seed=cfg.seed + i)))
@@ -142,20 +169,30 @@ def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = N
                 def make(i: int, pol=onnx):
                     return pol
                 controller = str(cfg.policy)
+
+            def report(e: dict, names: list[str] = names) -> None:
+                if e["event"] == "trial_end":  # the trial's own setting and its index in that setting
+                    progress(names[e["trial"] // m], {**e, "trial": e["trial"] % m})
+                else:
+                    progress("+".join(names), e)
+
             t0 = time.time()
-            res = run_lockstep(tw, task, make, cfg.trials, seed=cfg.seed, vehicle_seed=cfg.seed,
-                               record=name == "behaviour",
-                               progress=None if progress is None else (lambda e, s=setting: progress(s, e)))
-            trials_by_setting[setting] = res
-            hits = [r.successful_hits for r in res]
-            out["settings"][setting] = {
-                "trials": hits, **stats(hits), "controller": controller,
-                "transport": tw.transport.kind if tw.transport.enabled else "none",
-                "release_m": list(task.dr.ball_z) if task.dr.ball_z else task.release_height,
-                "ball_mass_kg": task.sim.ball.mass, "wall_s": time.time() - t0,
-                "trial_seconds": [r.seconds for r in res], "ends": [r.end for r in res],
-                "mean_ball_xy_m": float(np.mean([r.mean_ball_xy_m for r in res])),
-                "details": [r.summary() for r in res]}
+            res = run_lockstep(tw, task, make, m * len(group), seed=cfg.seed, vehicle_seed=cfg.seed,
+                               record=name == "behaviour", progress=None if progress is None else report,
+                               start_tasks=[g[2] for g in group for _ in range(m)] if len(group) > 1 else None)
+            wall = time.time() - t0
+            for k, (setting, _, stask, _) in enumerate(group):
+                mine = res[k * m:(k + 1) * m]
+                trials_by_setting[setting] = mine
+                hits = [r.successful_hits for r in mine]
+                out["settings"][setting] = {
+                    "trials": hits, **stats(hits), "controller": controller,
+                    "transport": tw.transport.kind if tw.transport.enabled else "none",
+                    "release_m": list(stask.dr.ball_z) if stask.dr.ball_z else stask.release_height,
+                    "ball_mass_kg": stask.sim.ball.mass, "wall_s": wall, "batch": names,
+                    "trial_seconds": [r.seconds for r in mine], "ends": [r.end for r in mine],
+                    "mean_ball_xy_m": float(np.mean([r.mean_ball_xy_m for r in mine])),
+                    "details": [r.summary() for r in mine]}
     out["protocol"] = protocol(twin, cfg)
     out["wall_s"] = time.time() - t_start
     return out, trials_by_setting

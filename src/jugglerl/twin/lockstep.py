@@ -104,20 +104,23 @@ PolicyFactory = Callable[[int], object]
 
 def run_lockstep(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, seed: int = 0,
                  vehicle_seed: int | None = None, record: bool = False,
-                 progress: Callable[[dict], None] | None = None) -> list[TrialResult]:
-    """Run ``n`` trials until failure (see module docstring); ``progress`` gets a dict per event."""
+                 progress: Callable[[dict], None] | None = None,
+                 start_tasks: list[TaskConfig] | None = None) -> list[TrialResult]:
+    """Run ``n`` trials until failure (see module docstring); ``progress`` gets a dict per event.
+    ``start_tasks``: per-trial release settings in one batch (``twin.plant.Plant``)."""
     log = logging.getLogger("jugglerl.deploy")
     level = log.level
     log.setLevel(logging.ERROR)  # the runtimes' failsafe messages: counted per trial instead
     try:
-        return _run(cfg, task, make_policy, n, seed, vehicle_seed, record, progress)
+        return _run(cfg, task, make_policy, n, seed, vehicle_seed, record, progress, start_tasks)
     finally:
         log.setLevel(level)
 
 
 def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, seed: int,
-         vehicle_seed: int | None, record: bool, progress: Callable[[dict], None] | None) -> list[TrialResult]:
-    plant = Plant(cfg, task, n, seed, vehicle_seed)
+         vehicle_seed: int | None, record: bool, progress: Callable[[dict], None] | None,
+         start_tasks: list[TaskConfig] | None = None) -> list[TrialResult]:
+    plant = Plant(cfg, task, n, seed, vehicle_seed, start_tasks)
     dt, sub = plant.dt, task.sim.substeps
     rng = np.random.default_rng([seed, 0x10C5])
     seeds = [int(s) for s in rng.integers(0, 2**31, n)]

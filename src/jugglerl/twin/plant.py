@@ -103,9 +103,13 @@ class Plant:
     Args:
         cfg: twin config. task: the experiment's task (windows, release range, ball) at control rate.
         n: trials. seed: initial states and racket tilts; ``vehicle_seed`` the airframe (default ``seed``).
+        start_tasks: optional (n,) per-trial task whose release (``release_height``, ``dr.ball_z``) the trial
+            starts from; each must equal ``task`` in everything else (settings that differ only in the
+            release height run as one batch).
     """
 
-    def __init__(self, cfg: TwinConfig, task: TaskConfig, n: int, seed: int, vehicle_seed: int | None = None) -> None:
+    def __init__(self, cfg: TwinConfig, task: TaskConfig, n: int, seed: int, vehicle_seed: int | None = None,
+                 start_tasks: list[TaskConfig] | None = None) -> None:
         self.cfg, self.task, self.n = cfg, task, n
         self.sim = twin_sim(cfg, task, seed if vehicle_seed is None else vehicle_seed)
         sub = task.sim.substeps
@@ -115,6 +119,21 @@ class Plant:
         self.gen = torch.Generator().manual_seed(int(seed))
         reset_task = replace(self.sub_task, dr=replace(task.dr, restitution=(), ball_mass=()))
         self.state = sample_initial_state(reset_task, n, self.gen, torch.device("cpu"))
+        if start_tasks is not None:
+            if len(start_tasks) != n:
+                raise ValueError(f"Plant: start_tasks has {len(start_tasks)} entries for {n} trials")
+            for other in {id(t): t for t in start_tasks}.values():
+                if other == task:
+                    continue
+                same_release = replace(other, release_height=task.release_height,
+                                       dr=replace(other.dr, ball_z=task.dr.ball_z))
+                if same_release != task:
+                    raise ValueError("Plant: start_tasks may differ from the task only in release_height and "
+                                     "dr.ball_z")
+                mask = torch.tensor([t is other for t in start_tasks])
+                start = replace(reset_task, release_height=other.release_height,
+                                dr=replace(reset_task.dr, ball_z=other.dr.ball_z))
+                self.state = self.state.where(mask, sample_initial_state(start, n, self.gen, torch.device("cpu")))
         self.initial = self.state.clone()
         self.tracker = HitTracker.initial(n, torch.device("cpu"))
         self.t = 0.0
