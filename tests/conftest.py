@@ -24,3 +24,21 @@ def eager_training(monkeypatch):
 
     monkeypatch.setattr(torch, "compile", _identity_compile)
     monkeypatch.setattr(train_module, "JuggleEnv", eager_env)
+
+
+@pytest.fixture(scope="session")
+def onnx_path(tmp_path_factory):
+    """The shipped `real` policy exported once per test session (deploy and twin tests share it)."""
+    from jugglerl.deploy.export import export_onnx
+
+    path = tmp_path_factory.mktemp("onnx") / "policy.onnx"
+    export_onnx("default", path, preset="real")
+    return path
+
+
+@pytest.fixture(scope="session")
+def onnx_policy(onnx_path):
+    """``onnx_path`` loaded for inference."""
+    from jugglerl.deploy.export import OnnxPolicy
+
+    return OnnxPolicy(onnx_path)

@@ -6,16 +6,6 @@ import pytest
 
 
 @pytest.fixture(scope="session")
-def onnx_path(tmp_path_factory):
-    """The shipped `real` policy exported once for the deploy tests."""
-    from jugglerl.deploy.export import export_onnx
-
-    path = tmp_path_factory.mktemp("onnx") / "policy.onnx"
-    export_onnx("default", path, preset="real")
-    return path
-
-
-@pytest.fixture(scope="session")
 def wrong_width_onnx(tmp_path_factory):
     """A model with the right names but a 23-d input."""
     import torch

@@ -117,3 +117,11 @@ def test_bounce_feature_policy_exports_and_runs_with_the_stream_builder(tmp_path
         assert torch.allclose(stream(obs[:, :24]), obs)
         ref = policy.act(obs).numpy()
         assert np.abs(onnx_policy(obs.numpy()) - ref).max() <= 1e-5
+
+
+def test_export_widths_are_the_checkpoint_widths():
+    """The runtime's accepted observation widths come from task.interface and equal the policy files'."""
+    from jugglerl.deploy.export import OBS_WIDTHS
+    from jugglerl.training.checkpoints import OBS_DIMS
+
+    assert OBS_WIDTHS == OBS_DIMS

@@ -6,7 +6,7 @@ from jugglerl.params import QuadParams
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import TransportEffects, twin_preset, with_changes
 from jugglerl.twin.plant import Plant, perturbed_vehicle
-from jugglerl.twin.sensing import Channel
+from jugglerl.twin.sensing import ChannelBank, Published
 
 
 def _drop_test(cfg, radius: float = 0.0) -> float:
@@ -61,23 +61,25 @@ def test_thrust_spread_torques_the_airframe():
 
 
 def test_baseline_channel_delivers_in_order_lcp_newest_wins():
-    rng = np.random.default_rng(0)
-    slow_first = TransportEffects(kind="baseline", latency_quantiles_s=((0.0, 1e-4), (1.0, 1e-4)))
-    ch = Channel(slow_first, rng)
-    ch.q = ((0.0, 0.03), (1.0, 0.03))
-    ch.send(0.0, "a")  # 30 ms late
-    ch.q = ((0.0, 1e-4), (1.0, 1e-4))
-    ch.send(0.005, "b")
-    ch.deliver(0.01)
-    assert ch.latest is None  # TCP: b waits behind a
-    ch.deliver(0.031)
-    assert ch.latest.seq == 2
-    lcp = Channel(TransportEffects(kind="lcp"), rng)
-    lcp.q = ((0.0, 0.03), (1.0, 0.03))
-    lcp.send(0.0, "a")
-    lcp.q = ((0.0, 1e-4), (1.0, 1e-4))
-    lcp.send(0.005, "b")
-    lcp.deliver(0.01)
-    assert lcp.latest.seq == 2  # UDP: b overtakes a
-    lcp.deliver(0.031)
-    assert lcp.latest.seq == 2 and lcp.filter.rejected["stale_seq"] == 1
+    rows = np.array([0])
+
+    def publish(t: float, tag: float) -> Published:
+        return Published(rows, np.full((1, 19), tag), np.array([t]), t, None)
+
+    for kind in ("baseline", "lcp"):
+        ch = ChannelBank(TransportEffects(kind=kind, latency_quantiles_s=((0.0, 1e-4), (1.0, 1e-4))), 1, [0],
+                         0.005, drain_s=0.02)
+        ch.q = ((0.0, 0.03), (1.0, 0.03))
+        ch.send(publish(0.0, 1.0))  # 30 ms late
+        ch.q = ((0.0, 1e-4), (1.0, 1e-4))
+        ch.send(publish(0.005, 2.0))
+        ch.deliver(rows, np.array([0.01]))
+        if kind == "baseline":
+            assert ch.latest_seq[0] == -1  # TCP: the second state waits behind the first
+            ch.deliver(rows, np.array([0.031]))
+            assert ch.latest_seq[0] == 2 and ch.rejected_stale[0] == 0
+        else:
+            assert ch.latest_seq[0] == 2 and ch.latest_values[0, 0] == 2.0  # UDP: the second overtakes
+            assert ch.latest_rx_ns[0] == round((0.005 + 1e-4) * 1e9) and ch.latest_stamp_ns[0] == 5_000_000
+            ch.deliver(rows, np.array([0.031]))
+            assert ch.latest_seq[0] == 2 and ch.rejected_stale[0] == 1 and ch.accepted[0] == 1

@@ -61,7 +61,7 @@ def _config():
     return replace(with_changes(twin_preset("paper"), vehicle={"enabled": False}), trial_cap_s=SECONDS)
 
 
-def test_real_time_and_lockstep_agree_within_noise(twin_onnx_path, onnx_policy):
+def test_real_time_and_lockstep_agree_within_noise(onnx_path, onnx_policy):
     cfg = _config()
     task = TaskConfig.preset("real")
     task = replace(task, release_height=1.65, dr=replace(task.dr, ball_z=()))
@@ -70,7 +70,7 @@ def test_real_time_and_lockstep_agree_within_noise(twin_onnx_path, onnx_policy):
     lock_apex = np.mean([z for r in lock for z in r.apex_z])
 
     sport, cport = _free_udp_port(), _free_udp_port()
-    proc = _runtime(twin_onnx_path, sport, f"lcp://127.0.0.1:{cport}")
+    proc = _runtime(onnx_path, sport, f"lcp://127.0.0.1:{cport}")
     rcfg = RealtimeConfig(seconds=SECONDS, release_height=1.65, seed=0, time_scale=SCALE)
     twin = RealtimeTwin(cfg, rcfg, f"lcp://127.0.0.1:{sport}", f"lcp://127.0.0.1:{cport}", SECURITY)
     try:
@@ -90,11 +90,11 @@ def test_real_time_and_lockstep_agree_within_noise(twin_onnx_path, onnx_policy):
     assert abs(rt["mean_apex_m"] - lock_apex) < 0.06
 
 
-def test_mavlink_closed_loop_the_twin_is_the_flight_controller(twin_onnx_path):
+def test_mavlink_closed_loop_the_twin_is_the_flight_controller(onnx_path):
     """`deploy run --command mavlink://...` flies the real-time twin, which decodes SET_ATTITUDE_TARGET."""
     cfg = replace(twin_preset("ideal"), trial_cap_s=4.0)
     sport, cport = _free_udp_port(), _free_udp_port()
-    proc = _runtime(twin_onnx_path, sport, f"mavlink://127.0.0.1:{cport}")
+    proc = _runtime(onnx_path, sport, f"mavlink://127.0.0.1:{cport}")
     rcfg = RealtimeConfig(seconds=4.0, release_height=1.65, seed=0, time_scale=SCALE)
     twin = RealtimeTwin(cfg, rcfg, f"lcp://127.0.0.1:{sport}", f"mavlink://127.0.0.1:{cport}", SECURITY)
     try:

@@ -1,7 +1,7 @@
 """Export a policy to ONNX, with its observation normaliser and the deterministic action baked in.
 
-The ONNX graph maps ``obs`` (N, D) float32 (the observation of ``jugglerl.task.observations``, D = 24,
-or 26 with the bounce features of ``jugglerl.task.bounce_memory``) to
+The ONNX graph maps ``obs`` (N, D) float32 (the observation of ``jugglerl.task.observations``, D one of
+``OBS_WIDTHS``: ``POLICY_OBS_DIM`` = 24, or 26 with the bounce features of ``jugglerl.task.bounce_memory``) to
 ``action`` (N, 4) float32 in [-1, 1]: normalise -> MLP -> mean action -> clip. It is written with a
 pinned opset and carries metadata (``metadata_props``) that the runtime checks at start-up:
 
@@ -36,6 +36,9 @@ from jugglerl.task.config import TaskConfig
 from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
+OBS_WIDTHS = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
+"""Observation widths a policy may take (from ``task.interface``; = ``training.checkpoints.OBS_DIMS``, which
+the runtime does not import: it would load the training stack)."""
 INPUT_NAME = "obs"
 OUTPUT_NAME = "action"
 
@@ -128,7 +131,7 @@ class OnnxPolicy:
     """A policy.onnx loaded for inference with onnxruntime (one thread, CPU).
 
     Start-up checks: the file exists, is an ONNX model exported by :func:`export_onnx`, has input
-    ``obs`` of width 24 (or 26 with the bounce features) and output ``action`` of width 4, and its
+    ``obs`` of a width in ``OBS_WIDTHS`` and output ``action`` of width ``ACTION_DIM``, and its
     observation layout equals this version's for that width. Any mismatch raises ``ValueError`` /
     ``FileNotFoundError`` naming what is wrong.
     """
@@ -150,10 +153,9 @@ class OnnxPolicy:
         if len(inputs) != 1 or inputs[0].name != INPUT_NAME:
             raise ValueError(f"{path}: expected one input named {INPUT_NAME!r}, got {[i.name for i in inputs]}")
         width = inputs[0].shape[-1]
-        widths = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
-        if width not in widths:
-            raise ValueError(f"{path}: input {INPUT_NAME!r} has width {width}; "
-                             f"this runtime builds {widths[0]}-d or {widths[1]}-d observations")
+        if width not in OBS_WIDTHS:
+            raise ValueError(f"{path}: input {INPUT_NAME!r} has width {width}; this runtime builds "
+                             f"{' or '.join(f'{w}-d' for w in OBS_WIDTHS)} observations")
         if len(outputs) != 1 or outputs[0].name != OUTPUT_NAME or outputs[0].shape[-1] != ACTION_DIM:
             raise ValueError(f"{path}: expected one output {OUTPUT_NAME!r} of width {ACTION_DIM}, got "
                              f"{[(o.name, o.shape) for o in outputs]}")
@@ -168,8 +170,8 @@ class OnnxPolicy:
 
     @property
     def bounce_features(self) -> bool:
-        """The policy needs the bounce-memory features (26-d observation)."""
-        return self.obs_dim == POLICY_OBS_DIM + BOUNCE_FEATURE_DIM
+        """The policy needs the bounce-memory features (the wider observation of ``OBS_WIDTHS``)."""
+        return self.obs_dim == OBS_WIDTHS[1]
 
     @property
     def preset(self) -> str:
