@@ -41,7 +41,7 @@ def test_a_bounce_feature_policy_runs_in_the_twin(tmp_path):
     run = tmp_path / "run"
     train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1), run, iterations=1, progress=False)
     out = tmp_path / "exp"
-    assert main(["experiment", "lcp", "--trials", "1", "--cap", "0.5", "--policy", str(run / "policy.pt"),
+    assert main(["experiment", "lcp", "--trials", "1", "--cap", "0.5", "--checkpoint", str(run / "policy.pt"),
                  "--out", str(out), "--no-progress"]) == 0
     res = json.loads((out / "lcp.json").read_text())
     for s in res["settings"].values():

@@ -81,10 +81,71 @@ def test_batched_run_is_the_per_trial_path_without_noise(onnx_policy):
     assert sum((r.apex_z for r in new), []) == pytest.approx(sum((r.apex_z for r in old), []))
 
 
+class _OldDrawOrder:
+    """The batched ``SensorSuite`` drawing its noise in the previous implementation's order (one generator
+    per trial: phase, then per mocap sample dropout / attitude / position / dropout / marker, then the
+    IMU), each trial's filters fed row by row: the same random numbers as ``tests/reference``."""
+
+    @staticmethod
+    def install(monkeypatch) -> None:
+        import numpy as np
+
+        import jugglerl.twin.sensing as sensing
+        from jugglerl.estimation.drone_filter import quat_exp, quat_matrix, quat_mul
+
+        init = sensing.SensorSuite.__init__
+
+        def new_init(self, cfg, n, seeds, dt, gravity=9.81, t_start=0.0):
+            init(self, cfg, n, seeds, dt, gravity, t_start)
+            self.old_rngs = [np.random.default_rng([s, 0x5E45]) for s in seeds]
+            for r in self.old_rngs:
+                r.uniform(0.0, self.period)  # the clock phase draw
+
+        def step(self, t0, prev, state, active):
+            t1, c = t0 + self.dt, self.cfg
+            a, b = sensing.state_rows(prev), sensing.state_rows(state)
+            for i in active:
+                rng, tm, r = self.old_rngs[i], self.next_mocap[i], np.array([i])
+                while tm <= t1:
+                    row = a[i] + (tm - t0) / self.dt * (b[i] - a[i])
+                    if rng.random() >= c.mocap_dropout:
+                        q = quat_mul(row[3:7] / np.linalg.norm(row[3:7]),
+                                     quat_exp(c.mocap_att_sigma * rng.standard_normal(3)))
+                        self.drone.mocap(r, tm, (row[0:3] + c.mocap_pos_sigma * rng.standard_normal(3))[None],
+                                         q[None])
+                    if rng.random() >= c.ball_dropout:
+                        self.ball.marker(r, tm, (row[13:16] + c.ball_marker_sigma * rng.standard_normal(3))[None])
+                    tm += self.period
+                self.next_mocap[i] = tm
+                f = quat_matrix(b[i, 3:7]).T @ ((b[i, 7:10] - a[i, 7:10]) / self.dt - self.g) + self.ba
+                f = f + c.accel_sigma * rng.standard_normal(3)
+                gyro = b[i, 10:13] + self.bg + c.gyro_sigma * rng.standard_normal(3)
+                self.drone.imu(r, t1, f[None], gyro[None])
+            rows = active[self.drone.initialised[active] & ~np.isnan(self.ball.t[active])]
+            d, kf = self.drone, self.ball.kf
+            values = np.concatenate([d.p[rows], d.q[rows], d.v[rows], d.omega[rows], kf.pos.numpy()[rows],
+                                     kf.vel.numpy()[rows]], axis=-1)
+            return sensing.Published(rows, values, self.ball.t[rows], t1, self)
+
+        monkeypatch.setattr(sensing.SensorSuite, "__init__", new_init)
+        monkeypatch.setattr(sensing.SensorSuite, "step", step)
+
+
+def test_batched_run_is_the_per_trial_path_with_the_same_draws(onnx_policy, monkeypatch):
+    """With every effect on: given the previous implementation's random numbers, the batched lockstep
+    (filter banks, channel bank, one decision call for the ticking runtimes) flies the same trials."""
+    cfg = replace(twin_preset("paper"), trial_cap_s=4.0)
+    old = _reference_run(cfg, _task(), onnx_policy, 4, seed=1)
+    _OldDrawOrder.install(monkeypatch)
+    new = run_lockstep(cfg, _task(), lambda i: onnx_policy, 4, seed=1)
+    assert [r.summary() for r in new] == [r.summary() for r in old]
+    assert sum(r.successful_hits for r in new) >= 8
+
+
 def test_batched_run_matches_the_per_trial_path_in_the_full_twin(onnx_policy):
-    """In the full twin the trials draw their sensor noise from other streams than before (per-trial
-    streams drawn in blocks), so hits agree statistically; the transport latencies and runtime clock
-    phases are the same streams, so the state ages each runtime saw are the same."""
+    """With its own noise streams (per trial, drawn in blocks) the batched run agrees with the previous
+    implementation statistically: hits within noise; the transport latencies and runtime clock phases are
+    the same streams, so the state ages each runtime saw are the same."""
     import numpy as np
 
     cfg = replace(twin_preset("paper"), trial_cap_s=4.0)

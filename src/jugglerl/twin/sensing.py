@@ -103,6 +103,7 @@ class SensorSuite:
         self.ba = np.asarray(cfg.accel_bias, float)
         self.bg = np.asarray(cfg.gyro_bias, float)
         self.ball_cfg = with_noise(BallTrackerConfig(), max(cfg.ball_marker_sigma, 1e-5))
+        self._rows: tuple[SimState, np.ndarray] | None = None  # the last state's rows (the next step's prev)
         if not cfg.enabled:
             return
         dcfg = DroneFilterConfig(mocap_pos_sigma=max(cfg.mocap_pos_sigma, 1e-5),
@@ -130,10 +131,11 @@ class SensorSuite:
         """Sense the sub-step [t0, t0 + dt] of the ``active`` (k,) trials; returns what they publish."""
         active = np.asarray(active, dtype=np.int64)
         t1 = t0 + self.dt
-        b = state_rows(state)
+        a = self._rows[1] if self._rows is not None and self._rows[0] is prev else state_rows(prev)
+        b = a if state is prev else state_rows(state)
+        self._rows = (state, b)
         if not self.cfg.enabled:
             return Published(active, b[active], np.full(active.size, t1), t1, self)
-        a = state_rows(prev)
         c = self.cfg
         tm = self.next_mocap[active]
         due = tm <= t1
