@@ -19,6 +19,9 @@ def test_every_experiment_on_a_tiny_budget(tmp_path, name, capsys):
         assert s["max"] == max(s["trials"]) and s["min"] == min(s["trials"])
         assert s["mean"] == pytest.approx(sum(s["trials"]) / 2)
         assert all(t <= 1.0 + 1e-6 for t in s["trial_seconds"])
+        # real-world's two release settings share one lockstep batch; the others run alone
+        assert s["batch"] == (["fixed", "varying"] if name == "real-world" else [k for k in res["settings"]
+                                                                                 if res["settings"][k] is s])
     assert res["protocol"]["trial_cap_s"] == 1.0 and "battery" in res["protocol"]
     md = (out / f"{name}.md").read_text()
     assert "paper" in md and (out / f"{name}_trials.png").exists()

@@ -134,6 +134,7 @@ def quat_conj(q: np.ndarray) -> np.ndarray:
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 _EYE15 = np.eye(15)
+_DIAG = np.arange(15)
 _POSE = np.array([0, 1, 2, 6, 7, 8])
 """Error-state indices the mocap pose observes (position, attitude)."""
 
@@ -167,6 +168,7 @@ class DroneFilterBank:
         self.acc, self.gyro = np.zeros((n, 3)), np.zeros((n, 3))
         """The held IMU sample per row (valid where ``has_imu``)."""
         self.ignored = np.zeros(n, dtype=np.int64)
+        self._all = np.arange(n)
         self._g = np.array([0.0, 0.0, -c.gravity])
         self._init_cov = np.diag(np.concatenate([[c.mocap_pos_sigma] * 3, [c.init_vel_sigma] * 3,
                                                  [c.mocap_att_sigma] * 3, [c.init_accel_bias_sigma] * 3,
@@ -199,16 +201,19 @@ class DroneFilterBank:
             rows, t, dt = rows[go], t[go], dt[go]
             if rows.size == 0:
                 return
+        ix = slice(None) if rows.size == self.n and np.array_equal(rows, self._all) else rows  # all: views
         d = dt[:, None]
-        r = quat_matrix(self.q[rows])
-        f_b = self.acc[rows] - self.b_a[rows]
-        w_b = self.gyro[rows] - self.b_g[rows]
+        q0 = self.q[ix]
+        r = quat_matrix(q0)
+        f_b = self.acc[ix] - self.b_a[ix]
+        w_b = self.gyro[ix] - self.b_g[ix]
         a_w = (r @ f_b[..., None])[..., 0] + self._g
-        self.p[rows] = self.p[rows] + self.v[rows] * d + 0.5 * a_w * d * d
-        self.v[rows] = self.v[rows] + a_w * d
+        v0 = self.v[ix]
+        self.p[ix] = self.p[ix] + v0 * d + 0.5 * a_w * d * d
+        self.v[ix] = v0 + a_w * d
         dq = quat_exp(w_b * d)
-        q = quat_mul(self.q[rows], dq)
-        self.q[rows] = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        q = quat_mul(q0, dq)
+        self.q[ix] = q / np.linalg.norm(q, axis=-1, keepdims=True)
         d3 = d[:, :, None]
         f = np.tile(_EYE15, (rows.size, 1, 1))
         f[:, 0:3, 3:6] = np.eye(3) * d3
@@ -216,11 +221,10 @@ class DroneFilterBank:
         f[:, 3:6, 9:12] = -r * d3
         f[:, 6:9, 6:9] = np.swapaxes(quat_matrix(dq), -1, -2)
         f[:, 6:9, 12:15] = -np.eye(3) * d3
-        cov = f @ self.cov[rows] @ np.swapaxes(f, -1, -2)
-        i = np.arange(15)
-        cov[:, i, i] += self._qd_rate * d
-        self.cov[rows] = cov
-        self.t[rows] = t
+        cov = f @ self.cov[ix] @ np.swapaxes(f, -1, -2)
+        cov[:, _DIAG, _DIAG] += self._qd_rate * d
+        self.cov[ix] = cov
+        self.t[ix] = t
 
     def imu(self, rows, t, acc: np.ndarray, gyro: np.ndarray) -> None:
         """IMU samples of ``rows`` at times ``t`` (s): specific force (k, 3, m/s^2, body), body rate (k, 3, rad/s)."""
