@@ -117,7 +117,9 @@ class Plant:
         self.dt = self.sim.dt
         self._physics = make_step(self.sim)
         self.gen = torch.Generator().manual_seed(int(seed))
-        reset_task = replace(self.sub_task, dr=replace(task.dr, restitution=(), ball_mass=()))
+        # the twin models the racket and the airframe itself: no task randomisation of them on top
+        reset_task = replace(self.sub_task, dr=replace(task.dr, restitution=(), ball_mass=(), motor_time_constant=(),
+                                                       thrust_scale=()))
         self.state = sample_initial_state(reset_task, n, self.gen, torch.device("cpu"))
         if start_tasks is not None:
             if len(start_tasks) != n:
