@@ -19,6 +19,9 @@ def test_every_experiment_on_a_tiny_budget(tmp_path, name, capsys):
         assert s["max"] == max(s["trials"]) and s["min"] == min(s["trials"])
         assert s["mean"] == pytest.approx(sum(s["trials"]) / 2)
         assert all(t <= 1.0 + 1e-6 for t in s["trial_seconds"])
+        # real-world's two release settings share one lockstep batch; the others run alone
+        assert s["batch"] == (["fixed", "varying"] if name == "real-world" else [k for k in res["settings"]
+                                                                                 if res["settings"][k] is s])
     assert res["protocol"]["trial_cap_s"] == 1.0 and "battery" in res["protocol"]
     md = (out / f"{name}.md").read_text()
     assert "paper" in md and (out / f"{name}_trials.png").exists()
@@ -41,7 +44,7 @@ def test_a_bounce_feature_policy_runs_in_the_twin(tmp_path):
     run = tmp_path / "run"
     train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1), run, iterations=1, progress=False)
     out = tmp_path / "exp"
-    assert main(["experiment", "lcp", "--trials", "1", "--cap", "0.5", "--policy", str(run / "policy.pt"),
+    assert main(["experiment", "lcp", "--trials", "1", "--cap", "0.5", "--checkpoint", str(run / "policy.pt"),
                  "--out", str(out), "--no-progress"]) == 0
     res = json.loads((out / "lcp.json").read_text())
     for s in res["settings"].values():

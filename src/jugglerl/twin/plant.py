@@ -78,16 +78,23 @@ def termination_causes(task: TaskConfig, state: SimState, ev: StepEvents) -> dic
     return task_termination_causes(task, state, ev)
 
 
+def hover_rates(quat: np.ndarray, target: np.ndarray, hover_gain: float, rate_max: float) -> np.ndarray:
+    """The flight controller's attitude hold: (k, 3) body rates = gain * Log(q^-1 q_target), clipped to
+    ``rate_max``, for (k, 4) attitudes ``quat`` and targets ``target`` (w, x, y, z)."""
+    rates = hover_gain * quat_log(quat_mul(quat_conj(np.asarray(quat, float)), np.asarray(target, float)))
+    return np.clip(rates, -rate_max, rate_max)
+
+
 def flight_controller_command(cmd: CommandMsg, quat: np.ndarray, hover_gain: float, rate_max: float) -> list[float]:
     """What the flight controller flies for a runtime command: [thrust N, body rates rad/s].
 
-    CTBR passes through; ``MODE_HOVER`` holds the commanded attitude: rates = gain * Log(q^-1 q_target)
-    (clipped to ``rate_max``) at the commanded thrust. ``quat``: (4,) the vehicle's attitude (w, x, y, z).
+    CTBR passes through; ``MODE_HOVER`` holds the commanded attitude (:func:`hover_rates`) at the
+    commanded thrust. ``quat``: (4,) the vehicle's attitude (w, x, y, z).
     """
     if cmd.mode != MODE_HOVER:
         return [cmd.thrust, *cmd.rates]
-    rates = hover_gain * quat_log(quat_mul(quat_conj(np.asarray(quat, float)), np.asarray(cmd.quat, float)))
-    return [cmd.thrust, *np.clip(rates, -rate_max, rate_max).tolist()]
+    return [cmd.thrust, *hover_rates(np.asarray(quat, float)[None], np.asarray(cmd.quat, float)[None], hover_gain,
+                                     rate_max)[0].tolist()]
 
 
 class Plant:
@@ -96,9 +103,13 @@ class Plant:
     Args:
         cfg: twin config. task: the experiment's task (windows, release range, ball) at control rate.
         n: trials. seed: initial states and racket tilts; ``vehicle_seed`` the airframe (default ``seed``).
+        start_tasks: optional (n,) per-trial task whose release (``release_height``, ``dr.ball_z``) the trial
+            starts from; each must equal ``task`` in everything else (settings that differ only in the
+            release height run as one batch).
     """
 
-    def __init__(self, cfg: TwinConfig, task: TaskConfig, n: int, seed: int, vehicle_seed: int | None = None) -> None:
+    def __init__(self, cfg: TwinConfig, task: TaskConfig, n: int, seed: int, vehicle_seed: int | None = None,
+                 start_tasks: list[TaskConfig] | None = None) -> None:
         self.cfg, self.task, self.n = cfg, task, n
         self.sim = twin_sim(cfg, task, seed if vehicle_seed is None else vehicle_seed)
         sub = task.sim.substeps
@@ -106,8 +117,25 @@ class Plant:
         self.dt = self.sim.dt
         self._physics = make_step(self.sim)
         self.gen = torch.Generator().manual_seed(int(seed))
-        reset_task = replace(self.sub_task, dr=replace(task.dr, restitution=(), ball_mass=()))
+        # the twin models the racket and the airframe itself: no task randomisation of them on top
+        reset_task = replace(self.sub_task, dr=replace(task.dr, restitution=(), ball_mass=(), motor_time_constant=(),
+                                                       thrust_scale=()))
         self.state = sample_initial_state(reset_task, n, self.gen, torch.device("cpu"))
+        if start_tasks is not None:
+            if len(start_tasks) != n:
+                raise ValueError(f"Plant: start_tasks has {len(start_tasks)} entries for {n} trials")
+            for other in {id(t): t for t in start_tasks}.values():
+                if other == task:
+                    continue
+                same_release = replace(other, release_height=task.release_height,
+                                       dr=replace(other.dr, ball_z=task.dr.ball_z))
+                if same_release != task:
+                    raise ValueError("Plant: start_tasks may differ from the task only in release_height and "
+                                     "dr.ball_z")
+                mask = torch.tensor([t is other for t in start_tasks])
+                start = replace(reset_task, release_height=other.release_height,
+                                dr=replace(reset_task.dr, ball_z=other.dr.ball_z))
+                self.state = self.state.where(mask, sample_initial_state(start, n, self.gen, torch.device("cpu")))
         self.initial = self.state.clone()
         self.tracker = HitTracker.initial(n, torch.device("cpu"))
         self.t = 0.0
