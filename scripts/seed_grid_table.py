@@ -25,7 +25,8 @@ def main(argv: list[str]) -> int:
         if s["values"] != values:
             raise SystemExit(f"swept values differ: {s['values']} vs {values}")
     var = mbpp["variable"].replace("_", " ")
-    head = [var] + [f"seed {i}: hits / survival" for i in range(len(seeds))] + ["seeds' mean", "MBPP", "every seed >= MBPP"]
+    head = [var] + [f"seed {i}: hits / survival" for i in range(len(seeds))]
+    head += ["seeds' mean", "MBPP", "every seed >= MBPP"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for k, v in enumerate(values):
