@@ -50,3 +50,9 @@ def test_a_bounce_feature_policy_runs_in_the_twin(tmp_path):
     for s in res["settings"].values():
         assert s["details"][0]["failsafe"].get("non_finite_action", 0) == 0
         assert s["trial_seconds"][0] > 0
+
+
+@pytest.mark.parametrize("trials", ["0", "-1", "1000000000"])
+def test_trial_counts_outside_the_batch_limit_fail_with_a_message(trials, capsys):
+    assert main(["experiment", "real-world", "--trials", trials, "--no-progress"]) == 2
+    assert "trials must be in [1, 10000]" in capsys.readouterr().err

@@ -55,20 +55,25 @@ EXPERIMENTS = ("real-world", "baseline", "light-ball", "lcp", "behaviour")
 """Experiment names, in the paper's order."""
 
 
+MAX_TRIALS = 10_000
+"""Most trials per setting: the lockstep twin holds every trial of a run in memory at once, so an
+absurd count (``--trials 1000000000``) would exhaust memory instead of failing with a message."""
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """What an experiment runs on."""
 
     trials: int = 10
-    """Trials per setting (the paper: 10 consecutive trials)."""
+    """Trials per setting (the paper: 10 consecutive trials), at most MAX_TRIALS (they run as one batch)."""
     seed: int = 0
     """Seed of initial states, sensors, latencies and the airframe."""
     policy: str = "default"
     """Policy: 'default' (shipped for the twin's task preset), a policy.pt / model_*.pt, or a policy.onnx."""
 
     def __post_init__(self) -> None:
-        if self.trials < 1:
-            raise ValueError(f"ExperimentConfig.trials must be >= 1 (got {self.trials})")
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise ValueError(f"ExperimentConfig.trials must be in [1, {MAX_TRIALS}] (got {self.trials})")
 
 
 Setting = tuple[str, TwinConfig, TaskConfig, bool]
