@@ -12,20 +12,11 @@ from jugglerl.deploy.runtime import Runtime, RuntimeConfig
 from jugglerl.deploy.transport import LcpUdpReceiver
 from jugglerl.task.config import TaskConfig
 
+from .fakes import FakeSource, ListSink
+
 TASK = TaskConfig.preset("real")
 STATE = StateMsg((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
                  (0.0, 0.0, 1.6), (0.0, 0.0, -2.0))
-
-
-class ListSink:
-    def __init__(self) -> None:
-        self.sent = []
-
-    def send(self, cmd) -> None:
-        self.sent.append(cmd)
-
-    def close(self) -> None:
-        pass
 
 
 def _drain_until(rx, n_seen: int, timeout: float = 2.0) -> None:
@@ -101,27 +92,8 @@ def test_implausible_state_goes_to_failsafe_not_to_the_policy(onnx_path):
         rt.close()
 
 
-class _HandSource:
-    """A state source fed by hand: offer(datagram bytes, arrival time)."""
-
-    def __init__(self) -> None:
-        from jugglerl.deploy.lcp import MSG_STATE, NewestFilter
-
-        self.filter = NewestFilter(MSG_STATE)
-
-    @property
-    def latest(self):
-        return self.filter.latest
-
-    def drain(self) -> int:
-        return 0
-
-    def close(self) -> None:
-        pass
-
-
 def test_clock_offset_is_absorbed_but_a_late_datagram_is_stale(onnx_path):
-    src = _HandSource()
+    src = FakeSource()
     rt = Runtime(OnnxPolicy(onnx_path), src, ListSink(), TASK, RuntimeConfig(stale_after=0.05))
     t, ahead = 10**12, 3600 * 10**9  # the sender's clock runs an hour ahead, constantly
     for k in range(5):  # 5 ms transport delay each

@@ -7,49 +7,17 @@ import pytest
 import torch
 
 from jugglerl.deploy.export import OnnxPolicy
-from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, MSG_STATE, NewestFilter, StateMsg, pack
+from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, StateMsg, pack
 from jugglerl.deploy.runtime import Runtime, RuntimeConfig, state_observation
 from jugglerl.deploy.telemetry import read_telemetry
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv, action_to_ctbr
 
+from .fakes import FakeSource, ListSink
+
 TASK = TaskConfig.preset("real")
 STATE = StateMsg((0.0, 0.0, 1.0), (0.9961947, 0.0, 0.0, 0.0871557), (0.2, 0.0, 0.0), (0.0, 0.0, 0.0),
                  (0.0, 0.0, 1.6), (0.0, 0.0, -2.0))
-
-
-class FakeSource:
-    """Stands in for LcpUdpReceiver: offer() datagrams by hand."""
-
-    def __init__(self) -> None:
-        self.filter = NewestFilter(MSG_STATE)
-
-    @property
-    def latest(self):
-        return self.filter.latest
-
-    def offer(self, data: bytes, rx_ns: int | None = None) -> None:
-        self.filter.offer(data, rx_ns)
-
-    def drain(self) -> int:
-        return 0
-
-    def fileno(self) -> int:  # pragma: no cover - cycle() tests never select
-        raise OSError
-
-    def close(self) -> None:
-        pass
-
-
-class ListSink:
-    def __init__(self) -> None:
-        self.sent = []
-
-    def send(self, cmd) -> None:
-        self.sent.append(cmd)
-
-    def close(self) -> None:
-        pass
 
 
 class NanPolicy:
