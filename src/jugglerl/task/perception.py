@@ -11,6 +11,8 @@ noisy positions. The critic observation keeps the truth (asymmetric actor-critic
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import torch
 
 from jugglerl.task.config import NOISE_BLOCKS, Perception
@@ -30,16 +32,24 @@ def perceive(
     noise is drawn from (None: torch's global one).
     """
     seen = base if delay is None else torch.lerp(base, prev_base, delay.unsqueeze(-1))
-    stds = [(OBS_SLICES[name], getattr(cfg, name)) for name in NOISE_BLOCKS if getattr(cfg, name) > 0]
-    if not stds:
+    scale = _noise_scale(cfg, base.shape[-1], base.device, base.dtype)
+    if scale is None:
         return seen
-    scale = torch.zeros(base.shape[-1], dtype=base.dtype, device=base.device)
-    for sl, std in stds:
-        scale[sl] = std
     noise = torch.randn(base.shape, generator=gen, dtype=base.dtype, device=base.device) * scale
     rel = OBS_SLICES["rel_pos"]
     noise[:, rel] = noise[:, OBS_SLICES["ball_pos"]] - noise[:, OBS_SLICES["quad_pos"]]
     return seen + noise
+
+
+@lru_cache(maxsize=16)
+def _noise_scale(cfg: Perception, width: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor | None:
+    """(width,) noise std per observation entry (built once per config), or None without noise."""
+    if not any(getattr(cfg, name) > 0 for name in NOISE_BLOCKS):
+        return None
+    scale = torch.zeros(width, dtype=dtype, device=device)
+    for name in NOISE_BLOCKS:
+        scale[OBS_SLICES[name]] = getattr(cfg, name)
+    return scale
 
 
 def sample_delay(cfg: Perception, n: int, gen: torch.Generator, device: torch.device,

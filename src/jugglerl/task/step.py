@@ -78,6 +78,8 @@ class TaskState:
 def _where_optional(mask: torch.Tensor, a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
     """``torch.where(mask, a, b)`` per row, for fields that are None when their feature is off."""
     if a is None or b is None:
+        if (a is None) != (b is None):
+            raise ValueError("TaskState.where: a perception field is set in one state and None in the other")
         return None
     return torch.where(mask.view(-1, *([1] * (a.dim() - 1))), a, b)
 
@@ -147,8 +149,6 @@ def observe(cfg: TaskConfig, state: TaskState, base: torch.Tensor | None = None)
         features = state.bounce.features()
         obs = torch.cat((obs, features), dim=-1)
         true = obs if state.seen is None else torch.cat((true, features), dim=-1)
-    else:
-        true = obs if state.seen is None else true
     progress = state.episode_step.to(obs.dtype) / cfg.episode_length
     if cfg.privileged_physics:
         return obs, critic_observation(true, progress, s.e_sweet, s.ball_mass)
