@@ -139,14 +139,13 @@ def test_mavlink_level_attitude_keeps_yaw_in_ned():
     assert 2 * math.atan2(z, w) == pytest.approx(-yaw)  # NED yaw is clockwise: the sign flips
 
 
-def test_row_observation_is_the_stream_observation_per_row():
-    """The batched observation builder (the twin's ticking rows) computes per row what StreamObservation
-    computes for one stream, whichever rows tick together."""
-    from jugglerl.deploy.runtime import RowObservation
+def test_batched_stream_observation_is_the_single_stream_observation_per_row():
+    """The observation builder over N streams (the twin's ticking rows) computes per row what a
+    one-stream builder computes, whichever rows tick together."""
     from jugglerl.task.bounce_memory import StreamObservation
 
     n, dt, g = 3, 0.02, 9.81
-    rows_obs = RowObservation(True, dt, g, n)
+    rows_obs = StreamObservation(True, dt, g, n)
     streams = [StreamObservation(True, dt, g) for _ in range(n)]
     rng = np.random.default_rng(0)
     seen = 0
@@ -155,7 +154,7 @@ def test_row_observation_is_the_stream_observation_per_row():
         obs = rng.normal(size=(ticking.size, 24)).astype(np.float32)
         obs[:, 23] = 0.2  # ball just above the drone; vertical velocity jumps make bounces
         obs[:, 20] = np.where(k % 5 == 0, 3.0, -2.0)
-        got = rows_obs(ticking, obs)
+        got = rows_obs(obs, rows=ticking)
         for j, i in enumerate(ticking):
             want = streams[i](obs[j:j + 1])
             np.testing.assert_array_equal(got[j], want[0])

@@ -40,9 +40,9 @@ import torch
 from jugglerl.deploy.export import OnnxPolicy
 from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg, StateMsg
 from jugglerl.deploy.telemetry import TelemetryWriter
-from jugglerl.task.bounce_memory import BounceMemory, update_bounce_memory
+from jugglerl.task.bounce_memory import StreamObservation
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM, action_to_ctbr
+from jugglerl.task.interface import ACTION_DIM, action_to_ctbr
 from jugglerl.task.observations import policy_observation
 
 log = logging.getLogger("jugglerl.deploy")
@@ -130,34 +130,6 @@ def implausible(msg: StateMsg, task: TaskConfig, cfg: RuntimeConfig) -> str | No
     return implausible_rows(np.array([msg.values()]), task, cfg)[0]
 
 
-class RowObservation:
-    """The policy observation of N vehicles (row i's consecutive calls ``dt`` apart): the 24-d one, + the
-    bounce memory when ``bounce_features`` (``task.bounce_memory.update_bounce_memory``, the training code;
-    per row exactly what ``StreamObservation`` computes for one stream)."""
-
-    def __init__(self, bounce_features: bool, dt: float, gravity: float, n: int = 1) -> None:
-        self.bounce_features, self.dt, self.gravity, self.n = bounce_features, dt, gravity, n
-        self.memory = BounceMemory.initial(n)
-        self._prev = torch.zeros(n, POLICY_OBS_DIM)
-        self._has_prev = torch.zeros(n, dtype=torch.bool)
-
-    @property
-    def width(self) -> int:
-        return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
-
-    def __call__(self, rows: np.ndarray, obs24: np.ndarray) -> np.ndarray:
-        """(k, 24) observations of distinct ``rows`` (k,) -> (k, width) float32 policy observations."""
-        if not self.bounce_features:
-            return obs24
-        r = torch.as_tensor(np.asarray(rows, np.int64))
-        t = torch.as_tensor(np.asarray(obs24, np.float32))
-        mem = BounceMemory(seen=self.memory.seen[r], restitution=self.memory.restitution[r])
-        mem = mem.where(self._has_prev[r], update_bounce_memory(mem, self._prev[r], t, self.dt, self.gravity))
-        self.memory.seen[r], self.memory.restitution[r] = mem.seen, mem.restitution
-        self._prev[r], self._has_prev[r] = t, True
-        return torch.cat((t, mem.features().to(t.dtype)), dim=-1).numpy()
-
-
 def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
     """ValueError if the ONNX file's stored action mapping differs from ``task``'s."""
     import json
@@ -219,7 +191,7 @@ class ControlRows:
         # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
         # code as training, task/bounce_memory.py), updated once per control cycle
         bounce = getattr(policy if row_policies is None else row_policies[0], "bounce_features", False)
-        self.observation = RowObservation(bounce, self.period, task.sim.quad.gravity, n)
+        self.observation = StreamObservation(bounce, self.period, task.sim.quad.gravity, n)
 
     def failsafe_counts(self, row: int = 0) -> dict[str, int]:
         """Failsafe cycles of ``row`` by reason."""
@@ -281,7 +253,7 @@ class ControlRows:
             lr = rows[live]
             vals = np.asarray(values, np.float64)[live]
             self.last_quat[lr] = vals[:, 3:7]
-            obs = self.observation(lr, state_observations(vals))
+            obs = self.observation(state_observations(vals), rows=lr)
             if self.row_policies is None:
                 act = self.policy(obs)
             else:

@@ -102,11 +102,13 @@ def observation_names(bounce_features: bool) -> list[str]:
 
 
 class StreamObservation:
-    """Stateful observation builder for one stream of 24-d observations (the deployment runtime, the
-    twin): appends the bounce features when ``bounce_features``, else passes the observation through.
+    """Stateful observation builder for ``num`` streams of 24-d observations (the deployment runtime, the
+    twin's batched runtimes): appends the bounce features when ``bounce_features``, else passes the
+    observation through.
 
-    ``__call__(obs24 (N, 24)) -> (N, 24|26)``; consecutive calls are ``dt`` s apart. ``reset()`` clears
-    the memory (a new trial).
+    ``__call__(obs24 (num, 24)) -> (num, 24|26)``, or with ``rows`` (k distinct row indices) the k streams
+    that tick now: ``obs24`` (k, 24) -> (k, 24|26), each stream on its own clock. A stream's
+    consecutive calls are ``dt`` s apart. ``reset()`` clears the memory (a new trial).
     """
 
     def __init__(self, bounce_features: bool, dt: float, gravity: float, num: int = 1,
@@ -120,16 +122,22 @@ class StreamObservation:
 
     def reset(self) -> None:
         self.memory = BounceMemory.initial(self.num)
-        self._prev: torch.Tensor | None = None
+        self._prev = torch.zeros(self.num, POLICY_OBS_DIM)
+        self._has_prev = torch.zeros(self.num, dtype=torch.bool)
 
-    def __call__(self, obs24):
-        """(N, 24) torch tensor or numpy array -> the policy observation, same type (float32)."""
+    def __call__(self, obs24, rows=None):
+        """(num | k, 24) torch tensor or numpy array -> the policy observation, same type (float32).
+        ``rows``: the (k,) distinct streams ``obs24`` belongs to (None: all ``num``, in order)."""
         if not self.bounce_features:
             return obs24
         is_numpy = not isinstance(obs24, torch.Tensor)
         t = torch.as_tensor(obs24, dtype=torch.float32)
-        if self._prev is not None:
-            self.memory = update_bounce_memory(self.memory, self._prev, t, self.dt, self.gravity, self.cfg)
-        self._prev = t.clone()
-        out = torch.cat((t, self.memory.features().to(t.dtype)), dim=-1)
+        r = slice(None) if rows is None else torch.as_tensor(rows, dtype=torch.long)
+        mem = BounceMemory(seen=self.memory.seen[r], restitution=self.memory.restitution[r])
+        # a stream's first call has nothing to compare with: its memory stays as it is
+        mem = mem.where(self._has_prev[r], update_bounce_memory(mem, self._prev[r], t, self.dt, self.gravity,
+                                                                self.cfg))
+        self.memory.seen[r], self.memory.restitution[r] = mem.seen, mem.restitution
+        self._prev[r], self._has_prev[r] = t, True
+        out = torch.cat((t, mem.features().to(t.dtype)), dim=-1)
         return out.numpy() if is_numpy else out
