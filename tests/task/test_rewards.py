@@ -12,12 +12,12 @@ from jugglerl.task.events import StepEvents
 from jugglerl.task.rewards import reward_terms
 
 
-def events(hit: bool, success: bool, radius: float) -> StepEvents:
+def events(hit: bool, success: bool, radius: float, apex: float = 1.75) -> StepEvents:
     t = torch.tensor
     return StepEvents(contact=t([hit]), hit=t([hit]), rewarded_hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
                       apex_z=t([1.7 if success else 0.0]), success=t([success]), scored_apex=t([success]),
                       contact_radius=t([radius]), contact_z=t([1.05]),
-                      predicted_apex_z=t([1.75 if hit else 0.0]))
+                      predicted_apex_z=t([apex if hit else 0.0]))
 
 
 def test_terms_match_equation_6():
@@ -79,3 +79,24 @@ def test_apex_shaping_pays_at_the_hit_by_the_predicted_apex():
     assert float(reward_terms(w, events(False, False, 0.0), z, q, z, a, a, apex_window=(1.6, 1.85))
                  ["apex_shaping"][0]) == 0.0
     assert float(reward_terms(RewardWeights(), ev, z, q, z, a, a, apex_window=(1.6, 1.85))["apex_shaping"][0]) == 0.0
+
+
+def test_apex_shaping_peaks_where_apex_shaping_at_says():
+    """``apex_shaping_at`` moves the peak inside the window: 0.25 of (2.85, 3.2) is 2.9375 m, where the
+    term pays its full weight; the centre then pays less. Out-of-range fractions are refused."""
+    import math
+
+    import pytest
+
+    from jugglerl.task.config import TaskConfig
+
+    z = torch.zeros(1, 3)
+    q = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    a = torch.zeros(1, 4)
+    w = RewardWeights(apex_shaping=25.0, apex_shaping_scale=0.2, apex_shaping_at=0.25)
+    at_peak = reward_terms(w, events(True, False, 0.0, apex=2.9375), z, q, z, a, a, apex_window=(2.85, 3.2))
+    at_mid = reward_terms(w, events(True, False, 0.0, apex=3.025), z, q, z, a, a, apex_window=(2.85, 3.2))
+    assert abs(float(at_peak["apex_shaping"][0]) - 25.0) < 1e-4
+    assert abs(float(at_mid["apex_shaping"][0]) - 25.0 * math.exp(-0.0875 / 0.2)) < 1e-4
+    with pytest.raises(ValueError, match="apex_shaping_at"):
+        TaskConfig(rewards=RewardWeights(apex_shaping_at=1.5))

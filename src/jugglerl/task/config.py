@@ -37,9 +37,14 @@ class RewardWeights:
     apex_shaping: float = 0.0
     """Not in the paper (0 = off, the paper's recipe): r_apex_shaping = w * exp(-|z_pred - z_mid| / s),
     paid on the step of a hit, z_pred = the apex the ball's outgoing state predicts (drag-free), z_mid the
-    apex window's centre, s = ``apex_shaping_scale``: credit for the hit strength right at the hit."""
+    apex window's centre (``apex_shaping_at``), s = ``apex_shaping_scale``: credit for the hit strength
+    right at the hit."""
     apex_shaping_scale: float = 0.2
     """Length scale s of r_apex_shaping, m."""
+    apex_shaping_at: float = 0.5
+    """Where in the apex window r_apex_shaping peaks, as a fraction of its height: 0.5 = the centre
+    z_mid (default), 0 = the bottom. Lower = a shorter hit-to-hit cycle, hence more hits a minute,
+    at a smaller margin below the window."""
 
     def as_dict(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in REWARD_TERMS}
@@ -161,6 +166,8 @@ class TaskConfig:
             lo, hi = getattr(self, name)
             if not lo < hi:
                 raise ValueError(f"TaskConfig.{name} must be (lo, hi) with lo < hi (got {(lo, hi)})")
+        if not 0.0 <= self.rewards.apex_shaping_at <= 1.0:
+            raise ValueError(f"RewardWeights.apex_shaping_at must lie in [0, 1] (got {self.rewards.apex_shaping_at})")
         if self.apex_window[0] <= self.contact_window[1]:
             raise ValueError("TaskConfig.apex_window must lie above contact_window")
         for name in ("thrust_max_acc", "rate_max"):

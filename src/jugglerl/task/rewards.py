@@ -32,7 +32,8 @@ def reward_terms(
     d_xy = torch.linalg.vector_norm(ball_pos[:, :2] - quad_pos[:, :2], dim=-1)
     d_quad = torch.linalg.vector_norm(quad_pos[:, :2], dim=-1)
     eps = torch.linalg.vector_norm(action - prev_action, dim=-1)
-    a_mid = 0.5 * (apex_window[0] + apex_window[1]) if apex_window is not None else 0.0
+    a_mid = (apex_window[0] + w.apex_shaping_at * (apex_window[1] - apex_window[0])
+             if apex_window is not None else 0.0)
     if w.apex_shaping and apex_window is not None:
         err = (events.predicted_apex_z - a_mid).abs()
         shaping = w.apex_shaping * torch.exp(-err / w.apex_shaping_scale) * events.hit.to(quad_pos.dtype)
