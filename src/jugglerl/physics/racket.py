@@ -89,7 +89,7 @@ def resolve_contacts(
     racket, ball_r = params.racket, params.ball.radius
     ix, iy = params.quad.inertia[0], params.quad.inertia[1]
     off = racket.offset
-    e_sweet, e_outer, inv_mb, inv_k_lin = env.unbind(0)
+    e_sweet, e_outer, inv_mb, inv_k_lin = env  # a (4, n) tensor unbinds, a Comps yields its components
     z0, z1 = loc0[2], loc1[2]
     above = z0 - off  # d0
     pen = (off + ball_r) - z1  # r - d1
@@ -133,13 +133,15 @@ def resolve_contacts(
 
 
 def contact_env(
-    e_sweet: torch.Tensor, e_outer: torch.Tensor, ball_mass: torch.Tensor, params: SimParams
-) -> torch.Tensor:
+    e_sweet: torch.Tensor, e_outer: torch.Tensor, ball_mass: torch.Tensor, params: SimParams, like: Vec = None
+) -> Vec:
     """(4, N) per-env contact constants: e_sweet, e_outer, 1/m_ball, 1/m_ball + 1/m (or 1/m_ball when
-    the drone ignores impacts). Built once per control step."""
+    the drone ignores impacts), in the layout of ``like`` (default rows: one (4, N) tensor, which the
+    gathered driver indexes at once; a Comps keeps the compiled graph from materialising it). Built once
+    per control step."""
     inv_mb = ball_mass.reciprocal()
     inv_k_lin = inv_mb + 1.0 / params.quad.mass if params.ball_reaction else inv_mb
-    return torch.stack((e_sweet, e_outer, inv_mb, inv_k_lin))
+    return stack((e_sweet, e_outer, inv_mb, inv_k_lin), like=like)
 
 
 def contact_masked(

@@ -21,6 +21,7 @@ from jugglerl.params import SimParams
 from jugglerl.physics.consts import Consts, consts
 from jugglerl.physics.fused import step_components
 from jugglerl.physics.quadrotor import hover_rotor_speed
+from jugglerl.physics.racket import EVENT_ROWS
 from jugglerl.physics.state import ContactEvents, SimState
 from jugglerl.physics.substeps import step_vectors
 
@@ -108,6 +109,7 @@ def _step_rows(
     per_env: tuple[torch.Tensor, ...],
     command: torch.Tensor,
     gather_contacts: bool,
+    events_out: torch.Tensor | None = None,
 ) -> tuple[tuple[torch.Tensor, ...], torch.Tensor, torch.Tensor]:
     """Tensor-only step in rows layout (the eager step): :func:`substeps.step_vectors` on rows tensors.
 
@@ -115,9 +117,10 @@ def _step_rows(
     contiguous (K, N) tensors; per_env: (e_sweet, e_outer, ball_mass, motor_time_constant,
     thrust_scale), (N,) each (the last two may be None); command: (4, N) CTBR rows.
     ``gather_contacts`` selects the eager-CPU contact driver (data-dependent shapes) instead of the
-    masked one. Returns (new rows, events (S, 9, N), contact (N, S) bool).
+    masked one (which writes the events into ``events_out`` when given). Returns (new rows, events
+    (S, 9, N), contact (N, S) bool).
     """
-    return step_vectors(params, c, rows, per_env, command, gather_contacts)
+    return step_vectors(params, c, rows, per_env, command, gather_contacts, events_out)
 
 
 def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
@@ -158,20 +161,48 @@ def step(state: SimState, command: torch.Tensor, params: SimParams) -> tuple[Sim
         return _wrap(out_rows, per_env, ev, contact)
     # The ~300 small ops of a step run ~15 % faster in inference mode (no autograd dispatch). Inference
     # tensors cannot be updated in place or saved for backward outside it, so the results are copied
-    # out once (one packed copy of the state rows and one of the events) as ordinary tensors.
+    # out once (one packed copy of the state rows, and one of the events where the masked contacts made
+    # them) as ordinary tensors.
+    # The gathered contacts write their events into an ordinary tensor made here (no copy of them after).
+    ev_out = rows[0].new_zeros(params.substeps, EVENT_ROWS, state.num_envs) if gather else None
     with torch.inference_mode():
-        out_rows, ev, _ = _step_rows(params, c, rows, per_env, cmd, gather)
+        out_rows, ev, _ = _step_rows(params, c, rows, per_env, cmd, gather, ev_out)
     packed = torch.cat(out_rows)
     sizes = [x.shape[0] for x in out_rows]
-    ev = ev.clone()
+    if not gather:
+        ev = ev.clone()
     return _wrap(tuple(packed.split(sizes)), per_env, ev, (ev[:, 0] > 0.5).T)
 
 
 _COMPILED: dict[tuple, Callable] = {}
 
-COMPILE_OPTIONS_CPU: dict[str, object] = {"cpp_wrapper": True, "max_fusion_size": 1024}
-"""Inductor options for CPU: a C++ wrapper (no per-call Python buffer allocation) and one fused loop
-per control step (the default fusion limit splits it into ~4 loops that pass state through memory)."""
+COMPILE_OPTIONS_CPU: dict[str, object] = {"cpp_wrapper": True, "max_fusion_size": 1024,
+                                           "cpp.enable_floating_point_contract_flag": "fast"}
+"""Inductor options for CPU: a C++ wrapper (no per-call Python buffer allocation), one fused loop
+per control step (the default fusion limit splits it into ~4 loops that pass state through memory),
+and multiply-adds contracted to FMA instructions (Inductor's default ``off`` keeps eager's separate
+roundings; the compiled step only has to match eager to rounding, and ~800 of its ~1950 vector
+operations per 8 envs and control step are multiplies, most feeding an add)."""
+
+
+def _compiled_graph(params: SimParams, state: SimState) -> Callable:
+    """The compiled rows step for ``state``'s (num_envs, device, dtype) and the current torch threads,
+    shared by every ``make_step`` closure with equal params (``_COMPILED``)."""
+    key = (params, state.num_envs, str(state.device), state.dtype, torch.get_num_threads())
+    fn = _COMPILED.get(key)
+    if fn is None:
+        c = consts(params, state.device, state.dtype)
+
+        def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
+            return step_components(params, c, rows, per_env, cmd)[:2]
+
+        options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
+        keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
+        if keep_tensor_guards is not None:  # params/consts are fixed per cache key: only guard tensors
+            options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
+        fn = torch.compile(rows_step, dynamic=False, fullgraph=True, options=options)
+        _COMPILED[key] = fn
+    return fn
 
 
 def make_step(params: SimParams, compiled: bool = False) -> StepFn:
@@ -186,22 +217,14 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     if not compiled:
         return lambda state, command: step(state, command, params)
 
+    local: dict[tuple, Callable] = {}  # this closure's graphs: its key needs no hash of params per call
+
     def run(state: SimState, command: torch.Tensor) -> tuple[SimState, ContactEvents]:
         _check_command(state, command)
-        key = (params, state.num_envs, str(state.device), state.dtype, torch.get_num_threads())
-        fn = _COMPILED.get(key)
+        key = (state.num_envs, state.device, state.dtype, torch.get_num_threads())
+        fn = local.get(key)
         if fn is None:
-            c = consts(params, state.device, state.dtype)
-
-            def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
-                return step_components(params, c, rows, per_env, cmd)[:2]
-
-            options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
-            keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
-            if keep_tensor_guards is not None:  # params/consts are fixed per cache key: only guard tensors
-                options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
-            fn = torch.compile(rows_step, dynamic=False, fullgraph=True, options=options)
-            _COMPILED[key] = fn
+            fn = local[key] = _compiled_graph(params, state)
         rows, per_env = _state_rows(state)
         out_rows, ev = fn(rows, per_env, _rows(command.to(state.dtype)))
         contact = (ev[:, 0] > 0.5).T  # outside the graph: Inductor writes bool outputs with scalar loops

@@ -18,7 +18,7 @@ from jugglerl.physics.quadrotor import rigid_body_rows, step_lag
 from jugglerl.physics.racket import EVENT_ROWS, body_coords_rows, contact_env, contact_gathered, contact_masked
 from jugglerl.physics.rate_controller import rate_control_rows, thrust_split
 from jugglerl.physics.rotations import quat_rows_to_matrix
-from jugglerl.physics.vec import Vec, as_rows
+from jugglerl.physics.vec import Comps, Vec
 
 
 def step_vectors(
@@ -28,6 +28,7 @@ def step_vectors(
     per_env: tuple[torch.Tensor | None, ...],
     command: Vec,
     gather_contacts: bool,
+    events_out: torch.Tensor | None = None,
 ) -> tuple[tuple[Vec, ...], torch.Tensor, torch.Tensor]:
     """Advance every env by one control period (``params.substeps`` sub-steps).
 
@@ -35,7 +36,8 @@ def step_vectors(
     each K rows of N values in one layout, with ``c`` the constants of that layout; per_env:
     (e_sweet, e_outer, ball_mass, motor_time_constant, thrust_scale), (N,) tensors (the last two may
     be None); command: 4 rows of CTBR. ``gather_contacts`` selects the eager-CPU contact driver
-    (rows tensors only; data-dependent shapes) instead of the masked one.
+    (rows tensors only; data-dependent shapes) instead of the masked one; it writes the events into
+    ``events_out`` (a zeroed (S, 9, N) tensor) when given.
     Returns (new vectors, events (S, 9, N) tensor, contact (N, S) bool).
     """
     p, q, v, w, r, bp, bv, integ, filt = vectors
@@ -44,13 +46,13 @@ def step_vectors(
     base, headroom = thrust_split(command[0] if thrust_scale is None else command[0] * thrust_scale, quad)
     lag = step_lag(params, motor_tc)
     rate_cmd = command[1:]
-    env = contact_env(e_sweet, e_outer, ball_mass, params)
+    env = contact_env(e_sweet, e_outer, ball_mass, params, like=command)
     k_drag = ball_drag_k(params.ball, ball_mass) if params.ball_drag else None
 
     rot = quat_rows_to_matrix(q, c.quat_from_outer)
     loc = body_coords_rows(bp, p, rot)
     if gather_contacts:
-        ev = p.new_zeros(n_sub, EVENT_ROWS, p.shape[1])
+        ev = p.new_zeros(n_sub, EVENT_ROWS, p.shape[1]) if events_out is None else events_out
     else:
         events = []
     for k in range(n_sub):
@@ -62,7 +64,10 @@ def step_vectors(
             bp, bv, v, w, loc = contact_gathered(loc, bp, bv, p, rot, v, w, env, params, c, ev[k])
         else:
             bp, bv, v, w, loc, e_k = contact_masked(loc, bp, bv, p, rot, v, w, env, params, c)
-            events.append(as_rows(e_k))
-    if not gather_contacts:
-        ev = torch.stack(events)  # (S, 9, N)
+            events.append(e_k)
+    if not gather_contacts:  # (S, 9, N); components: one stack of all S * 9 (the graph writes each once)
+        if type(events[0]) is Comps:
+            ev = torch.stack([x for e_k in events for x in e_k]).view(n_sub, EVENT_ROWS, -1)
+        else:
+            ev = torch.stack(events)
     return (p, q, v, w, r, bp, bv, integ, filt), ev, (ev[:, 0] > 0.5).T
