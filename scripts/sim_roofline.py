@@ -222,23 +222,28 @@ class _CaptureOutputCode(logging.Handler):
 def _compiled_times(params: SimParams, sizes: list[int], threads: int, repeats: int,
                     capture_at: int | None) -> tuple[list[dict], str | None]:
     torch.set_num_threads(threads)
+    # Dynamo caches graphs per code object and make_step keeps only tensor guards, so a graph compiled
+    # for another thread count would be reused: start from empty caches
+    torch._dynamo.reset()
+    sim._COMPILED.clear()
     rows_out, code_path = [], None
     for n in sizes:
         scen = _scenario(params, n)
         fn = sim.make_step(params, compiled=True)
-        handler = None
+        handler, quiet = None, ("torch._inductor.codecache", "torch._inductor.graph")
         if n == capture_at:
             torch._logging.set_logs(output_code=True)
             handler = _CaptureOutputCode()
-            root = logging.getLogger("torch")
-            for h in root.handlers:
-                h.addFilter(lambda rec: "output_code" not in rec.name)
-            root.addHandler(handler)
+            for name in quiet:  # catch the path, keep the code dump off stderr
+                logging.getLogger(name).addHandler(handler)
+                logging.getLogger(name).propagate = False
         t0 = time.perf_counter()
         fn(scen.state, scen.commands[0])
         first = time.perf_counter() - t0
         if handler is not None:
-            logging.getLogger("torch").removeHandler(handler)
+            for name in quiet:
+                logging.getLogger(name).removeHandler(handler)
+                logging.getLogger(name).propagate = True
             torch._logging.set_logs()
             code_path = handler.paths[-1] if handler.paths else None
         t = _step_time(fn, scen, repeats)
