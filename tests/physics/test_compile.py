@@ -93,3 +93,19 @@ def test_compiled_step_matches_eager() -> None:
         scale = max(1.0, float(a.abs().max()))
         assert torch.allclose(a, b, atol=2e-4 * scale), name
     assert s_c.pos.shape == (n, 3) and s_c.quat.dtype == torch.float32
+
+
+@pytest.mark.skipif(not _compiler_available(), reason="torch.compile on CPU needs a C++ compiler")
+def test_compiled_steps_of_different_params_do_not_share_a_graph() -> None:
+    """Two params at the same batch shape each run their own physics (regression: the graph compiled
+    for the first params was reused for the second, because Dynamo caches per code object and the
+    step keeps only tensor guards)."""
+    a = SimParams(control_dt=0.01)
+    b = replace(a, quad=replace(a.quad, gravity=5.0), ball_drag=False)
+    n = 8
+    state, commands = _scenario(a, n, torch.float32, seed=3)
+    for p in (a, b):
+        s_e, ev_e = make_step(p)(state, commands[0])
+        s_c, ev_c = make_step(p, compiled=True)(state, commands[0])
+        for name in FIELDS:
+            assert torch.allclose(getattr(s_e, name), getattr(s_c, name), atol=1e-4), (p.quad.gravity, name)

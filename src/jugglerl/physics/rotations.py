@@ -82,9 +82,11 @@ def integrate_quat_rows(q: Vec, omega: Vec, dt: float, mul: LinearMap) -> Vec:
     q: (4, N); omega: (3, N) body rates, rad/s; mul: :attr:`Consts.quat_mul` (see
     :func:`quat_pure_product_matrix`). Returns (4, N).
     """
-    rate = torch.linalg.vecdot(omega, omega, dim=0).sqrt()
+    # |w|^2 floored at 1e-30 before the square root: at w = 0 the update is still exactly q (w = 0 times
+    # sin(half) / rate = dt/2), and the gradient stays finite (sqrt's is infinite at 0, 0 * inf = nan)
+    rate = torch.linalg.vecdot(omega, omega, dim=0).clamp_min(1e-30).sqrt()
     half = rate * (0.5 * dt)
-    sin_over_rate = torch.sin(half) / rate.clamp_min(1e-30)  # -> dt/2 as rate -> 0; 0 * (w = 0) is exact
+    sin_over_rate = torch.sin(half) / rate  # -> dt/2 as rate -> 0
     eq = mul(q)  # (12, N): E_k q stacked, one GEMM for the batch; q x (0, w) = sum_k w_k E_k q
     q_times_w = torch.addcmul(torch.addcmul(eq[0:4] * omega[0], eq[4:8], omega[1]), eq[8:12], omega[2])
     out = torch.addcmul(q * torch.cos(half), q_times_w, sin_over_rate)

@@ -13,6 +13,8 @@ with the compiled step, which runs them on the (N,) components of the same rows
 
 from __future__ import annotations
 
+import types
+
 from collections.abc import Callable
 
 import torch
@@ -185,6 +187,12 @@ roundings; the compiled step only has to match eager to rounding, and ~800 of it
 operations per 8 envs and control step are multiplies, most feeding an add)."""
 
 
+def _own_code(fn: Callable, name: str) -> Callable:
+    """A copy of ``fn`` with a code object of its own (same body, closure and globals)."""
+    code = fn.__code__.replace(co_name=name, co_qualname=name)
+    return types.FunctionType(code, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+
+
 def _compiled_graph(params: SimParams, state: SimState) -> Callable:
     """The compiled rows step for ``state``'s (num_envs, device, dtype) and the current torch threads,
     shared by every ``make_step`` closure with equal params (``_COMPILED``)."""
@@ -196,6 +204,10 @@ def _compiled_graph(params: SimParams, state: SimState) -> Callable:
         def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
             return step_components(params, c, rows, per_env, cmd)[:2]
 
+        # Dynamo keeps its graphs on the function's code object, and the guard filter below drops the
+        # guards on the closure (params, c) and on the thread count: every key needs a code object of
+        # its own, or a graph compiled for one params/threads would be reused for another.
+        rows_step = _own_code(rows_step, f"rows_step_{len(_COMPILED)}")
         options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
         keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
         if keep_tensor_guards is not None:  # params/consts are fixed per cache key: only guard tensors
