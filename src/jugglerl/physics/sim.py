@@ -14,7 +14,6 @@ with the compiled step, which runs them on the (N,) components of the same rows
 from __future__ import annotations
 
 import types
-
 from collections.abc import Callable
 
 import torch
