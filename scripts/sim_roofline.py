@@ -339,7 +339,8 @@ def microkernels(repeats: int, m: int = 32768) -> dict[str, float]:
     x = torch.rand(m)
     out = {}
     for name, (f, ops) in kinds.items():
-        g = torch.compile(f, dynamic=False, fullgraph=True, options={"cpp_wrapper": True, "max_fusion_size": 4096})
+        options = {**sim.COMPILE_OPTIONS_CPU, "max_fusion_size": 4096}  # the step's options (FMA contraction)
+        g = torch.compile(f, dynamic=False, fullgraph=True, options=options)
         g(x)
         t = _median_time(lambda g=g: g(x), _calls_for(1e-3, 0.05), repeats)
         out[name] = t / (m * ops)
