@@ -66,3 +66,12 @@ def test_yaml_values_are_not_parsed_as_text() -> None:
 def test_apply_overrides_accepts_a_mapping_of_typed_values() -> None:
     t = apply_overrides(TaskConfig.preset("real"), {"dr.ball_xy": (-0.1, 0.1), "wrong_hit_terminates": "no"})
     assert t.dr.ball_xy == (-0.1, 0.1) and t.wrong_hit_terminates is False
+
+
+def test_mbpp_target_apex_option_reaches_the_planner_and_is_checked() -> None:
+    task = make_task("paper-sim")
+    ctrl, label = make_controller("mbpp", task, 2, options=ControllerOptions(mbpp_target_apex=2.94))
+    assert ctrl.apex == 2.94 and label == "mbpp (apex 2.94 m)"
+    assert make_controller("mbpp", task, 2)[0].apex == 0.5 * sum(task.apex_window)
+    with pytest.raises(ValueError, match="target_apex must lie in the task's apex window"):
+        make_controller("mbpp", task, 2, options=ControllerOptions(mbpp_target_apex=3.5))

@@ -115,6 +115,8 @@ class ControllerOptions:
     """mbpp: std of the simulated mocap noise on the ball position, m."""
     seed: int = 0
     """mbpp: seed of the simulated mocap noise."""
+    mbpp_target_apex: float | None = None
+    """mbpp: apex height to aim for, m (None: the centre of the task's apex window)."""
 
 
 def make_controller(
@@ -136,8 +138,11 @@ def make_controller(
     if name == "mbpp":
         from jugglerl.baseline import MBPPConfig, MBPPController
 
-        cfg = MBPPConfig(replan=not opt.mbpp_open_loop, mocap_sigma=opt.mocap_sigma, seed=opt.seed)
+        cfg = MBPPConfig(replan=not opt.mbpp_open_loop, mocap_sigma=opt.mocap_sigma, seed=opt.seed,
+                         target_apex=opt.mbpp_target_apex)
         label = "mbpp (open loop)" if opt.mbpp_open_loop else "mbpp"
+        if opt.mbpp_target_apex is not None:
+            label += f" (apex {opt.mbpp_target_apex:g} m)"
         return MBPPController(task, num_envs, cfg, device=device), label
     from jugglerl.training.checkpoints import load_policy
 

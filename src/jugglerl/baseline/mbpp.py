@@ -140,6 +140,10 @@ class MBPPController:
         lo, hi = task.contact_window
         if not all(lo <= z <= hi for z in cfg.contact_heights):
             raise ValueError(f"MBPPConfig.contact_heights must lie in the task's contact window {(lo, hi)}")
+        a_lo, a_hi = task.apex_window
+        if cfg.target_apex is not None and not a_lo <= cfg.target_apex <= a_hi:
+            raise ValueError(f"MBPPConfig.target_apex must lie in the task's apex window {(a_lo, a_hi)} "
+                             f"(got {cfg.target_apex})")
         self.task = task
         self.n = num_envs
         self.device = torch.device(device)

@@ -41,6 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
     p.add_argument("--mocap-sigma", type=float, default=1e-3,
                    help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
+    p.add_argument("--mbpp-target-apex", type=float, default=None, metavar="Z",
+                   help="MBPP: apex height of the ball to aim for, m, inside the apex window "
+                        "(default: the window's centre)")
     p.add_argument("--out", type=Path, default=None,
                    help="output FOLDER for results.json, table.md and the PNG (default runs/compare_<what>)")
     return p

@@ -59,12 +59,16 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
                    help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
     p.add_argument("--mocap-sigma", type=float, default=1e-3,
                    help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
+    p.add_argument("--mbpp-target-apex", type=float, default=None, metavar="Z",
+                   help="MBPP: apex height of the ball to aim for, m, inside the apex window "
+                        "(default: the window's centre)")
 
 
 def controller_options(args: argparse.Namespace) -> ControllerOptions:
     """The registry's controller options from the parsed flags (eval and compare)."""
     return ControllerOptions(checkpoint=args.checkpoint, preset=args.preset, mbpp_open_loop=args.mbpp_open_loop,
-                             mocap_sigma=args.mocap_sigma, seed=args.seed)
+                             mocap_sigma=args.mocap_sigma, seed=args.seed,
+                             mbpp_target_apex=getattr(args, "mbpp_target_apex", None))
 
 
 def run(args: argparse.Namespace) -> int:
