@@ -133,7 +133,7 @@ def resolve_contacts(
 
 
 def contact_env(
-    e_sweet: torch.Tensor, e_outer: torch.Tensor, ball_mass: torch.Tensor, params: SimParams, like: Vec = None
+    e_sweet: torch.Tensor, e_outer: torch.Tensor, ball_mass: torch.Tensor, params: SimParams, like: Vec | None = None
 ) -> Vec:
     """(4, N) per-env contact constants: e_sweet, e_outer, 1/m_ball, 1/m_ball + 1/m (or 1/m_ball when
     the drone ignores impacts), in the layout of ``like`` (default rows: one (4, N) tensor, which the
