@@ -68,7 +68,7 @@ def controller_options(args: argparse.Namespace) -> ControllerOptions:
     """The registry's controller options from the parsed flags (eval and compare)."""
     return ControllerOptions(checkpoint=args.checkpoint, preset=args.preset, mbpp_open_loop=args.mbpp_open_loop,
                              mocap_sigma=args.mocap_sigma, seed=args.seed,
-                             mbpp_target_apex=getattr(args, "mbpp_target_apex", None))
+                             mbpp_target_apex=args.mbpp_target_apex)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -118,8 +118,8 @@ def _step_rows(
     contiguous (K, N) tensors; per_env: (e_sweet, e_outer, ball_mass, motor_time_constant,
     thrust_scale), (N,) each (the last two may be None); command: (4, N) CTBR rows.
     ``gather_contacts`` selects the eager-CPU contact driver (data-dependent shapes) instead of the
-    masked one (which writes the events into ``events_out`` when given). Returns (new rows, events
-    (S, 9, N), contact (N, S) bool).
+    masked one; the gathered driver writes the events into ``events_out`` when given. Returns (new rows,
+    events (S, 9, N), contact (N, S) bool).
     """
     return step_vectors(params, c, rows, per_env, command, gather_contacts, events_out)
 
