@@ -141,3 +141,47 @@ def test_slow_recovery_hit_counts_by_eq4_but_is_not_rewarded():
     assert out.rewarded_hit.tolist() == [False, True]
     _, out2 = apex_step(tr2, task)
     assert out2.success.tolist() == [True, True]
+
+
+def test_a_miss_is_an_armed_ball_falling_through_the_racket_plane_without_contact():
+    task = fixed_task(release=1.75, e=0.95, reaction=False)
+    off = task.sim.racket.offset
+    quad = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    ball_before = torch.tensor([[0.08, 0.0, 1.0 + off + 0.01], [0.0, 0.0, 1.0 + off + 0.20]])
+    ball_after = torch.tensor([[0.06, 0.0, 1.0 + off - 0.01], [0.0, 0.0, 1.0 + off + 0.15]])
+    tr = HitTracker.initial(N_ENVS, torch.device("cpu"))
+    tr2, out = update_events(tr, no_contact(), ball_before, ball_z_vel(-1.0), ball_z_vel(-1.0), task,
+                             ball_pos=ball_after, prev_quad_pos=quad, quad_pos=quad)
+    assert out.miss.tolist() == [True, False]  # env 1 is still above the racket
+    assert abs(float(out.miss_distance[0]) - 0.06) < 1e-6 and float(out.miss_distance[1]) == 0.0
+    # a contact in the same step is not a miss, nor is a ball that is not armed (rising after a hit)
+    _, hit = update_events(tr, centre_contact(1.0), ball_before, ball_z_vel(-1.0), ball_z_vel(1.0), task,
+                           ball_pos=ball_after, prev_quad_pos=quad, quad_pos=quad)
+    assert not bool(hit.miss.any())
+    unarmed = HitTracker(armed=torch.zeros(N_ENVS, dtype=torch.bool), pending=tr.pending,
+                         steps_since_hit=tr.steps_since_hit)
+    _, out = update_events(unarmed, no_contact(), ball_before, ball_z_vel(-1.0), ball_z_vel(-1.0), task,
+                           ball_pos=ball_after, prev_quad_pos=quad, quad_pos=quad)
+    assert not bool(out.miss.any())
+    # without the drone's positions (the twin) nothing is a miss
+    _, out = update_events(tr, no_contact(), ball_before, ball_z_vel(-1.0), ball_z_vel(-1.0), task, ball_pos=ball_after)
+    assert not bool(out.miss.any())
+
+
+def test_a_ball_falling_past_a_hovering_drone_is_one_miss():
+    task = fixed_task(release=1.75, e=0.95, reaction=False)
+    env = JuggleEnv(task, 1, seed=0)
+    env_state = env.state
+    env_state.ball_pos[:, 0] = env_state.pos[:, 0] + 0.3  # 30 cm to the side: it falls past
+    env.state = env_state
+    ctrl = AltitudeHold(task, z_ref=1.0)
+    obs, _ = env.observations()
+    misses = []
+    for _ in range(60):
+        r = env.step(ctrl.act(obs))
+        obs = r.obs
+        misses.append(float(r.events.miss_distance[0]) if bool(r.events.miss[0]) else None)
+        if bool(r.done[0]):
+            break
+    found = [m for m in misses if m is not None]
+    assert len(found) == 1 and abs(found[0] - 0.3) < 0.02

@@ -12,12 +12,14 @@ from jugglerl.task.events import StepEvents
 from jugglerl.task.rewards import reward_terms
 
 
-def events(hit: bool, success: bool, radius: float, apex: float = 1.75) -> StepEvents:
+def events(hit: bool, success: bool, radius: float, apex: float = 1.75, miss: float | None = None) -> StepEvents:
+    """One env's step events; ``miss``: the horizontal distance of a miss (None: no miss)."""
     t = torch.tensor
     return StepEvents(contact=t([hit]), hit=t([hit]), rewarded_hit=t([hit]), wrong_hit=t([False]), apex=t([success]),
                       apex_z=t([1.7 if success else 0.0]), success=t([success]), scored_apex=t([success]),
                       contact_radius=t([radius]), contact_z=t([1.05]),
-                      predicted_apex_z=t([apex if hit else 0.0]))
+                      predicted_apex_z=t([apex if hit else 0.0]), miss=t([miss is not None]),
+                      miss_distance=t([0.0 if miss is None else miss]))
 
 
 def test_terms_match_equation_6():
@@ -100,3 +102,17 @@ def test_apex_shaping_peaks_where_apex_shaping_at_says():
     assert abs(float(at_mid["apex_shaping"][0]) - 25.0 * math.exp(-0.0875 / 0.2)) < 1e-4
     with pytest.raises(ValueError, match="apex_shaping_at"):
         TaskConfig(rewards=RewardWeights(apex_shaping_at=1.5))
+
+
+def test_near_miss_is_graded_by_distance_paid_on_a_miss_only_and_off_by_default():
+    z, q, a = torch.tensor([[0.0, 0.0, 1.0]]), torch.tensor([[1.0, 0.0, 0.0, 0.0]]), torch.zeros(1, 4)
+    w = RewardWeights(near_miss=50.0, near_miss_scale=0.05)
+    near = float(reward_terms(w, events(False, False, 0.0, miss=0.06), z, q, z, a, a)["near_miss"][0])
+    far = float(reward_terms(w, events(False, False, 0.0, miss=0.12), z, q, z, a, a)["near_miss"][0])
+    assert abs(near - 50.0 * math.exp(-0.06 / 0.05)) < 1e-4 and abs(far - 50.0 * math.exp(-0.12 / 0.05)) < 1e-4
+    assert float(reward_terms(w, events(True, False, 0.02), z, q, z, a, a)["near_miss"][0]) == 0.0
+    # the paper's recipe: off
+    assert float(reward_terms(RewardWeights(), events(False, False, 0.0, miss=0.06), z, q, z, a, a)
+                 ["near_miss"][0]) == 0.0
+    # never worth more than the hit it replaces
+    assert near < RewardWeights().hit

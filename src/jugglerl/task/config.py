@@ -45,13 +45,20 @@ class RewardWeights:
     """Where in the apex window r_apex_shaping peaks, as a fraction of its height: 0.5 = the centre
     z_mid (default), 0 = the bottom. Lower = a shorter hit-to-hit cycle, hence more hits a minute,
     at a smaller margin below the window."""
+    near_miss: float = 0.0
+    """Not in the paper (0 = off, the paper's recipe): r_near_miss = w * exp(-d / s), paid on the step an
+    armed ball falls through the racket plane without a contact, d = its horizontal distance from the
+    racket centre then, s = ``near_miss_scale``: graded credit for a catch that just misses (the
+    first catch after a short drop is where policies fail). Always far below a hit's reward."""
+    near_miss_scale: float = 0.05
+    """Length scale s of r_near_miss, m."""
 
     def as_dict(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in REWARD_TERMS}
 
 
-REWARD_TERMS = ("hit", "apex", "rpos", "contact", "xy", "smooth", "spin", "apex_shaping")
-"""Names of the reward terms: the paper's seven (Eq. 6, in its order), then our shaping term."""
+REWARD_TERMS = ("hit", "apex", "rpos", "contact", "xy", "smooth", "spin", "apex_shaping", "near_miss")
+"""Names of the reward terms: the paper's seven (Eq. 6, in its order), then our two shaping terms."""
 
 
 @dataclass(frozen=True)
@@ -168,6 +175,10 @@ class TaskConfig:
                 raise ValueError(f"TaskConfig.{name} must be (lo, hi) with lo < hi (got {(lo, hi)})")
         if not 0.0 <= self.rewards.apex_shaping_at <= 1.0:
             raise ValueError(f"RewardWeights.apex_shaping_at must lie in [0, 1] (got {self.rewards.apex_shaping_at})")
+        for name in ("apex_shaping_scale", "near_miss_scale"):
+            value = getattr(self.rewards, name)
+            if not 0.0 < value < math.inf:
+                raise ValueError(f"RewardWeights.{name} must be a finite number > 0 (got {value})")
         if self.apex_window[0] <= self.contact_window[1]:
             raise ValueError("TaskConfig.apex_window must lie above contact_window")
         for name in ("thrust_max_acc", "rate_max"):

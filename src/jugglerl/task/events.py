@@ -15,6 +15,9 @@ Rules (documented in docs/task.md):
 * successful hit (Eq. 4a and 4b; pays r_apex; the paper's metric): the first apex after a hit lies in
   ``apex_window``.
 * wrong hit: a contact while the ball is not armed (hit again before it passed an apex).
+* miss: an armed ball whose centre falls through the racket plane (the height of the racket centre,
+  CoG + ``racket.offset``) during a step without contact; ``miss_distance`` is its horizontal distance
+  from the racket centre after the step (pays r_near_miss; needs the drone's positions).
 """
 
 from __future__ import annotations
@@ -80,6 +83,10 @@ class StepEvents:
     """float: world height of the contact point where ``contact``, m."""
     predicted_apex_z: torch.Tensor
     """float: where ``hit``, the apex the ball's state after the step predicts (drag-free), m; else 0."""
+    miss: torch.Tensor
+    """bool: an armed ball fell through the racket plane without a contact."""
+    miss_distance: torch.Tensor
+    """float: where ``miss``, the ball's horizontal distance from the racket centre, m; else 0."""
 
 
 def update_events(
@@ -90,11 +97,15 @@ def update_events(
     ball_vel: torch.Tensor,
     cfg: TaskConfig,
     ball_pos: torch.Tensor | None = None,
+    prev_quad_pos: torch.Tensor | None = None,
+    quad_pos: torch.Tensor | None = None,
 ) -> tuple[HitTracker, StepEvents]:
     """Advance the hit logic by one control step.
 
     prev_ball_pos, prev_ball_vel: (N, 3) ball state before the step; ball_vel, ball_pos: (N, 3) after it
-    (``ball_pos`` only feeds ``predicted_apex_z``; without it that is 0).
+    (``ball_pos`` only feeds ``predicted_apex_z``; without it that is 0); prev_quad_pos, quad_pos: (N, 3)
+    drone positions before / after the step (they feed ``miss``; without them (and ``ball_pos``) no
+    step is a miss).
     """
     contact = contacts.any
     radius, _, _, world = contacts.first()
@@ -119,6 +130,15 @@ def update_events(
         predicted = torch.zeros_like(apex_z)
     else:
         predicted = torch.where(hit, ball_pos[:, 2] + ball_vel[:, 2].clamp_min(0.0) ** 2 / (2.0 * g), 0.0)
+    if ball_pos is None or prev_quad_pos is None or quad_pos is None:
+        miss = torch.zeros_like(contact)
+        miss_distance = torch.zeros_like(apex_z)
+    else:
+        off = cfg.sim.racket.offset
+        miss = tracker.armed & ~contact & (prev_ball_pos[:, 2] > prev_quad_pos[:, 2] + off) \
+            & (ball_pos[:, 2] <= quad_pos[:, 2] + off)
+        d = torch.linalg.vector_norm(ball_pos[:, :2] - quad_pos[:, :2], dim=-1)
+        miss_distance = torch.where(miss, d, 0.0)
     pending = (tracker.pending & ~apex) | hit
     armed = (tracker.armed | apex) & ~contact
     steps = torch.where(rewarded_hit, torch.zeros_like(tracker.steps_since_hit), tracker.steps_since_hit + 1)
@@ -127,6 +147,6 @@ def update_events(
         contact=contact, hit=hit, rewarded_hit=rewarded_hit, wrong_hit=wrong_hit, apex=apex, apex_z=apex_z,
         success=success,
         scored_apex=scored_apex, contact_radius=radius, contact_z=contact_z,
-        predicted_apex_z=predicted,
+        predicted_apex_z=predicted, miss=miss, miss_distance=miss_distance,
     )
     return new_tracker, events

@@ -1,4 +1,4 @@
-"""The seven reward terms of the paper's Eq. 6 (+ an optional apex-shaping term), each named.
+"""The seven reward terms of the paper's Eq. 6 (+ optional apex-shaping and near-miss terms), each named.
 
 ``reward_terms`` returns a dict name -> (N,) tensor of *weighted* terms; the reward is their sum.
 A weight of 0 removes a term (ablations).
@@ -39,6 +39,10 @@ def reward_terms(
         shaping = w.apex_shaping * torch.exp(-err / w.apex_shaping_scale) * events.hit.to(quad_pos.dtype)
     else:
         shaping = torch.zeros_like(d_xy)
+    if w.near_miss:
+        near_miss = w.near_miss * torch.exp(-events.miss_distance / w.near_miss_scale) * events.miss.to(quad_pos.dtype)
+    else:
+        near_miss = torch.zeros_like(d_xy)
     return {
         "hit": w.hit * hit,
         "apex": w.apex * events.success.to(quad_pos.dtype),
@@ -48,4 +52,5 @@ def reward_terms(
         "smooth": w.smooth * torch.exp(-eps),
         "spin": -w.spin * yaw_from_quat(quat).abs(),
         "apex_shaping": shaping,
+        "near_miss": near_miss,
     }

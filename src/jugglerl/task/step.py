@@ -167,7 +167,7 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     action = action.to(device=prev.device, dtype=prev.dtype).clamp(-1.0, 1.0)
     sim, contacts = physics(prev, action_to_ctbr(action, cfg))
     tracker, ev = update_events(state.tracker, contacts, prev.ball_pos, prev.ball_vel, sim.ball_vel, cfg,
-                                ball_pos=sim.ball_pos)
+                                ball_pos=sim.ball_pos, prev_quad_pos=prev.pos, quad_pos=sim.pos)
     terms = reward_terms(cfg.rewards, ev, sim.pos, sim.quat, sim.ball_pos, action, state.prev_action,
                          apex_window=cfg.apex_window)
     reward = torch.stack(list(terms.values()), dim=0).sum(0)
