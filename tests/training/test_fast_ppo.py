@@ -6,6 +6,7 @@ import contextlib
 import copy
 import io
 import shutil
+from dataclasses import replace
 
 import pytest
 import torch
@@ -31,14 +32,15 @@ def _rollout_runner(cfg: TrainConfig):
     return alg
 
 
-def _update_as(alg, cls, **attrs) -> dict:
-    """Run one update of ``alg`` as class ``cls`` on a copy of its state and stored rollout."""
+def _update_as(alg, cls, fused: bool = False, **attrs) -> dict:
+    """Run one update of ``alg`` as class ``cls`` on a copy of its state and stored rollout (a fresh
+    Adam, ``fused`` or rsl_rl's kind)."""
     alg = copy.copy(alg)
     alg.__class__ = cls
     alg.actor, alg.critic = copy.deepcopy(alg._raw_actor), copy.deepcopy(alg._raw_critic)
     alg._raw_actor, alg._raw_critic = alg.actor, alg.critic
-    alg.optimizer = type(alg.optimizer)(list(alg.actor.parameters()) + list(alg.critic.parameters()),
-                                        lr=alg.learning_rate)
+    alg.optimizer = torch.optim.Adam(list(alg.actor.parameters()) + list(alg.critic.parameters()),
+                                     lr=alg.learning_rate, **({"fused": True} if fused else {}))
     st = alg.storage = copy.copy(alg.storage)
     for name in ("actions", "values", "advantages", "returns", "actions_log_prob", "rewards", "dones"):
         setattr(st, name, getattr(st, name).clone())
@@ -85,6 +87,18 @@ def test_compiled_parallel_update_matches_rsl_rl() -> None:
     assert new["lr"] == ref["lr"]
     for k in ("value", "surrogate", "entropy"):
         assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-4, abs=1e-6), k
+
+
+def test_fused_adam_update_matches_rsl_rl() -> None:
+    alg = _rollout_runner(CFG)
+    assert alg.optimizer.defaults["fused"] is True  # TrainConfig.fused_optimizer, on by default
+    off = _rollout_runner(replace(CFG, fused_optimizer=False))
+    assert not off.optimizer.defaults.get("fused")
+    ref = _update_as(alg, PPO)
+    new = _update_as(alg, FastPPO, fused=True, compile_update=False, parallel_actor_critic=False)
+    assert torch.allclose(new["params"], ref["params"], atol=1e-6, rtol=1e-5)
+    for k in ("value", "surrogate", "entropy"):
+        assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-5, abs=1e-7), k
 
 
 def test_unsupported_configurations_fall_back_to_rsl_rl() -> None:

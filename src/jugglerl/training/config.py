@@ -88,6 +88,9 @@ class TrainConfig:
     parallel_update: bool = True
     """Fast update: the critic's loss and gradient on a second thread while the actor's run on the first
     (two single-threaded streams instead of two-thread kernels; the same gradients)."""
+    fused_optimizer: bool = True
+    """Fast update on CPU: Adam as one fused kernel per step (``torch.optim.Adam(fused=True)``, the same
+    update rule) instead of a loop of ops per parameter tensor."""
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""
@@ -145,7 +148,7 @@ class TrainConfig:
             "check_for_nan": False,  # jugglerl's runner does its own check that names the term
             "algorithm": {
                 **({"class_name": "jugglerl.training.fast_ppo:FastPPO", "compile_update": self.compile_update,
-                    "parallel_actor_critic": self.parallel_update}
+                    "parallel_actor_critic": self.parallel_update, "fused_optimizer": self.fused_optimizer}
                    if self.fast_update else {"class_name": "PPO"}),
                 "num_learning_epochs": self.num_epochs,
                 "num_mini_batches": self.num_minibatches,

@@ -54,11 +54,21 @@ class FastPPO(PPO):
         compile_update: run the per-minibatch losses (forward + backward) through ``torch.compile``.
         parallel_actor_critic: compute the critic's loss and gradient on a second thread while the
             actor's run on the calling one (each single-threaded during the update).
+        fused_optimizer: on CPU, replace rsl_rl's Adam by the same Adam with ``fused=True`` (one
+            kernel per step for all parameters; same update rule and hyperparameters, same state
+            layout in checkpoints).
     """
 
     def __init__(self, *args, compile_update: bool = False, parallel_actor_critic: bool = False,
-                 **kwargs) -> None:
+                 fused_optimizer: bool = False, **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        opt = self.optimizer
+        if fused_optimizer and torch.device(self.device).type == "cpu" and type(opt) is torch.optim.Adam:
+            d = opt.defaults
+            self.optimizer = torch.optim.Adam(
+                [{k: v for k, v in g.items() if k not in ("fused", "foreach")} for g in opt.param_groups],
+                lr=d["lr"], betas=d["betas"], eps=d["eps"], weight_decay=d["weight_decay"], amsgrad=d["amsgrad"],
+                fused=True)
         self.compile_update = compile_update
         self.parallel_actor_critic = parallel_actor_critic
         self._loss_fns: tuple | None = None
