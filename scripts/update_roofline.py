@@ -1,9 +1,12 @@
 """How far the PPO update is from its matrix-product floor, and what a 2x end-to-end target demands.
 
     OMP_NUM_THREADS=1 PYTHONPATH=src python scripts/update_roofline.py [--envs 4096] [--repeats 3] [--json F]
+        [--bench-json B]
 
 1. Times the training loop (``measure_training``: the default ``cpu`` profile and the loop before
-   issue 12, ``BASELINE_OVERRIDES``) back to back, as ``jugglerl bench --train --baseline`` does.
+   issue 12, ``BASELINE_OVERRIDES``) back to back, as ``jugglerl bench --train --baseline`` does, or
+   reads those records from ``--bench-json`` (the JSON of ``jugglerl bench --train --baseline``:
+   its "baseline" and "default" records).
 2. Times, single-threaded, only the matrix products one PPO update must compute for the default
    actor/critic MLPs: per minibatch of B samples and per linear layer the forward ``addmm``, the
    weight gradient and (except the first layer) the input gradient; epochs x minibatches of them.
@@ -67,12 +70,20 @@ def main() -> int:
     p.add_argument("--iterations", type=int, default=3)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--json", default=None)
+    p.add_argument("--bench-json", default=None, help="records of `jugglerl bench --train --baseline --json`")
     args = p.parse_args()
     cfg = replace(TrainConfig(), num_envs=args.envs)
     task = apply_task_overrides(TaskConfig.preset(cfg.preset), list(cfg.training_task_overrides))
-    records = measure_training([baseline_variant(cfg), Variant("default", cfg)], iterations=args.iterations,
-                               repeats=args.repeats, task=task, log=print)
-    base, new = records
+    if args.bench_json:
+        with open(args.bench_json) as f:
+            data = json.load(f)
+        rows = data if isinstance(data, list) else data.get("records", data.get("train", []))
+        by_name = {r["name"]: r for r in rows}
+        base, new = by_name["baseline"], by_name["default"]
+        cfg = replace(cfg, num_envs=int(new.get("num_envs", cfg.num_envs)))
+    else:
+        base, new = measure_training([baseline_variant(cfg), Variant("default", cfg)], iterations=args.iterations,
+                                     repeats=args.repeats, task=task, log=print)
     torch.set_num_threads(1)
     b = cfg.num_envs * cfg.steps_per_env // cfg.num_minibatches
     per_update = cfg.num_epochs * cfg.num_minibatches
