@@ -53,7 +53,9 @@ def _update_as(alg, cls, fused: bool = False, **attrs) -> dict:
     losses = alg.update()
     params = torch.cat([p.detach().flatten() for p in (*alg.actor.parameters(), *alg.critic.parameters())])
     return {"losses": losses, "params": params, "lr": alg.learning_rate,
-            "norm": alg.actor.obs_normalizer._mean.clone(), "stored": st.step}
+            "norm": alg.actor.obs_normalizer._mean.clone(), "stored": st.step,
+            "norm_std": torch.cat([m.obs_normalizer._std.flatten() for m in (alg.actor, alg.critic)]),
+            "count": int(alg.critic.obs_normalizer.count)}
 
 
 CFG = TrainConfig(num_envs=256, steps_per_env=8, num_minibatches=4, num_epochs=3, hidden_dims=(32, 32),
@@ -71,6 +73,9 @@ def test_fast_update_matches_rsl_rl(parallel: bool) -> None:
     assert torch.allclose(new["params"], ref["params"], atol=1e-6, rtol=1e-5)
     assert new["lr"] == ref["lr"] and new["stored"] == ref["stored"] == 0
     assert torch.allclose(new["norm"], ref["norm"])
+    # the normalisers' running std (batch variance in two passes vs torch.var): same to rounding
+    assert torch.allclose(new["norm_std"], ref["norm_std"], rtol=1e-5, atol=1e-7)
+    assert new["count"] == ref["count"] > 0
     for k in ("value", "surrogate", "entropy"):
         assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-5, abs=1e-7), k
 
@@ -107,3 +112,44 @@ def test_unsupported_configurations_fall_back_to_rsl_rl() -> None:
     alg.normalize_advantage_per_mini_batch = True
     assert not alg.fast_path_supported()
     assert set(alg.update()) == {"value", "surrogate", "entropy"}
+
+
+def _act_as(alg, cls, obs, **attrs) -> dict:
+    """One ``act`` of ``alg`` as class ``cls`` (same models), from a fixed random state."""
+    alg = copy.copy(alg)
+    alg.__class__ = cls
+    alg.transition = type(alg.transition)()
+    alg._act_fn = None
+    for k, v in attrs.items():
+        setattr(alg, k, v)
+    torch.manual_seed(11)
+    with torch.inference_mode():
+        actions = alg.act(obs)
+    t = alg.transition
+    return {"actions": actions, "values": t.values, "log_prob": t.actions_log_prob,
+            "mean": t.distribution_params[0], "std": t.distribution_params[1], "obs": t.observations}
+
+
+def test_act_matches_rsl_rl_exactly() -> None:
+    alg = _rollout_runner(CFG)  # a normaliser that has seen a rollout: not the identity
+    env_obs = alg.storage.observations[3]
+    ref = _act_as(alg, PPO, env_obs)
+    new = _act_as(alg, FastPPO, env_obs, compile_act=False)
+    for k in ("actions", "values", "log_prob", "mean", "std"):
+        assert ref[k].shape == new[k].shape, k
+        assert torch.equal(ref[k], new[k]), k  # same draws, same arithmetic
+    assert new["obs"] is env_obs
+    assert float(ref["actions"].std()) > 0.01 and float(ref["values"].std()) > 0.0
+
+
+@pytest.mark.compiled
+@pytest.mark.skipif(shutil.which("g++") is None and shutil.which("gcc") is None,
+                    reason="torch.compile on CPU needs a C++ compiler")
+def test_compiled_act_matches_rsl_rl() -> None:
+    alg = _rollout_runner(CFG)
+    env_obs = alg.storage.observations[3]
+    ref = _act_as(alg, PPO, env_obs)
+    new = _act_as(alg, FastPPO, env_obs, compile_act=True)
+    for k in ("actions", "values", "log_prob", "mean"):
+        assert torch.allclose(new[k], ref[k], atol=1e-5, rtol=1e-5), k
+    assert torch.equal(new["std"], ref["std"])

@@ -167,3 +167,19 @@ def test_train_cli_saves_task_overrides(tmp_path):
 
     assert load_policy(out / "policy.pt").obs_dim == 26 and load_policy(out2 / "policy.pt").obs_dim == 24
     assert main(["train", "--iterations", "1", "--out", str(tmp_path / "bad"), "--task", "nope=1"]) == 2
+
+
+def test_finite_check_fast_path_is_exact() -> None:
+    from jugglerl.training.runner import _all_finite
+
+    x = torch.randn(64, 5)
+    assert _all_finite(x)
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        y = x.clone()
+        y[17, 3] = bad
+        assert not _all_finite(y)
+    y = x.clone()
+    y[0, 0], y[1, 0] = float("inf"), -float("inf")  # sum is NaN, still caught
+    assert not _all_finite(y)
+    huge = torch.full((8,), 3e38)  # finite values whose float32 sum overflows: still finite
+    assert not torch.isfinite(huge.sum()) and _all_finite(huge)

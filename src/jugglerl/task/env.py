@@ -76,7 +76,8 @@ class JuggleEnv:
         num_envs: number of parallel envs N.
         device: torch device (CPU or CUDA; same code path).
         seed: seed of the env's own ``torch.Generator`` (same seed, same rollout).
-        compiled: run the physics step through ``torch.compile``.
+        compiled: run the physics step, and the task's events, rewards, terminations and
+            observations after it (:func:`~jugglerl.task.step.make_outcome`), through ``torch.compile``.
     """
 
     def __init__(self, cfg: TaskConfig, num_envs: int, device: str | torch.device = "cpu", seed: int = 0,
@@ -90,6 +91,7 @@ class JuggleEnv:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self._physics = make_step(cfg.sim, compiled=compiled)
+        self._outcome = task_step.make_outcome(compiled)
         self.hover_action = hover_action(cfg, self.device)
         self.reset()
 
@@ -144,7 +146,7 @@ class JuggleEnv:
     # ----------------------------------------------------------------------------------------------
     def step(self, action: torch.Tensor) -> StepResult:
         """Advance all envs by one 50 Hz control step. action: (N, 4) in [-1, 1] (clipped)."""
-        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action, self.generator)
+        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action, self.generator, self._outcome)
         episode = self._accumulate(tr)
         final_obs, final_critic = task_step.observe(self.cfg, after, tr.obs_base)
         done = tr.done

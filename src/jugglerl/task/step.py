@@ -155,17 +155,34 @@ def observe(cfg: TaskConfig, state: TaskState, base: torch.Tensor | None = None)
     return obs, critic_observation(true, progress)
 
 
-def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Tensor,
-         gen: torch.Generator | None = None) -> tuple[TaskState, Transition]:
-    """Advance every env by one control step; finished envs are *not* reset (see the module docstring).
+@dataclass
+class Outcome:
+    """What :func:`step_outcome` derives from one physics step (the part of :func:`step` that
+    ``make_outcome(compiled=True)`` fuses). Shapes as in :class:`Transition` and :class:`TaskState`."""
 
-    action: (N, ACTION_DIM) in [-1, 1] (clipped); ``physics`` from ``physics.make_step(cfg.sim)``;
-    ``gen``: where the observation noise is drawn from (``cfg.perception``; unused when it is off).
-    Returns (state after the step, transition).
-    """
+    tracker: HitTracker
+    events: StepEvents
+    terms: dict[str, torch.Tensor]
+    reward: torch.Tensor
+    causes: dict[str, torch.Tensor]
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    episode_step: torch.Tensor
+    base: torch.Tensor
+    """(N, POLICY_OBS_DIM) observation of the state after the step."""
+    prev_base: torch.Tensor | None
+    """(N, POLICY_OBS_DIM) observation of the state before it (bounce features or perception on), else None."""
+    bounce: BounceMemory | None
+    """The updated bounce memory where it follows from the true states (bounce features on, perception
+    off); None: :func:`step` updates it (perception on) or keeps it (bounce features off)."""
+
+
+def step_outcome(cfg: TaskConfig, state: TaskState, action: torch.Tensor, sim: SimState,
+                 contacts: ContactEvents) -> Outcome:
+    """Events, rewards, terminations and observations of one control step, from the state before it,
+    the clipped (N, ACTION_DIM) ``action`` and the physics' result ``sim``, ``contacts``. Pure tensor
+    code with no random draws and no host synchronisation (what ``torch.compile`` fuses)."""
     prev = state.sim
-    action = action.to(device=prev.device, dtype=prev.dtype).clamp(-1.0, 1.0)
-    sim, contacts = physics(prev, action_to_ctbr(action, cfg))
     tracker, ev = update_events(state.tracker, contacts, prev.ball_pos, prev.ball_vel, sim.ball_vel, cfg,
                                 ball_pos=sim.ball_pos, prev_quad_pos=prev.pos, quad_pos=sim.pos)
     terms = reward_terms(cfg.rewards, ev, sim.pos, sim.quat, sim.ball_pos, action, state.prev_action,
@@ -184,18 +201,47 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     truncated = (episode_step >= cfg.episode_length) & ~terminated
     causes["time_out"] = truncated
     base = policy_observation(sim.pos, sim.quat, sim.vel, sim.ball_pos, sim.ball_vel)
-    bounce, seen = state.bounce, None
+    prev_base = bounce = None
     if cfg.bounce_features or state.seen is not None:
         prev_base = policy_observation(prev.pos, prev.quat, prev.vel, prev.ball_pos, prev.ball_vel)
-        before, after = prev_base, base
-        if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one
-            seen = perceive(cfg.perception, base, prev_base, state.obs_delay, gen)
-            before, after = state.seen, seen
+        if cfg.bounce_features and state.seen is None:
+            bounce = update_bounce_memory(state.bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity)
+    return Outcome(tracker, ev, terms, reward, causes, terminated, truncated, episode_step, base, prev_base, bounce)
+
+
+OutcomeFn = Callable[[TaskConfig, TaskState, torch.Tensor, SimState, ContactEvents], Outcome]
+""":func:`step_outcome` or its compiled form (:func:`make_outcome`)."""
+
+
+def make_outcome(compiled: bool = False) -> OutcomeFn:
+    """:func:`step_outcome`, or (``compiled``) a ``torch.compile`` of it: one graph per task config,
+    batch size and layout of the inputs (``dynamic=False``; Dynamo guards on the config values it
+    reads, so another config recompiles instead of reusing a graph). Same values up to float32 rounding."""
+    return torch.compile(step_outcome, dynamic=False) if compiled else step_outcome
+
+
+def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Tensor,
+         gen: torch.Generator | None = None, outcome: OutcomeFn = step_outcome) -> tuple[TaskState, Transition]:
+    """Advance every env by one control step; finished envs are *not* reset (see the module docstring).
+
+    action: (N, ACTION_DIM) in [-1, 1] (clipped); ``physics`` from ``physics.make_step(cfg.sim)``;
+    ``gen``: where the observation noise is drawn from (``cfg.perception``; unused when it is off);
+    ``outcome``: :func:`step_outcome` or its compiled form (:func:`make_outcome`).
+    Returns (state after the step, transition).
+    """
+    prev = state.sim
+    action = action.to(device=prev.device, dtype=prev.dtype).clamp(-1.0, 1.0)
+    sim, contacts = physics(prev, action_to_ctbr(action, cfg))
+    out = outcome(cfg, state, action, sim, contacts)
+    bounce, seen = state.bounce if out.bounce is None else out.bounce, None
+    if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one
+        seen = perceive(cfg.perception, out.base, out.prev_base, state.obs_delay, gen)
         if cfg.bounce_features:
-            bounce = update_bounce_memory(bounce, before, after, cfg.control_dt, cfg.sim.quad.gravity)
-    new = TaskState(sim=sim, tracker=tracker, prev_action=action, episode_step=episode_step, bounce=bounce,
-                    seen=seen, obs_delay=state.obs_delay)
-    return new, Transition(reward, terms, terminated, truncated, causes, ev, contacts, action, base)
+            bounce = update_bounce_memory(bounce, state.seen, seen, cfg.control_dt, cfg.sim.quad.gravity)
+    new = TaskState(sim=sim, tracker=out.tracker, prev_action=action, episode_step=out.episode_step,
+                    bounce=bounce, seen=seen, obs_delay=state.obs_delay)
+    return new, Transition(out.reward, out.terms, out.terminated, out.truncated, out.causes, out.events,
+                           contacts, action, out.base)
 
 
 def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator) -> TaskState:

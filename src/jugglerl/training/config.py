@@ -91,6 +91,9 @@ class TrainConfig:
     fused_optimizer: bool = True
     """Fast update on CPU: Adam as one fused kernel per step (``torch.optim.Adam(fused=True)``, the same
     update rule) instead of a loop of ops per parameter tensor."""
+    compile_act: bool = True
+    """Fast update's rollout: the actor's and critic's forward pass (normaliser + MLP) for the actions
+    and values through ``torch.compile`` (inference only; compiles once per run, cached on disk)."""
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""
@@ -148,7 +151,8 @@ class TrainConfig:
             "check_for_nan": False,  # jugglerl's runner does its own check that names the term
             "algorithm": {
                 **({"class_name": "jugglerl.training.fast_ppo:FastPPO", "compile_update": self.compile_update,
-                    "parallel_actor_critic": self.parallel_update, "fused_optimizer": self.fused_optimizer}
+                    "parallel_actor_critic": self.parallel_update, "fused_optimizer": self.fused_optimizer,
+                    "compile_act": self.compile_act}
                    if self.fast_update else {"class_name": "PPO"}),
                 "num_learning_epochs": self.num_epochs,
                 "num_mini_batches": self.num_minibatches,

@@ -14,7 +14,14 @@ distributions, per-minibatch advantage normalisation, mixed precision -- falls b
 * per minibatch: normaliser -> MLP -> Gaussian log-prob/entropy (the closed forms of
   ``torch.distributions.Normal``), KL(old || new) for the adaptive learning rate *before* the step,
   clipped surrogate + clipped value loss - entropy bonus, backward, the two grad-norm clips, Adam;
-* the observation normalisers are updated afterwards from the whole rollout, as rsl_rl does.
+* the observation normalisers are updated afterwards from the whole rollout, as rsl_rl does (the
+  batch variance as mean((x - mean)^2), two passes, instead of ``torch.var(x, dim=0)``, whose CPU
+  kernel over the batch axis is ~5x slower on this shape: same statistic, rounding apart).
+
+The rollout's :meth:`act` (same fast-path condition) computes what rsl_rl's ``PPO.act`` does --
+actions sampled from the Gaussian head with the same random draws, their log-probabilities, values,
+distribution parameters -- with the actor's and critic's normaliser + MLP forward optionally
+``torch.compile``-d for inference (``compile_act``; eager, it is rsl_rl's arithmetic exactly).
 
 The per-minibatch loss (forward and, through AOTAutograd, backward) optionally runs through
 ``torch.compile``, which fuses the elementwise work (normaliser, ELU and its gradient, log-prob,
@@ -34,6 +41,7 @@ import torch
 from rsl_rl.algorithms import PPO
 from rsl_rl.models import MLPModel
 from rsl_rl.modules.distribution import GaussianDistribution
+from rsl_rl.modules.normalization import EmpiricalNormalization
 from torch import nn
 
 _LOG_SQRT_2PI = math.log(math.sqrt(2.0 * math.pi))
@@ -57,10 +65,12 @@ class FastPPO(PPO):
         fused_optimizer: on CPU, replace rsl_rl's Adam by the same Adam with ``fused=True`` (one
             kernel per step for all parameters; same update rule and hyperparameters, same state
             layout in checkpoints).
+        compile_act: run the rollout's actor and critic forward (normaliser + MLP) through
+            ``torch.compile`` (eager PyTorch's ELU alone is ~40 % of that forward on a CPU).
     """
 
     def __init__(self, *args, compile_update: bool = False, parallel_actor_critic: bool = False,
-                 fused_optimizer: bool = False, **kwargs) -> None:
+                 fused_optimizer: bool = False, compile_act: bool = False, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         opt = self.optimizer
         if fused_optimizer and torch.device(self.device).type == "cpu" and type(opt) is torch.optim.Adam:
@@ -71,6 +81,8 @@ class FastPPO(PPO):
                 fused=True)
         self.compile_update = compile_update
         self.parallel_actor_critic = parallel_actor_critic
+        self.compile_act = compile_act
+        self._act_fn = None
         self._loss_fns: tuple | None = None
         self._pool: ThreadPoolExecutor | None = None
 
@@ -136,6 +148,40 @@ class FastPPO(PPO):
                 fns = tuple(torch.compile(f, dynamic=False) for f in fns)
             self._loss_fns = fns
         return self._loss_fns
+
+    def _forward(self, obs_a: torch.Tensor, obs_c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, A) action mean and (B, 1) value of (B, Da) actor and (B, Dc) critic inputs."""
+        actor, critic = self._raw_actor, self._raw_critic
+        return actor.mlp(actor.obs_normalizer(obs_a)), critic.mlp(critic.obs_normalizer(obs_c))
+
+    def act(self, obs) -> torch.Tensor:
+        """rsl_rl's ``PPO.act`` (sample actions, store the transition's data; see the module docstring).
+
+        obs: TensorDict of (N, D_group) observation groups. Returns the (N, A) sampled actions.
+        """
+        if not self.fast_path_supported():
+            return super().act(obs)
+        actor, critic = self._raw_actor, self._raw_critic
+        if self._act_fn is None:
+            self._act_fn = torch.compile(self._forward, dynamic=False) if self.compile_act else self._forward
+        obs_a = torch.cat([obs[g] for g in actor.obs_groups], dim=-1)
+        obs_c = torch.cat([obs[g] for g in critic.obs_groups], dim=-1)
+        mean, values = (x.detach() for x in self._act_fn(obs_a, obs_c))
+        dist = actor.distribution
+        dist.update(mean)
+        actions = dist.sample()  # the same draw as rsl_rl's (torch.normal of the expanded mean and std)
+        # torch.distributions.Normal.log_prob's arithmetic on the (A,) std instead of its (N, A)
+        # expansion: the same values, without a log over N rows of an expanded tensor
+        std = _gaussian_std(dist).detach()
+        log_prob = (-((actions - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI).sum(-1)
+        t = self.transition
+        t.hidden_states = (None, None)
+        t.actions = actions
+        t.values = values
+        t.actions_log_prob = log_prob
+        t.distribution_params = tuple(p.detach() for p in dist.params)
+        t.observations = obs
+        return actions
 
     def _adapt_learning_rate(self, kl_mean: torch.Tensor) -> None:
         """rsl_rl's adaptive-KL schedule (same thresholds, factors, bounds and multi-process sync)."""
@@ -216,8 +262,33 @@ class FastPPO(PPO):
                 torch.set_num_threads(threads)
         with torch.no_grad():  # rsl_rl's update leaves the actor's distribution set (logged action std)
             actor.distribution.update(actor.mlp(actor.obs_normalizer(actor_fields[0][:1])))
-        actor.update_normalization(obs)
-        critic.update_normalization(obs)
+        _update_normalization(actor, obs)
+        _update_normalization(critic, obs)
         value, surrogate, entropy = (sums / (self.num_learning_epochs * n_mb)).tolist()
         st.clear()
         return {"value": value, "surrogate": surrogate, "entropy": entropy}
+
+
+def _update_normalization(model: MLPModel, obs) -> None:
+    """``model.update_normalization(obs)`` (rsl_rl's ``EmpiricalNormalization.update``: the running
+    mean and variance merged with the batch's), with the batch variance computed in two passes.
+
+    Falls back to rsl_rl's own update where it does more (multi-process reduction, ``until``).
+    """
+    norm = model.obs_normalizer
+    if not model.obs_normalization:
+        return
+    if (type(norm) is not EmpiricalNormalization or norm.until is not None or not norm.training
+            or torch.distributed.is_initialized()):
+        model.update_normalization(obs)
+        return
+    x = torch.cat([obs[g] for g in model.obs_groups], dim=-1)
+    count_x = torch.tensor(x.shape[0], dtype=norm.count.dtype, device=norm.count.device)
+    mean_x = torch.mean(x, dim=0, keepdim=True)
+    var_x = torch.mean((x - mean_x).square(), dim=0, keepdim=True)
+    norm.count += count_x
+    rate = count_x / norm.count
+    delta_mean = mean_x - norm._mean
+    norm._mean += rate * delta_mean
+    norm._var += rate * (var_x - norm._var + delta_mean * (mean_x - norm._mean))
+    norm._std = torch.sqrt(norm._var)

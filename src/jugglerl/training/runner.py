@@ -25,6 +25,13 @@ from jugglerl.progress import progress as show_progress
 from jugglerl.task.interface import OBS_NAMES
 
 
+def _all_finite(x: torch.Tensor) -> bool:
+    """Every element of ``x`` is finite. A NaN or infinity anywhere makes the sum non-finite, so a
+    finite sum (one reduction) proves it; only a non-finite sum (or a float32 overflow of a sum of
+    huge finite values) needs the elementwise check, which is ~20x slower on a CPU."""
+    return bool(torch.isfinite(x.sum())) or bool(torch.isfinite(x).all())
+
+
 class TrainingDiverged(RuntimeError):
     """A non-finite observation, reward or loss appeared; the message names the iteration and term."""
 
@@ -60,12 +67,14 @@ class JuggleRunner(OnPolicyRunner):
     # -- checks --------------------------------------------------------------------------------
     def _check_step(self, it: int, obs, rewards: torch.Tensor) -> None:
         for group in obs.keys():  # noqa: SIM118 (iterating a TensorDict walks its batch dim)
+            if _all_finite(obs[group]):
+                continue
             bad = ~torch.isfinite(obs[group])
             if bool(bad.any()):
                 col = int(bad.any(0).nonzero()[0])
                 name = OBS_NAMES[col] if col < len(OBS_NAMES) else f"column {col}"
                 raise TrainingDiverged(f"iteration {it}: non-finite observation '{group}/{name}'")
-        if not bool(torch.isfinite(rewards).all()):
+        if not _all_finite(rewards):
             terms = self.env.last_result.terms if self.env.last_result is not None else {}
             bad_terms = [k for k, v in terms.items() if not bool(torch.isfinite(v).all())]
             raise TrainingDiverged(f"iteration {it}: non-finite reward term(s) {bad_terms or ['total']}")

@@ -27,7 +27,8 @@ from jugglerl.task.overrides import apply_task_overrides
 from jugglerl.training.config import TrainConfig
 from jugglerl.training.train import build_runner
 
-BASELINE_OVERRIDES: dict[str, object] = {"fast_update": False, "compile_update": False, "compiled_physics": False}
+BASELINE_OVERRIDES: dict[str, object] = {"fast_update": False, "compile_update": False, "compiled_physics": False,
+                                         "compile_act": False}
 """The training loop before issue 12: rsl_rl's own ``PPO.update`` and the eager simulator."""
 
 
