@@ -20,6 +20,7 @@ def test_bench_train_cli_writes_records(tmp_path, capsys):
     assert [r["name"] for r in records] == ["baseline", "default", "parallel_update=0"]
     base, default = records[0], records[1]
     assert base["fast_update"] is False and base["compiled_physics"] is False and default["fast_update"] is True
+    assert base["compiled_task"] is False and base["compile_act"] is False and default["compiled_task"] is True
     assert records[2]["fast_update"] is True
     for r in records:
         assert r["num_envs"] == 64 and r["threads"] == 1 and len(r["rates"]) == 2

@@ -76,12 +76,14 @@ class JuggleEnv:
         num_envs: number of parallel envs N.
         device: torch device (CPU or CUDA; same code path).
         seed: seed of the env's own ``torch.Generator`` (same seed, same rollout).
-        compiled: run the physics step, and the task's events, rewards, terminations and
-            observations after it (:func:`~jugglerl.task.step.make_outcome`), through ``torch.compile``.
+        compiled: run the physics step through ``torch.compile``.
+        compiled_task: run the task's events, rewards, terminations and observations after the
+            physics (:func:`~jugglerl.task.step.make_outcome`) through ``torch.compile`` too
+            (default: the same as ``compiled``).
     """
 
     def __init__(self, cfg: TaskConfig, num_envs: int, device: str | torch.device = "cpu", seed: int = 0,
-                 compiled: bool = False) -> None:
+                 compiled: bool = False, compiled_task: bool | None = None) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1 (got {num_envs})")
         self.cfg = cfg
@@ -91,7 +93,7 @@ class JuggleEnv:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self._physics = make_step(cfg.sim, compiled=compiled)
-        self._outcome = task_step.make_outcome(compiled)
+        self._outcome = task_step.make_outcome(compiled if compiled_task is None else compiled_task)
         self.hover_action = hover_action(cfg, self.device)
         self.reset()
 

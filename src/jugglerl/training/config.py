@@ -97,6 +97,9 @@ class TrainConfig:
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""
+    compiled_task: bool = True
+    """Roll out on the ``torch.compile``-d task step after the physics (events, rewards, terminations,
+    observations: ``task.step.make_outcome``; compiles once per num_envs, cached on disk)."""
     logger: str = "tensorboard"
     """Experiment logger, one of LOGGERS (wandb: WANDB_MODE=offline logs without an account)."""
     log_project: str = "jugglerl"

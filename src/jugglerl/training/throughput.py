@@ -28,7 +28,7 @@ from jugglerl.training.config import TrainConfig
 from jugglerl.training.train import build_runner
 
 BASELINE_OVERRIDES: dict[str, object] = {"fast_update": False, "compile_update": False, "compiled_physics": False,
-                                         "compile_act": False}
+                                         "compiled_task": False, "compile_act": False}
 """The training loop before issue 12: rsl_rl's own ``PPO.update`` and the eager simulator."""
 
 
@@ -102,6 +102,8 @@ def measure_training(
             "fast_update": v.cfg.fast_update,
             "compile_update": v.cfg.compile_update,
             "compiled_physics": v.cfg.compiled_physics,
+            "compiled_task": v.cfg.compiled_task,
+            "compile_act": v.cfg.compile_act,
             "env_steps_per_s": statistics.median(x["rate"] for x in rounds),
             "rollout_s": rollout,
             "update_s": statistics.median(x["update"] for x in rounds),

@@ -63,7 +63,8 @@ def build_runner(cfg: TrainConfig, task: TaskConfig, device: str = "cpu", log_di
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
-    env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank, compiled=cfg.compiled_physics)
+    env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank, compiled=cfg.compiled_physics,
+                    compiled_task=cfg.compiled_task)
     runner = JuggleRunner(RslRlVecEnv(env), cfg.to_rsl_rl(), log_dir=log_dir, device=device,
                           reward_scale=cfg.reward_scale)
     if init_policy and cfg.init_thrust_at_hover:
