@@ -32,3 +32,15 @@ def test_bad_config_values():
         TaskConfig(dr=DomainRandomization(restitution=(0.5, 1.5)))
     with pytest.raises(ValueError, match="ball_z"):
         TaskConfig(dr=DomainRandomization(ball_z=(2.0,)))
+
+
+def test_unchanged_overrides_are_reported() -> None:
+    from jugglerl.task.overrides import unchanged_overrides
+    from jugglerl.training.config import RECIPES
+
+    task = TaskConfig.preset("paper-sim")
+    recipe = list(RECIPES["adaptive"])
+    assert "dr.ball_xy=-0.12,0.12" in recipe
+    extra = ["dr.ball_xy=-0.12,0.12", "rewards.near_miss=50", "rewards.near_miss=50", "dr.ball_xy=-0.16,0.16"]
+    assert unchanged_overrides(task, recipe, extra) == ["dr.ball_xy=-0.12,0.12", "rewards.near_miss=50"]
+    assert unchanged_overrides(task, [], ["episode_length=500"]) == ["episode_length=500"]  # the default

@@ -169,6 +169,14 @@ def test_train_cli_saves_task_overrides(tmp_path):
     assert main(["train", "--iterations", "1", "--out", str(tmp_path / "bad"), "--task", "nope=1"]) == 2
 
 
+def test_train_cli_notes_a_task_override_that_changes_nothing(tmp_path, capsys):
+    assert main(["train", "--iterations", "1", "--envs", "16", "--threads", "1", "--no-progress", "--out",
+                 str(tmp_path / "run"), "--task", "dr.ball_xy=-0.12,0.12", "--task", "rewards.spin=0"]) == 0
+    err = capsys.readouterr().err
+    assert "--task dr.ball_xy=-0.12,0.12 changes nothing" in err and "'adaptive'" in err
+    assert "rewards.spin" not in err
+
+
 def test_finite_check_fast_path_is_exact() -> None:
     from jugglerl.training.runner import _all_finite
 

@@ -93,6 +93,13 @@ def run(args: argparse.Namespace) -> int:
     # cfg.task_overrides (the training defaults, then --task); the result is saved in the run's
     # config.yaml and policy.pt
     task = make_task(cfg.preset, args.params, overrides=file.task)
+    if args.task:
+        from jugglerl.task.overrides import unchanged_overrides
+
+        applied = list(cfg.training_task_overrides[:-len(args.task)])
+        for item in unchanged_overrides(task, applied, args.task):
+            print(f"jugglerl train: note: --task {item} changes nothing: the preset or recipe "
+                  f"{cfg.recipe!r} already has that value", file=sys.stderr)
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0

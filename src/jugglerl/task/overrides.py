@@ -18,3 +18,16 @@ def apply_task_overrides(task: TaskConfig, items: Iterable[str]) -> TaskConfig:
     result.
     """
     return apply_overrides(task, items, "task override")
+
+
+def unchanged_overrides(task: TaskConfig, applied: Iterable[str], extra: Iterable[str]) -> list[str]:
+    """The items of ``extra`` that change nothing when applied, in order, after ``applied`` to ``task``
+    (e.g. ``train --task dr.ball_xy=-0.12,0.12`` on a recipe that already sets it): worth a note."""
+    current = apply_task_overrides(task, applied)
+    same = []
+    for item in extra:
+        after = apply_task_overrides(current, [item])
+        if after == current:
+            same.append(item)
+        current = after
+    return same
