@@ -66,7 +66,7 @@ class FastPPO(PPO):
             kernel per step for all parameters; same update rule and hyperparameters, same state
             layout in checkpoints).
         compile_act: run the rollout's actor and critic forward (normaliser + MLP) through
-            ``torch.compile`` (eager PyTorch's ELU alone is ~40 % of that forward on a CPU).
+            ``torch.compile`` (eager PyTorch's ELU alone is about half of that forward on a CPU).
     """
 
     def __init__(self, *args, compile_update: bool = False, parallel_actor_critic: bool = False,
