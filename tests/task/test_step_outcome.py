@@ -41,21 +41,22 @@ def _compare(task: TaskConfig, steps: int = 100, n: int = 64) -> dict[str, int]:
     counts = {"contacts": 0, "dones": 0, "hits": 0}
     for _ in range(steps):
         env.step(env.hover_action + 0.3 * torch.randn(n, 4, generator=gen))
-        ref, new = seen["pair"]
+        ref_out, new_out = seen["pair"]
+        ref, new = ref_out.transition, new_out.transition
         for name in ("contact", "hit", "rewarded_hit", "wrong_hit", "apex", "success", "miss"):
             assert torch.equal(getattr(ref.events, name), getattr(new.events, name)), name
         assert torch.equal(ref.terminated, new.terminated) and torch.equal(ref.truncated, new.truncated)
         assert all(torch.equal(ref.causes[k], new.causes[k]) for k in ref.causes)
-        assert torch.equal(ref.episode_step, new.episode_step)
-        assert torch.equal(ref.tracker.steps_since_hit, new.tracker.steps_since_hit)
-        assert torch.allclose(ref.base, new.base, atol=1e-5, rtol=1e-5)
+        assert torch.equal(ref_out.episode_step, new_out.episode_step)
+        assert torch.equal(ref_out.tracker.steps_since_hit, new_out.tracker.steps_since_hit)
+        assert torch.allclose(ref.obs_base, new.obs_base, atol=1e-5, rtol=1e-5)
         assert torch.allclose(ref.reward, new.reward, atol=1e-5, rtol=1e-5)
         for k in ref.terms:
             assert torch.allclose(ref.terms[k], new.terms[k], atol=1e-5, rtol=1e-5), k
-        assert (ref.prev_base is None) == (new.prev_base is None)
-        assert (ref.bounce is None) == (new.bounce is None)
-        if ref.bounce is not None:
-            assert torch.allclose(ref.bounce.features(), new.bounce.features(), atol=1e-4, rtol=1e-4)
+        assert (ref_out.prev_base is None) == (new_out.prev_base is None)
+        assert (ref_out.bounce is None) == (new_out.bounce is None)
+        if ref_out.bounce is not None:
+            assert torch.allclose(ref_out.bounce.features(), new_out.bounce.features(), atol=1e-4, rtol=1e-4)
         counts["contacts"] += int(ref.events.contact.sum())
         counts["hits"] += int(ref.events.hit.sum())
         counts["dones"] += int((ref.terminated | ref.truncated).sum())
@@ -76,7 +77,7 @@ def test_a_compiled_graph_is_not_reused_for_another_config() -> None:
     sim, contacts = env._physics(state.sim, env.action_to_command(action))
     compiled = task_step.make_outcome(compiled=True)
     for task in (_task("adaptive"), _task("adaptive", "rewards.rpos=7", "episode_length=1")):
-        ref = task_step.step_outcome(task, state, action, sim, contacts)
-        new = compiled(task, state, action, sim, contacts)
+        ref = task_step.step_outcome(task, state, action, sim, contacts).transition
+        new = compiled(task, state, action, sim, contacts).transition
         assert torch.allclose(ref.terms["rpos"], new.terms["rpos"]) and torch.equal(ref.truncated, new.truncated)
     assert bool(new.truncated.all())  # the second config's episode length was used

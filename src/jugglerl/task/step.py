@@ -158,18 +158,15 @@ def observe(cfg: TaskConfig, state: TaskState, base: torch.Tensor | None = None)
 @dataclass
 class Outcome:
     """What :func:`step_outcome` derives from one physics step (the part of :func:`step` that
-    ``make_outcome(compiled=True)`` fuses). Shapes as in :class:`Transition` and :class:`TaskState`."""
+    ``make_outcome(compiled=True)`` fuses): the step's :class:`Transition` and the task memory it
+    updates. Shapes as in :class:`Transition` and :class:`TaskState`."""
 
+    transition: Transition
+    """What the step produced (rewards, terminations, events, the observation after it)."""
     tracker: HitTracker
-    events: StepEvents
-    terms: dict[str, torch.Tensor]
-    reward: torch.Tensor
-    causes: dict[str, torch.Tensor]
-    terminated: torch.Tensor
-    truncated: torch.Tensor
+    """The hit logic's memory after the step."""
     episode_step: torch.Tensor
-    base: torch.Tensor
-    """(N, POLICY_OBS_DIM) observation of the state after the step."""
+    """(N,) int64 control steps into the episode, after the step."""
     prev_base: torch.Tensor | None
     """(N, POLICY_OBS_DIM) observation of the state before it (bounce features or perception on), else None."""
     bounce: BounceMemory | None
@@ -206,7 +203,8 @@ def step_outcome(cfg: TaskConfig, state: TaskState, action: torch.Tensor, sim: S
         prev_base = policy_observation(prev.pos, prev.quat, prev.vel, prev.ball_pos, prev.ball_vel)
         if cfg.bounce_features and state.seen is None:
             bounce = update_bounce_memory(state.bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity)
-    return Outcome(tracker, ev, terms, reward, causes, terminated, truncated, episode_step, base, prev_base, bounce)
+    transition = Transition(reward, terms, terminated, truncated, causes, ev, contacts, action, base)
+    return Outcome(transition, tracker, episode_step, prev_base, bounce)
 
 
 OutcomeFn = Callable[[TaskConfig, TaskState, torch.Tensor, SimState, ContactEvents], Outcome]
@@ -235,13 +233,12 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     out = outcome(cfg, state, action, sim, contacts)
     bounce, seen = state.bounce if out.bounce is None else out.bounce, None
     if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one
-        seen = perceive(cfg.perception, out.base, out.prev_base, state.obs_delay, gen)
+        seen = perceive(cfg.perception, out.transition.obs_base, out.prev_base, state.obs_delay, gen)
         if cfg.bounce_features:
             bounce = update_bounce_memory(bounce, state.seen, seen, cfg.control_dt, cfg.sim.quad.gravity)
     new = TaskState(sim=sim, tracker=out.tracker, prev_action=action, episode_step=out.episode_step,
                     bounce=bounce, seen=seen, obs_delay=state.obs_delay)
-    return new, Transition(out.reward, out.terms, out.terminated, out.truncated, out.causes, out.events,
-                           contacts, action, out.base)
+    return new, out.transition
 
 
 def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator) -> TaskState:
