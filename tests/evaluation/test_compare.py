@@ -89,3 +89,17 @@ def test_restitution_sweep_tasks_fix_e():
 
     t = make_task("paper-sim", release_height=3.5, restitution=0.9)
     assert t.dr.restitution == () and t.dr.ball_z == () and t.sim.racket.e_sweet == 0.9
+
+
+def test_compare_restitution_defaults_to_a_release_height_inside_the_preset(tmp_path):
+    """Without --release-height the sweep runs at 3.5 m in paper-sim (issue 11's measurement) and at the
+    preset's nominal release height elsewhere (1.75 m in real: 3.5 m is outside its 1.5-2.0 m range)."""
+    from jugglerl.cli import main
+    from jugglerl.evaluation.compare import restitution_release_height
+
+    assert restitution_release_height("paper-sim") == 3.5
+    assert restitution_release_height("real") == restitution_release_height("twin") == 1.75
+    folder = tmp_path / "rest"
+    assert main(["compare", "restitution", "--preset", "real", "--restitutions", "0.8", "--controllers", "mbpp",
+                 "--episodes", "1", "--seconds", "1", "--out", str(folder), "--no-progress"]) == 0
+    assert json.loads((folder / "results.json").read_text())["fixed"] == {"release_height": 1.75}

@@ -26,8 +26,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="heights: release heights in m (default 1.5 2.0 2.5 3.0 3.5 4.0 4.5)")
     p.add_argument("--restitutions", type=float, nargs="+", default=list(DEFAULT_RESTITUTIONS),
                    help="restitution: sweet-spot restitutions (default 0.7 0.75 0.8 0.85 0.9 0.95)")
-    p.add_argument("--release-height", type=float, default=3.5,
-                   help="restitution: fixed release height in m (default 3.5)")
+    p.add_argument("--release-height", type=float, default=None,
+                   help="restitution: fixed release height in m (default: 3.5 for paper-sim, where issue 11 "
+                        "measured it; the preset's nominal release height otherwise, 1.75 for real and twin)")
     p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=CONTROLLERS,
                    help="controllers to compare (default: policy mbpp)")
     add_policy_args(p, preset="paper-sim")
@@ -54,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     from jugglerl.commands.eval import controller_options
     from jugglerl.devices import resolve_device
-    from jugglerl.evaluation.compare import compare_sweep, sweep_table
+    from jugglerl.evaluation.compare import compare_sweep, restitution_release_height, sweep_table
     from jugglerl.evaluation.evaluate import evaluate
     from jugglerl.viz.compare import plot_heights
 
@@ -88,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         for e in args.restitutions:
             if not 0.0 <= e <= 1.0:
                 raise ValueError(f"--restitutions must lie in [0, 1] (got {e})")
+        if args.release_height is None:
+            args.release_height = restitution_release_height(args.preset)
         make_task(args.preset, release_height=args.release_height)  # validates the height up front
         cmp = compare_sweep(make, args.controllers,
                             lambda e: make_task(args.preset, release_height=args.release_height, restitution=e),

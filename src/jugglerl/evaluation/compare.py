@@ -20,6 +20,21 @@ DEFAULT_RESTITUTIONS = (0.70, 0.75, 0.80, 0.85, 0.90, 0.95)
 """Sweet-spot restitutions (drop-test meaning) of ``compare restitution``: the paper's DR range
 [0.75, 0.90] in steps of 0.05 and one step outside on each side."""
 
+RESTITUTION_RELEASE_HEIGHTS = {"paper-sim": 3.5}
+"""Fixed release height (m) of ``compare restitution`` per preset: 3.5 m in ``paper-sim``, where issue
+11 measured the policy's one hit strength; other presets use their nominal release height."""
+
+
+def restitution_release_height(preset: str) -> float:
+    """Default fixed release height (m) of a restitution sweep in ``preset`` (see
+    RESTITUTION_RELEASE_HEIGHTS): 3.5 for ``paper-sim``, 1.75 for ``real`` and ``twin``."""
+    if preset in RESTITUTION_RELEASE_HEIGHTS:
+        return RESTITUTION_RELEASE_HEIGHTS[preset]
+    from jugglerl.task.config import TaskConfig
+
+    return TaskConfig.preset(preset).release_height
+
+
 VARIABLES = {
     "release_height": ("release height", "m"),
     "restitution": ("sweet-spot restitution (drop test)", ""),
