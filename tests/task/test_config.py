@@ -44,3 +44,44 @@ def test_unchanged_overrides_are_reported() -> None:
     extra = ["dr.ball_xy=-0.12,0.12", "rewards.near_miss=50", "rewards.near_miss=50", "dr.ball_xy=-0.16,0.16"]
     assert unchanged_overrides(task, recipe, extra) == ["dr.ball_xy=-0.12,0.12", "rewards.near_miss=50"]
     assert unchanged_overrides(task, [], ["episode_length=500"]) == ["episode_length=500"]  # the default
+
+
+def test_short_drop_mixture_draws_the_stated_share_and_is_off_by_default() -> None:
+    import torch
+
+    from jugglerl.task.overrides import apply_task_overrides
+    from jugglerl.task.step import sample_initial_state
+
+    base = TaskConfig.preset("paper-sim")
+    task = apply_task_overrides(base, ["dr.ball_z=3.0,4.5", "dr.ball_z_short=1.5,2.0", "dr.ball_z_short_prob=0.25"])
+    n = 20000
+    z = sample_initial_state(task, n, torch.Generator().manual_seed(0), torch.device("cpu")).ball_pos[:, 2]
+    short = z < 2.5
+    assert abs(float(short.float().mean()) - 0.25) < 0.02  # binomial std 0.003
+    assert float(z[short].min()) >= 1.5 and float(z[short].max()) <= 2.0
+    assert float(z[~short].min()) >= 3.0 and float(z[~short].max()) <= 4.5
+    # off (the default): the random stream and every field are those of the plain config
+    plain = apply_task_overrides(base, ["dr.ball_z=3.0,4.5"])
+    off = apply_task_overrides(plain, ["dr.ball_z_short=1.5,2.0"])
+    a = sample_initial_state(plain, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    b = sample_initial_state(off, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    assert torch.equal(a.ball_pos, b.ball_pos) and torch.equal(a.pos, b.pos)
+    # on: only the release heights change, every other field keeps its draw
+    c = sample_initial_state(task, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    assert torch.equal(a.ball_pos[:, :2], c.ball_pos[:, :2]) and torch.equal(a.pos, c.pos)
+    assert torch.equal(a.e_sweet, c.e_sweet)
+    assert not torch.equal(a.ball_pos[:, 2], c.ball_pos[:, 2])
+    # a fixed release (eval's --release-height clears dr.ball_z) ignores the mixture
+    fixed = apply_task_overrides(task, ["dr.ball_z=", "release_height=3.5"])
+    z_fixed = sample_initial_state(fixed, 64, torch.Generator().manual_seed(2), torch.device("cpu")).ball_pos[:, 2]
+    assert torch.all(z_fixed == 3.5)
+
+
+def test_short_drop_mixture_bad_values() -> None:
+    from jugglerl.task.overrides import apply_task_overrides
+
+    base = TaskConfig.preset("paper-sim")
+    for bad in (["dr.ball_z_short_prob=1.5"], ["dr.ball_z_short_prob=-0.1"], ["dr.ball_z_short_prob=0.5"],
+                ["dr.ball_z_short=2.5,1.5", "dr.ball_z_short_prob=0.5"]):
+        with pytest.raises(ValueError, match="ball_z_short"):
+            apply_task_overrides(base, bad)

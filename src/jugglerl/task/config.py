@@ -69,6 +69,12 @@ class DomainRandomization:
     """Sweet-spot restitution R_s per env (nominal: RacketParams.e_sweet)."""
     ball_z: Range = (1.5, 2.0)
     """Ball release height (nominal: ``release_height``)."""
+    ball_z_short: Range = ()
+    """A second release-height range mixed into ``ball_z`` (off by default; not in the paper): with
+    probability ``ball_z_short_prob`` a reset draws its release height from here instead, so short
+    drops (hard first catches) are common in training. Ignored when ``ball_z`` is empty (fixed release)."""
+    ball_z_short_prob: float = 0.0
+    """Probability that a reset draws its release height from ``ball_z_short`` (0 = off)."""
     ball_xy: Range = (-0.07, 0.07)
     """Ball release x and y (nominal 0)."""
     quad_z: Range = (0.9, 1.1)
@@ -110,6 +116,10 @@ class Perception:
     def enabled(self) -> bool:
         """Any perturbation is on."""
         return bool(self.delay_steps) or any(getattr(self, f) > 0 for f in NOISE_BLOCKS)
+
+
+DR_SCALARS = ("ball_z_short_prob",)
+"""DomainRandomization fields that are numbers, not (lo, hi) ranges."""
 
 
 NOISE_BLOCKS = ("quad_pos", "rot", "quad_vel", "ball_pos", "ball_vel")
@@ -185,6 +195,8 @@ class TaskConfig:
             if getattr(self, name) <= 0:
                 raise ValueError(f"TaskConfig.{name} must be > 0 (got {getattr(self, name)})")
         for fname in DomainRandomization.__dataclass_fields__:
+            if fname in DR_SCALARS:
+                continue
             rng = getattr(self.dr, fname)
             if len(rng) not in (0, 2) or (len(rng) == 2 and rng[0] > rng[1]):
                 raise ValueError(f"DomainRandomization.{fname} must be () or (lo, hi) with lo <= hi (got {rng})")
@@ -192,6 +204,12 @@ class TaskConfig:
             rng = getattr(self.dr, fname)
             if rng and rng[0] <= 0:
                 raise ValueError(f"DomainRandomization.{fname} must be > 0 (got {rng})")
+        p = self.dr.ball_z_short_prob
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"DomainRandomization.ball_z_short_prob must lie in [0, 1] (got {p})")
+        if p > 0 and not self.dr.ball_z_short:
+            raise ValueError("DomainRandomization.ball_z_short_prob > 0 needs a ball_z_short range "
+                             "(e.g. --task dr.ball_z_short=1.5,2.5)")
         pr = self.perception
         if pr.delay_steps and (len(pr.delay_steps) != 2
                                or not 0.0 <= pr.delay_steps[0] <= pr.delay_steps[1] <= 1.0):

@@ -273,6 +273,9 @@ def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: 
     # random stream of the other fields does not depend on them
     motor_tc = u(dr.motor_time_constant, 1.0) * cfg.sim.quad.motor_time_constant if dr.motor_time_constant else None
     thrust_scale = u(dr.thrust_scale, 1.0) if dr.thrust_scale else None
+    if dr.ball_z and dr.ball_z_short_prob > 0:  # short-drop mixture, drawn after everything else
+        short = torch.rand(n, generator=gen, device=device, dtype=dtype) < dr.ball_z_short_prob
+        ball[:, 2] = torch.where(short, u(dr.ball_z_short, cfg.release_height), ball[:, 2])
     return sim_reset(
         cfg.sim, pos, ball,
         e_sweet=e_sweet,
