@@ -26,7 +26,7 @@ from jugglerl.commands.options import (
     write_json,
 )
 
-MODES = ("eager", "compiled")  # = jugglerl.physics.bench.MODES (not imported: keeps --help fast)
+MODES = ("eager", "compiled", "packed")  # = jugglerl.physics.bench.MODES (not imported: keeps --help fast)
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="simulator throughput (env-steps/s) and peak memory",
@@ -35,7 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--envs", type=int, nargs="+", default=None,
                    help="batch sizes (default 1024 4096 16384; with --train one value, default the profile's 4096)")
     p.add_argument("--mode", nargs="+", default=list(MODES), choices=MODES,
-                   help="eager and/or compiled (default both)")
+                   help="eager, compiled (make_step on a SimState) and/or packed (make_packed_step, compiled, "
+                        "on one (29, N) state buffer: docs/physics.md) (default all three)")
     p.add_argument("--repeats", type=int, default=None,
                    help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
     p.add_argument("--steps", type=int, default=None,
@@ -120,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     with torch.no_grad():
         for mode in args.mode:
             for n in args.envs:
-                _log(f"[{mode} {n}] warm-up{' + compile' if mode == 'compiled' else ''} ...")
+                _log(f"[{mode} {n}] warm-up{' + compile' if mode != 'eager' else ''} ...")
                 rec = bench_step(params, n, mode, device, dtype, args.repeats, args.steps or 0, args.seed, _log)
                 lo, hi = rec["_spread"]
                 _log(f"[{mode} {n}] median {rec['env_steps_per_s'] / 1e6:.3f} M env-steps/s "

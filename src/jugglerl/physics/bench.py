@@ -21,10 +21,13 @@ from collections.abc import Callable
 import torch
 
 from jugglerl.params import SimParams
+from jugglerl.physics.packed import PackedState, make_packed_step
 from jugglerl.physics.sim import make_step, reset
 
-MODES = ("eager", "compiled")
-"""Step implementations :func:`bench_step` can time."""
+MODES = ("eager", "compiled", "packed")
+"""Step implementations :func:`bench_step` can time: ``make_step`` eager and compiled (a ``SimState`` and
+an (N, 4) command in, a ``SimState`` and ``ContactEvents`` out), and ``make_packed_step`` compiled
+(the state as one (29, N) buffer, the command as (4, N) rows: ``physics/packed.py``)."""
 
 
 def peak_mem_mb(device: torch.device) -> float:
@@ -78,7 +81,7 @@ class Scenario:
         return count
 
     def run(self, fn: Callable, steps: int) -> tuple[float, int]:
-        """Time ``steps`` control steps; returns (seconds, contacts)."""
+        """Time ``steps`` control steps of a ``make_step`` function; returns (seconds, contacts)."""
         sync = torch.cuda.synchronize if self.device.type == "cuda" else (lambda: None)
         state, bank = self.state, self.commands
         contacts = torch.zeros((), dtype=torch.int64, device=self.device)
@@ -92,6 +95,22 @@ class Scenario:
         self.state = state
         return elapsed, int(contacts)
 
+    def run_packed(self, fn: Callable, steps: int) -> tuple[float, int]:
+        """The same for a ``make_packed_step`` function (state packed and commands transposed untimed)."""
+        sync = torch.cuda.synchronize if self.device.type == "cuda" else (lambda: None)
+        packed = PackedState.of(self.state)
+        bank = [c.T.contiguous() for c in self.commands]
+        contacts = torch.zeros((), dtype=self.dtype, device=self.device)
+        sync()
+        t0 = time.perf_counter()
+        for k in range(steps):
+            packed, ev = fn(packed, bank[k % len(bank)])
+            contacts += ev[:, 0].sum()
+        sync()
+        elapsed = time.perf_counter() - t0
+        self.state = packed.state()
+        return elapsed, int(round(float(contacts)))
+
 
 def bench_step(params: SimParams, n: int, mode: str, device: torch.device, dtype: torch.dtype, repeats: int,
                steps: int, seed: int, log: Callable[[str], None] = lambda msg: None) -> dict:
@@ -104,18 +123,21 @@ def bench_step(params: SimParams, n: int, mode: str, device: torch.device, dtype
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
     scen = Scenario(params, n, device, dtype, seed)
-    fn = make_step(params, compiled=(mode == "compiled"))
+    if mode == "packed":
+        fn, run = make_packed_step(params, compiled=True), scen.run_packed
+    else:
+        fn, run = make_step(params, compiled=(mode == "compiled")), scen.run
     t0 = time.perf_counter()
-    scen.run(fn, 2)  # first call compiles in compiled mode
+    run(fn, 2)  # first call compiles in compiled modes
     warm = time.perf_counter() - t0
     if steps <= 0:  # about 0.4 s per repeat, from the warm-up speed
-        dt, _ = scen.run(fn, 5)
+        dt, _ = run(fn, 5)
         steps = int(min(400, max(20, 0.4 / max(dt / 5, 1e-6))))
-    scen.run(fn, steps)  # warm-up repeat
+    run(fn, steps)  # warm-up repeat
     rates, contacts, reseeded = [], 0, 0
     for r in range(repeats):
         reseeded += scen.reseed()
-        elapsed, c = scen.run(fn, steps)
+        elapsed, c = run(fn, steps)
         contacts += c
         rates.append(n * steps / elapsed)
         log(f"  [{mode} {n}] repeat {r + 1}/{repeats}: {rates[-1] / 1e6:.3f} M env-steps/s")

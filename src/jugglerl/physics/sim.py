@@ -133,10 +133,13 @@ def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.
 def _wrap(
     rows: tuple[torch.Tensor, ...], per_env: tuple[torch.Tensor, ...], ev: torch.Tensor, contact: torch.Tensor
 ) -> tuple[SimState, ContactEvents]:
-    state = SimState(*(x.T for x in rows), *per_env)
-    events = ContactEvents(contact, ev[:, 1:3].permute(2, 0, 1), ev[:, 3].T, ev[:, 4].T, ev[:, 5].T,
-                           ev[:, 6:9].permute(2, 0, 1))
-    return state, events
+    return SimState(*(x.T for x in rows), *per_env), _events(ev, contact)
+
+
+def _events(ev: torch.Tensor, contact: torch.Tensor) -> ContactEvents:
+    """(S, 9, N) packed events and the (N, S) bool contact flag -> ContactEvents (views of ``ev``)."""
+    return ContactEvents(contact, ev[:, 1:3].permute(2, 0, 1), ev[:, 3].T, ev[:, 4].T, ev[:, 5].T,
+                         ev[:, 6:9].permute(2, 0, 1))
 
 
 def _check_command(state: SimState, command: torch.Tensor) -> None:
