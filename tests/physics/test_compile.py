@@ -109,3 +109,23 @@ def test_compiled_steps_of_different_params_do_not_share_a_graph() -> None:
         s_c, ev_c = make_step(p, compiled=True)(state, commands[0])
         for name in FIELDS:
             assert torch.allclose(getattr(s_e, name), getattr(s_c, name), atol=1e-4), (p.quad.gravity, name)
+
+
+@pytest.mark.skipif(not _compiler_available(), reason="torch.compile on CPU needs a C++ compiler")
+def test_compiled_step_sees_an_airframe_set_after_a_state_without_one() -> None:
+    """One compiled step at one batch shape, first without and then with per-env rotor lag and thrust
+    scale: the second call runs the perturbed physics (regression: the guard filter dropped Dynamo's
+    guard on those inputs being None, so the graph traced without them ignored them)."""
+    p = SimParams(control_dt=0.01)
+    n = 8
+    state, commands = _scenario(p, n, torch.float32, seed=4)
+    perturbed = state.replace(motor_time_constant=torch.full((n,), 2.0 * p.quad.motor_time_constant),
+                              thrust_scale=torch.full((n,), 0.8))
+    fn = make_step(p, compiled=True)
+    fn(state, commands[0])  # traces the graph without the optional fields
+    s_c, _ = fn(perturbed, commands[0])
+    s_e, _ = make_step(p)(perturbed, commands[0])
+    s_nominal, _ = make_step(p)(state, commands[0])
+    assert not torch.allclose(s_e.vel, s_nominal.vel, atol=1e-3)  # the perturbation matters in one step
+    for name in FIELDS:
+        assert torch.allclose(getattr(s_e, name), getattr(s_c, name), atol=1e-4), name

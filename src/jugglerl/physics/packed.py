@@ -78,10 +78,16 @@ def events_of(events: torch.Tensor) -> ContactEvents:
 _COMPILED: dict[tuple, Callable] = {}
 
 
+def _key(packed: PackedState) -> tuple:
+    """What a compiled graph is specialised to besides the params (as ``sim._graph_key``)."""
+    rows = packed.rows
+    return (packed.num_envs, str(rows.device), rows.dtype, torch.get_num_threads(),
+            tuple(x is None for x in packed.per_env))
+
+
 def _graph(params: SimParams, packed: PackedState) -> Callable:
     rows = packed.rows
-    key = (params, packed.num_envs, str(rows.device), rows.dtype, torch.get_num_threads(),
-           tuple(x is None for x in packed.per_env))
+    key = (params, *_key(packed))
     fn = _COMPILED.get(key)
     if fn is None:
         from jugglerl.physics.fused import step_components
@@ -123,7 +129,7 @@ def make_packed_step(params: SimParams, compiled: bool = False) -> PackedStepFn:
 
         def run(packed: PackedState, command: torch.Tensor) -> tuple[PackedState, torch.Tensor]:
             _check(packed, command)
-            key = (packed.num_envs, packed.rows.device, packed.rows.dtype, torch.get_num_threads())
+            key = _key(packed)
             fn = local.get(key)
             if fn is None:
                 fn = local[key] = _graph(params, packed)

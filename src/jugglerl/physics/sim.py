@@ -195,10 +195,18 @@ def _own_code(fn: Callable, name: str) -> Callable:
     return types.FunctionType(code, fn.__globals__, name, fn.__defaults__, fn.__closure__)
 
 
+def _graph_key(state: SimState) -> tuple:
+    """What a compiled graph is specialised to besides the params: batch size, device, dtype, torch
+    threads, and which optional per-env fields are set (the guard filter below drops Dynamo's guard on
+    an input being None, so a graph traced without ``motor_time_constant`` would ignore one passed later)."""
+    return (state.num_envs, str(state.device), state.dtype, torch.get_num_threads(),
+            state.motor_time_constant is None, state.thrust_scale is None)
+
+
 def _compiled_graph(params: SimParams, state: SimState) -> Callable:
-    """The compiled rows step for ``state``'s (num_envs, device, dtype) and the current torch threads,
-    shared by every ``make_step`` closure with equal params (``_COMPILED``)."""
-    key = (params, state.num_envs, str(state.device), state.dtype, torch.get_num_threads())
+    """The compiled rows step for ``state``'s :func:`_graph_key` (batch size, device, dtype, torch threads,
+    optional fields set), shared by every ``make_step`` closure with equal params (``_COMPILED``)."""
+    key = (params, *_graph_key(state))
     fn = _COMPILED.get(key)
     if fn is None:
         c = consts(params, state.device, state.dtype)
@@ -222,7 +230,8 @@ def _compiled_graph(params: SimParams, state: SimState) -> Callable:
 def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     """``fn(state, command) -> (state, events)`` for fixed params; ``compiled`` wraps it in torch.compile.
 
-    Compiled functions are cached per (params, num_envs, device, dtype, torch threads): a new batch
+    Compiled functions are cached per (params, num_envs, device, dtype, torch threads, which optional
+    per-env fields are set): a new batch
     shape gets its own compiled graph (``dynamic=False``, one graph without breaks) instead of
     recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
     on-disk cache makes later processes faster). The compiled path runs the eager step's equations on
@@ -235,7 +244,7 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
 
     def run(state: SimState, command: torch.Tensor) -> tuple[SimState, ContactEvents]:
         _check_command(state, command)
-        key = (state.num_envs, state.device, state.dtype, torch.get_num_threads())
+        key = _graph_key(state)
         fn = local.get(key)
         if fn is None:
             fn = local[key] = _compiled_graph(params, state)
