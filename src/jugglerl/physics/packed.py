@@ -28,7 +28,7 @@ import torch
 
 from jugglerl.params import SimParams
 from jugglerl.physics.consts import consts
-from jugglerl.physics.sim import COMPILE_OPTIONS_CPU, _events, _own_code, _rows, _step_rows
+from jugglerl.physics.sim import _events, _rows, _step_rows, compile_step_graph
 from jugglerl.physics.state import ContactEvents, SimState
 
 STATE_ROWS: tuple[tuple[str, int], ...] = (
@@ -98,14 +98,7 @@ def _graph(params: SimParams, packed: PackedState) -> Callable:
             out, ev, _ = step_components(params, c, tuple(rows.split(_SIZES)), per_env, cmd)
             return torch.cat(out), ev
 
-        # one code object per key: see sim._compiled_graph (Dynamo keeps graphs per code object)
-        packed_step = _own_code(packed_step, f"packed_step_{len(_COMPILED)}")
-        options = COMPILE_OPTIONS_CPU if rows.device.type == "cpu" else None
-        keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
-        if keep_tensor_guards is not None:
-            options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
-        fn = torch.compile(packed_step, dynamic=False, fullgraph=True, options=options)
-        _COMPILED[key] = fn
+        fn = _COMPILED[key] = compile_step_graph(packed_step, f"packed_step_{len(_COMPILED)}", rows.device)
     return fn
 
 

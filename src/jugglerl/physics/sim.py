@@ -214,17 +214,22 @@ def _compiled_graph(params: SimParams, state: SimState) -> Callable:
         def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
             return step_components(params, c, rows, per_env, cmd)[:2]
 
-        # Dynamo keeps its graphs on the function's code object, and the guard filter below drops the
-        # guards on the closure (params, c) and on the thread count: every key needs a code object of
-        # its own, or a graph compiled for one params/threads would be reused for another.
-        rows_step = _own_code(rows_step, f"rows_step_{len(_COMPILED)}")
-        options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
-        keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
-        if keep_tensor_guards is not None:  # params/consts are fixed per cache key: only guard tensors
-            options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
-        fn = torch.compile(rows_step, dynamic=False, fullgraph=True, options=options)
-        _COMPILED[key] = fn
+        fn = _COMPILED[key] = compile_step_graph(rows_step, f"rows_step_{len(_COMPILED)}", state.device)
     return fn
+
+
+def compile_step_graph(fn: Callable, name: str, device: torch.device) -> Callable:
+    """``torch.compile`` of a step function whose closure (params, constants) is fixed for one cache key:
+    one graph without breaks, static shapes, ``COMPILE_OPTIONS_CPU`` on CPU, and only tensor guards
+    (the closure is not re-checked per call). Dynamo keeps its graphs on the function's code object, and
+    the guard filter drops the guards on the closure and on the thread count, so ``fn`` gets a code
+    object of its own (``name``): otherwise a graph compiled for one key would be reused for another."""
+    fn = _own_code(fn, name)
+    options = COMPILE_OPTIONS_CPU if device.type == "cpu" else None
+    keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
+    if keep_tensor_guards is not None:
+        options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
+    return torch.compile(fn, dynamic=False, fullgraph=True, options=options)
 
 
 def make_step(params: SimParams, compiled: bool = False) -> StepFn:
