@@ -133,10 +133,13 @@ def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.
 def _wrap(
     rows: tuple[torch.Tensor, ...], per_env: tuple[torch.Tensor, ...], ev: torch.Tensor, contact: torch.Tensor
 ) -> tuple[SimState, ContactEvents]:
-    state = SimState(*(x.T for x in rows), *per_env)
-    events = ContactEvents(contact, ev[:, 1:3].permute(2, 0, 1), ev[:, 3].T, ev[:, 4].T, ev[:, 5].T,
-                           ev[:, 6:9].permute(2, 0, 1))
-    return state, events
+    return SimState(*(x.T for x in rows), *per_env), _events(ev, contact)
+
+
+def _events(ev: torch.Tensor, contact: torch.Tensor) -> ContactEvents:
+    """(S, 9, N) packed events and the (N, S) bool contact flag -> ContactEvents (views of ``ev``)."""
+    return ContactEvents(contact, ev[:, 1:3].permute(2, 0, 1), ev[:, 3].T, ev[:, 4].T, ev[:, 5].T,
+                         ev[:, 6:9].permute(2, 0, 1))
 
 
 def _check_command(state: SimState, command: torch.Tensor) -> None:
@@ -192,10 +195,18 @@ def _own_code(fn: Callable, name: str) -> Callable:
     return types.FunctionType(code, fn.__globals__, name, fn.__defaults__, fn.__closure__)
 
 
+def _graph_key(state: SimState) -> tuple:
+    """What a compiled graph is specialised to besides the params: batch size, device, dtype, torch
+    threads, and which optional per-env fields are set (the guard filter below drops Dynamo's guard on
+    an input being None, so a graph traced without ``motor_time_constant`` would ignore one passed later)."""
+    return (state.num_envs, str(state.device), state.dtype, torch.get_num_threads(),
+            state.motor_time_constant is None, state.thrust_scale is None)
+
+
 def _compiled_graph(params: SimParams, state: SimState) -> Callable:
-    """The compiled rows step for ``state``'s (num_envs, device, dtype) and the current torch threads,
-    shared by every ``make_step`` closure with equal params (``_COMPILED``)."""
-    key = (params, state.num_envs, str(state.device), state.dtype, torch.get_num_threads())
+    """The compiled rows step for ``state``'s :func:`_graph_key` (batch size, device, dtype, torch threads,
+    optional fields set), shared by every ``make_step`` closure with equal params (``_COMPILED``)."""
+    key = (params, *_graph_key(state))
     fn = _COMPILED.get(key)
     if fn is None:
         c = consts(params, state.device, state.dtype)
@@ -203,23 +214,29 @@ def _compiled_graph(params: SimParams, state: SimState) -> Callable:
         def rows_step(rows: tuple, per_env: tuple, cmd: torch.Tensor) -> tuple:
             return step_components(params, c, rows, per_env, cmd)[:2]
 
-        # Dynamo keeps its graphs on the function's code object, and the guard filter below drops the
-        # guards on the closure (params, c) and on the thread count: every key needs a code object of
-        # its own, or a graph compiled for one params/threads would be reused for another.
-        rows_step = _own_code(rows_step, f"rows_step_{len(_COMPILED)}")
-        options = COMPILE_OPTIONS_CPU if state.device.type == "cpu" else None
-        keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
-        if keep_tensor_guards is not None:  # params/consts are fixed per cache key: only guard tensors
-            options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
-        fn = torch.compile(rows_step, dynamic=False, fullgraph=True, options=options)
-        _COMPILED[key] = fn
+        fn = _COMPILED[key] = compile_step_graph(rows_step, f"rows_step_{len(_COMPILED)}", state.device)
     return fn
+
+
+def compile_step_graph(fn: Callable, name: str, device: torch.device) -> Callable:
+    """``torch.compile`` of a step function whose closure (params, constants) is fixed for one cache key:
+    one graph without breaks, static shapes, ``COMPILE_OPTIONS_CPU`` on CPU, and only tensor guards
+    (the closure is not re-checked per call). Dynamo keeps its graphs on the function's code object, and
+    the guard filter drops the guards on the closure and on the thread count, so ``fn`` gets a code
+    object of its own (``name``): otherwise a graph compiled for one key would be reused for another."""
+    fn = _own_code(fn, name)
+    options = COMPILE_OPTIONS_CPU if device.type == "cpu" else None
+    keep_tensor_guards = getattr(torch.compiler, "keep_tensor_guards_unsafe", None)
+    if keep_tensor_guards is not None:
+        options = {**(options or {}), "guard_filter_fn": keep_tensor_guards}
+    return torch.compile(fn, dynamic=False, fullgraph=True, options=options)
 
 
 def make_step(params: SimParams, compiled: bool = False) -> StepFn:
     """``fn(state, command) -> (state, events)`` for fixed params; ``compiled`` wraps it in torch.compile.
 
-    Compiled functions are cached per (params, num_envs, device, dtype, torch threads): a new batch
+    Compiled functions are cached per (params, num_envs, device, dtype, torch threads, which optional
+    per-env fields are set): a new batch
     shape gets its own compiled graph (``dynamic=False``, one graph without breaks) instead of
     recompiling a shared one. The first call for a new key compiles (30-60 s on a 2-core CPU; Inductor's
     on-disk cache makes later processes faster). The compiled path runs the eager step's equations on
@@ -232,7 +249,7 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
 
     def run(state: SimState, command: torch.Tensor) -> tuple[SimState, ContactEvents]:
         _check_command(state, command)
-        key = (state.num_envs, state.device, state.dtype, torch.get_num_threads())
+        key = _graph_key(state)
         fn = local.get(key)
         if fn is None:
             fn = local[key] = _compiled_graph(params, state)
