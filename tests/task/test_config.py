@@ -85,3 +85,52 @@ def test_short_drop_mixture_bad_values() -> None:
                 ["dr.ball_z_short=2.5,1.5", "dr.ball_z_short_prob=0.5"]):
         with pytest.raises(ValueError, match="ball_z_short"):
             apply_task_overrides(base, bad)
+
+
+def test_low_restitution_mixture_draws_from_both_ranges() -> None:
+    import torch
+
+    from jugglerl.registry import make_task
+    from jugglerl.task.overrides import apply_task_overrides
+    from jugglerl.task.step import sample_initial_state
+
+    base = TaskConfig.preset("real")
+    task = apply_task_overrides(base, ["dr.restitution_low=0.55,0.7", "dr.restitution_low_prob=0.2"])
+    e = sample_initial_state(task, 20000, torch.Generator().manual_seed(0), torch.device("cpu")).e_sweet
+    low = e < 0.72
+    assert abs(float(low.float().mean()) - 0.2) < 0.02  # binomial std 0.003
+    assert float(e[low].min()) >= 0.55 and float(e[low].max()) <= 0.7
+    lo, hi = base.dr.restitution
+    assert float(e[~low].min()) >= lo and float(e[~low].max()) <= hi
+    # off (the default): the random stream and every field are those of the plain config
+    off = apply_task_overrides(base, ["dr.restitution_low=0.55,0.7"])
+    a = sample_initial_state(base, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    b = sample_initial_state(off, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    assert torch.equal(a.e_sweet, b.e_sweet) and torch.equal(a.ball_pos, b.ball_pos)
+    # on: only the restitutions change, every other field keeps its draw
+    c = sample_initial_state(task, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    assert torch.equal(a.ball_pos, c.ball_pos) and torch.equal(a.pos, c.pos)
+    assert not torch.equal(a.e_sweet, c.e_sweet)
+    # both mixtures on: the release heights are those of the short-drop mixture alone
+    both = apply_task_overrides(task, ["dr.ball_z_short=1.5,1.6", "dr.ball_z_short_prob=0.5"])
+    short = apply_task_overrides(base, ["dr.ball_z_short=1.5,1.6", "dr.ball_z_short_prob=0.5"])
+    d = sample_initial_state(both, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    s = sample_initial_state(short, 64, torch.Generator().manual_seed(1), torch.device("cpu"))
+    assert torch.equal(d.ball_pos, s.ball_pos)
+    # a fixed restitution (eval's --restitution clears dr.restitution) ignores the mixture
+    fixed = make_task("real", restitution=0.8, overrides=["dr.restitution_low=0.55,0.7",
+                                                           "dr.restitution_low_prob=0.5"])
+    e_fixed = sample_initial_state(fixed, 64, torch.Generator().manual_seed(2), torch.device("cpu")).e_sweet
+    assert torch.all(e_fixed == 0.8)
+
+
+def test_low_restitution_mixture_bad_values() -> None:
+    from jugglerl.task.overrides import apply_task_overrides
+
+    base = TaskConfig.preset("real")
+    for bad in (["dr.restitution_low_prob=1.5"], ["dr.restitution_low_prob=nan"], ["dr.restitution_low_prob=0.5"],
+                ["dr.restitution_low=0.7,0.6", "dr.restitution_low_prob=0.5"],
+                ["dr.restitution_low=-0.1,0.6", "dr.restitution_low_prob=0.5"],
+                ["dr.restitution_low=0.6,1.5"]):
+        with pytest.raises(ValueError, match="restitution_low"):
+            apply_task_overrides(base, bad)

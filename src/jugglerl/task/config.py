@@ -67,6 +67,13 @@ class DomainRandomization:
 
     restitution: Range = (0.75, 0.90)
     """Sweet-spot restitution R_s per env (nominal: RacketParams.e_sweet)."""
+    restitution_low: Range = ()
+    """A second restitution range mixed into ``restitution`` (off by default; not in the paper): with
+    probability ``restitution_low_prob`` a reset draws R_s from here instead, so a few rackets are
+    less bouncy than the main range (harder hits than any in it). Ignored when ``restitution`` is
+    empty (a fixed restitution)."""
+    restitution_low_prob: float = 0.0
+    """Probability that a reset draws R_s from ``restitution_low`` (0 = off)."""
     ball_z: Range = (1.5, 2.0)
     """Ball release height (nominal: ``release_height``)."""
     ball_z_short: Range = ()
@@ -118,7 +125,12 @@ class Perception:
         return bool(self.delay_steps) or any(getattr(self, f) > 0 for f in NOISE_BLOCKS)
 
 
-DR_SCALARS = ("ball_z_short_prob",)
+DR_MIXTURES = {"ball_z": ("ball_z_short", "ball_z_short_prob"),
+               "restitution": ("restitution_low", "restitution_low_prob")}
+"""DomainRandomization main range -> (second range, probability of drawing from it): the mixtures a
+reset can draw from (``task.step.sample_initial_state``), each off while its probability is 0."""
+
+DR_SCALARS = tuple(prob for _, prob in DR_MIXTURES.values())
 """DomainRandomization fields that are numbers, not (lo, hi) ranges."""
 
 
@@ -204,12 +216,13 @@ class TaskConfig:
             rng = getattr(self.dr, fname)
             if rng and rng[0] <= 0:
                 raise ValueError(f"DomainRandomization.{fname} must be > 0 (got {rng})")
-        p = self.dr.ball_z_short_prob
-        if not 0.0 <= p <= 1.0:
-            raise ValueError(f"DomainRandomization.ball_z_short_prob must lie in [0, 1] (got {p})")
-        if p > 0 and not self.dr.ball_z_short:
-            raise ValueError("DomainRandomization.ball_z_short_prob > 0 needs a ball_z_short range "
-                             "(e.g. --task dr.ball_z_short=1.5,2.5)")
+        for second, prob in DR_MIXTURES.values():
+            p = getattr(self.dr, prob)
+            if not 0.0 <= p <= 1.0:  # also rejects nan
+                raise ValueError(f"DomainRandomization.{prob} must lie in [0, 1] (got {p})")
+            if p > 0 and not getattr(self.dr, second):
+                raise ValueError(f"DomainRandomization.{prob} > 0 needs a {second} range "
+                                 f"(e.g. --task dr.{second}=lo,hi)")
         pr = self.perception
         if pr.delay_steps and (len(pr.delay_steps) != 2
                                or not 0.0 <= pr.delay_steps[0] <= pr.delay_steps[1] <= 1.0):
@@ -218,9 +231,10 @@ class TaskConfig:
         for fname in NOISE_BLOCKS:
             if getattr(pr, fname) < 0:
                 raise ValueError(f"Perception.{fname} must be >= 0 (got {getattr(pr, fname)})")
-        lo, hi = self.dr.restitution if self.dr.restitution else (0.0, 1.0)
-        if not 0.0 <= lo <= hi <= 1.0:
-            raise ValueError(f"DomainRandomization.restitution must lie in [0, 1] (got {self.dr.restitution})")
+        for fname in ("restitution", "restitution_low"):
+            lo, hi = getattr(self.dr, fname) or (0.0, 1.0)
+            if not 0.0 <= lo <= hi <= 1.0:
+                raise ValueError(f"DomainRandomization.{fname} must lie in [0, 1] (got {getattr(self.dr, fname)})")
 
     @property
     def control_dt(self) -> float:

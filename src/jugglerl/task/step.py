@@ -276,6 +276,9 @@ def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: 
     if dr.ball_z and dr.ball_z_short_prob > 0:  # short-drop mixture, drawn after everything else
         short = torch.rand(n, generator=gen, device=device, dtype=dtype) < dr.ball_z_short_prob
         ball[:, 2] = torch.where(short, u(dr.ball_z_short, cfg.release_height), ball[:, 2])
+    if dr.restitution and dr.restitution_low_prob > 0:  # low-restitution mixture, drawn after that
+        low = torch.rand(n, generator=gen, device=device, dtype=dtype) < dr.restitution_low_prob
+        e_sweet = torch.where(low, u(dr.restitution_low, cfg.sim.racket.e_sweet), e_sweet)
     return sim_reset(
         cfg.sim, pos, ball,
         e_sweet=e_sweet,
