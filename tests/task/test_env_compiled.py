@@ -32,6 +32,11 @@ def test_compiled_env_matches_eager_env_on_a_fixed_seed() -> None:
         assert torch.allclose(a.reward, b.reward, atol=1e-3, rtol=1e-3)
         for k in a.terms:
             assert torch.allclose(a.terms[k], b.terms[k], atol=1e-3, rtol=1e-3), k
+        # the bookkeeping after the task step (compiled with it: env.finish_step)
+        assert torch.allclose(a.final_obs, b.final_obs, atol=1e-3, rtol=1e-4)
+        assert a.episode.keys() == b.episode.keys()
+        for k in a.episode:
+            assert torch.allclose(a.episode[k], b.episode[k], atol=1e-2, rtol=1e-3), k
         contacts += int(a.events.contact.sum())
         dones += int(a.done.sum())
     assert contacts >= 20 and dones >= 1  # the comparison covered bounces and auto-resets

@@ -153,3 +153,35 @@ def test_compiled_act_matches_rsl_rl() -> None:
     for k in ("actions", "values", "log_prob", "mean"):
         assert torch.allclose(new[k], ref[k], atol=1e-5, rtol=1e-5), k
     assert torch.equal(new["std"], ref["std"])
+
+
+def test_act_on_two_streams_matches_rsl_rl_exactly() -> None:
+    """A single-threaded rollout runs the critic's forward on the second stream: same values."""
+    alg = _rollout_runner(CFG)
+    env_obs = alg.storage.observations[3]
+    ref = _act_as(alg, PPO, env_obs)
+    fast = copy.copy(alg)
+    fast.__class__ = FastPPO
+    fast.transition, fast._act_fn, fast._pool, fast.compile_act = type(alg.transition)(), None, None, False
+    assert fast.parallel_act  # TrainConfig.parallel_act, on by default
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with torch.inference_mode():
+            fast.act(env_obs)  # the first call runs on one thread
+        assert fast._act_warm and fast._pool is None
+        calls = []
+        pool = fast._stream()
+        real_submit = pool.submit
+        pool.submit = lambda *a, **k: calls.append(a) or real_submit(*a, **k)
+        torch.manual_seed(11)
+        with torch.inference_mode():
+            actions = fast.act(env_obs)
+    finally:
+        torch.set_num_threads(threads)
+    assert len(calls) == 1  # the critic's forward ran on the second stream
+    t = fast.transition
+    new = {"actions": actions, "values": t.values, "log_prob": t.actions_log_prob, "mean": t.distribution_params[0]}
+    for k, v in new.items():
+        assert torch.equal(ref[k], v), k
+    assert not t.values.requires_grad  # the caller's inference mode held on the other thread

@@ -25,14 +25,15 @@ def episode_log(result: StepResult, control_dt: float) -> dict[str, torch.Tensor
     done = result.done
     if not bool(done.any()):
         return {}
-    ep = {k: v[done] for k, v in result.episode.items()}
+    rows = done.nonzero().squeeze(-1)  # once, not one boolean-mask gather per statistic
+    ep = {k: v.index_select(0, rows) for k, v in result.episode.items()}
     log = {f"/reward/{k}": ep[f"ep_{k}"] for k in REWARD_TERMS}
     log["/episode/successful_hits"] = ep["successful_hits"]
     log["/episode/hits"] = ep["hits"]
     log["/episode/length_s"] = ep["length"] * control_dt
     log["/episode/survived"] = ep["survived"]
     for cause, mask in result.causes.items():
-        log[f"/termination/{cause}"] = mask[done].float()
+        log[f"/termination/{cause}"] = mask.index_select(0, rows).float()
     return log
 
 

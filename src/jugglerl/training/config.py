@@ -94,6 +94,9 @@ class TrainConfig:
     compile_act: bool = True
     """Fast update's rollout: the actor's and critic's forward pass (normaliser + MLP) for the actions
     and values through ``torch.compile`` (inference only; compiles once per run, cached on disk)."""
+    parallel_act: bool = True
+    """Fast update's rollout at ``threads=1`` on a CPU: the critic's forward (the values) on a second
+    thread while the actor's runs on the first (the same values)."""
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""
@@ -155,7 +158,7 @@ class TrainConfig:
             "algorithm": {
                 **({"class_name": "jugglerl.training.fast_ppo:FastPPO", "compile_update": self.compile_update,
                     "parallel_actor_critic": self.parallel_update, "fused_optimizer": self.fused_optimizer,
-                    "compile_act": self.compile_act}
+                    "compile_act": self.compile_act, "parallel_act": self.parallel_act}
                    if self.fast_update else {"class_name": "PPO"}),
                 "num_learning_epochs": self.num_epochs,
                 "num_mini_batches": self.num_minibatches,

@@ -67,10 +67,13 @@ class FastPPO(PPO):
             layout in checkpoints).
         compile_act: run the rollout's actor and critic forward (normaliser + MLP) through
             ``torch.compile`` (eager PyTorch's ELU alone is about half of that forward on a CPU).
+        parallel_act: when the rollout runs single-threaded on a CPU, compute the critic's forward
+            (the values) on the second thread while the actor's runs on the calling one.
     """
 
     def __init__(self, *args, compile_update: bool = False, parallel_actor_critic: bool = False,
-                 fused_optimizer: bool = False, compile_act: bool = False, **kwargs) -> None:
+                 fused_optimizer: bool = False, compile_act: bool = False, parallel_act: bool = False,
+                 **kwargs) -> None:
         super().__init__(*args, **kwargs)
         opt = self.optimizer
         if fused_optimizer and torch.device(self.device).type == "cpu" and type(opt) is torch.optim.Adam:
@@ -82,9 +85,12 @@ class FastPPO(PPO):
         self.compile_update = compile_update
         self.parallel_actor_critic = parallel_actor_critic
         self.compile_act = compile_act
+        self.parallel_act = parallel_act
         self._act_fn = None
         self._loss_fns: tuple | None = None
         self._pool: ThreadPoolExecutor | None = None
+        self._losses_warm = False  # the loss functions have run once (compiled, if compile_update)
+        self._act_warm = False  # the same for the rollout's forward functions
 
     # ----------------------------------------------------------------------------------------------
     def fast_path_supported(self) -> bool:
@@ -146,13 +152,22 @@ class FastPPO(PPO):
             fns = (self._actor_loss, self._critic_loss)
             if self.compile_update:
                 fns = tuple(torch.compile(f, dynamic=False) for f in fns)
-            self._loss_fns = fns
+            self._loss_fns, self._losses_warm = fns, False
         return self._loss_fns
 
-    def _forward(self, obs_a: torch.Tensor, obs_c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, A) action mean and (B, 1) value of (B, Da) actor and (B, Dc) critic inputs."""
-        actor, critic = self._raw_actor, self._raw_critic
-        return actor.mlp(actor.obs_normalizer(obs_a)), critic.mlp(critic.obs_normalizer(obs_c))
+    def _actor_forward(self, obs_a: torch.Tensor) -> torch.Tensor:
+        """(B, A) action mean of (B, Da) actor inputs (normaliser + MLP)."""
+        return self._raw_actor.mlp(self._raw_actor.obs_normalizer(obs_a))
+
+    def _critic_forward(self, obs_c: torch.Tensor) -> torch.Tensor:
+        """(B, 1) value of (B, Dc) critic inputs (normaliser + MLP)."""
+        return self._raw_critic.mlp(self._raw_critic.obs_normalizer(obs_c))
+
+    def _stream(self) -> ThreadPoolExecutor:
+        """The second, single-threaded stream (created on first use)."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(1,))
+        return self._pool
 
     def act(self, obs) -> torch.Tensor:
         """rsl_rl's ``PPO.act`` (sample actions, store the transition's data; see the module docstring).
@@ -163,10 +178,22 @@ class FastPPO(PPO):
             return super().act(obs)
         actor, critic = self._raw_actor, self._raw_critic
         if self._act_fn is None:
-            self._act_fn = torch.compile(self._forward, dynamic=False) if self.compile_act else self._forward
+            fns = (self._actor_forward, self._critic_forward)
+            self._act_fn = tuple(torch.compile(f, dynamic=False) for f in fns) if self.compile_act else fns
+            self._act_warm = False
+        actor_fn, critic_fn = self._act_fn
         obs_a = torch.cat([obs[g] for g in actor.obs_groups], dim=-1)
         obs_c = torch.cat([obs[g] for g in critic.obs_groups], dim=-1)
-        mean, values = (x.detach() for x in self._act_fn(obs_a, obs_c))
+        # a single-threaded rollout on a CPU: the critic's forward on the update's second thread
+        # while the actor's runs here (the same values; the first call compiles on this thread)
+        pool = self._stream() if (self.parallel_act and self._act_warm and torch.get_num_threads() == 1
+                                   and torch.device(self.device).type == "cpu") else None
+        if pool is not None:
+            modes = (torch.is_inference_mode_enabled(), torch.is_grad_enabled())
+            future = pool.submit(_in_modes, modes, critic_fn, obs_c)
+        mean = actor_fn(obs_a).detach()
+        values = (future.result() if pool is not None else critic_fn(obs_c)).detach()
+        self._act_warm = True
         dist = actor.distribution
         dist.update(mean)
         actions = dist.sample()  # the same draw as rsl_rl's (torch.normal of the expanded mean and std)
@@ -203,7 +230,14 @@ class FastPPO(PPO):
 
     # ----------------------------------------------------------------------------------------------
     def update(self) -> dict[str, float]:
-        """One PPO update over the stored rollout; returns the mean losses (rsl_rl's keys)."""
+        """One PPO update over the stored rollout; returns the mean losses (rsl_rl's keys).
+
+        With ``parallel_actor_critic`` on a CPU, everything that touches only the critic runs on the
+        second thread while the actor's counterpart runs on the calling one: gathering its rollout
+        fields, its loss and gradient, its grad-norm clip (after a multi-process gradient reduction
+        the clips wait for it, as in rsl_rl), its normaliser update. Actor and critic share no
+        parameters, so this is the same arithmetic as one serial update.
+        """
         if not self.fast_path_supported():
             return super().update()
         st = self.storage
@@ -212,61 +246,79 @@ class FastPPO(PPO):
         order = torch.randperm(n_mb * mb, requires_grad=False, device=self.device)
         obs = st.observations.flatten(0, 1)
         actor, critic = self._raw_actor, self._raw_critic
+        actor_loss_fn, critic_loss_fn = self._losses()
+        adaptive = self.desired_kl is not None and self.schedule == "adaptive"
+        parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu"
+        clip_in_stream = not self.is_multi_gpu  # the critic clips its own gradient right after computing it
+        threads = torch.get_num_threads()
+        if parallel:
+            self._stream()
+            torch.set_num_threads(1)
 
         def gather(x: torch.Tensor) -> torch.Tensor:
             return x.flatten(0, 1).index_select(0, order)
 
         # (sample order fixed for the whole update, as rsl_rl's generator): gathered once, sliced per minibatch
-        actor_fields = (torch.cat([obs[g] for g in actor.obs_groups], -1).index_select(0, order),
-                        gather(st.actions), gather(st.advantages), gather(st.actions_log_prob),
-                        gather(st.distribution_params[0]), gather(st.distribution_params[1]))
-        critic_fields = (torch.cat([obs[g] for g in critic.obs_groups], -1).index_select(0, order),
-                         gather(st.values), gather(st.returns))
-        actor_loss_fn, critic_loss_fn = self._losses()
-        adaptive = self.desired_kl is not None and self.schedule == "adaptive"
-        parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu"
-        threads = torch.get_num_threads()
-        if parallel:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(1,))
-            torch.set_num_threads(1)
+        def critic_gather() -> tuple[torch.Tensor, ...]:
+            return (torch.cat([obs[g] for g in critic.obs_groups], -1).index_select(0, order),
+                    gather(st.values), gather(st.returns))
 
         def critic_step(batch: list[torch.Tensor]) -> torch.Tensor:
             loss, value_loss = critic_loss_fn(*batch)
             loss.backward()
+            if clip_in_stream:
+                nn.utils.clip_grad_norm_(critic.parameters(), self.max_grad_norm)
             return value_loss
 
         sums = torch.zeros(3, device=self.device)
         try:
-            for epoch in range(self.num_learning_epochs):
+            pool = self._pool if parallel else None
+            future = pool.submit(critic_gather) if pool is not None else None
+            actor_fields = (torch.cat([obs[g] for g in actor.obs_groups], -1).index_select(0, order),
+                            gather(st.actions), gather(st.advantages), gather(st.actions_log_prob),
+                            gather(st.distribution_params[0]), gather(st.distribution_params[1]))
+            critic_fields = future.result() if future is not None else critic_gather()
+            for _ in range(self.num_learning_epochs):
                 for i in range(n_mb):
                     a_batch = [f[i * mb:(i + 1) * mb] for f in actor_fields]
                     c_batch = [f[i * mb:(i + 1) * mb] for f in critic_fields]
                     self.optimizer.zero_grad()
-                    # the very first call compiles: keep it on the calling thread
-                    pool = self._pool if parallel and (epoch or i) else None
-                    future = pool.submit(critic_step, c_batch) if pool is not None else None
+                    # the very first call of a run compiles: keep it on the calling thread
+                    stream = pool if self._losses_warm else None
+                    future = stream.submit(critic_step, c_batch) if stream is not None else None
                     loss, surrogate_loss, entropy, kl_mean = actor_loss_fn(*a_batch)
                     loss.backward()
+                    if clip_in_stream:
+                        nn.utils.clip_grad_norm_(actor.parameters(), self.max_grad_norm)
                     value_loss = future.result() if future is not None else critic_step(c_batch)
+                    self._losses_warm = True
                     if adaptive:
                         self._adapt_learning_rate(kl_mean)
                     if self.is_multi_gpu:
                         self.reduce_parameters()
-                    nn.utils.clip_grad_norm_(actor.parameters(), self.max_grad_norm)
-                    nn.utils.clip_grad_norm_(critic.parameters(), self.max_grad_norm)
+                    if not clip_in_stream:
+                        nn.utils.clip_grad_norm_(actor.parameters(), self.max_grad_norm)
+                        nn.utils.clip_grad_norm_(critic.parameters(), self.max_grad_norm)
                     self.optimizer.step()
                     sums += torch.stack((value_loss, surrogate_loss, entropy))
+            with torch.no_grad():  # rsl_rl's update leaves the actor's distribution set (logged action std)
+                actor.distribution.update(actor.mlp(actor.obs_normalizer(actor_fields[0][:1])))
+            future = pool.submit(_update_normalization, critic, obs) if pool is not None else None
+            _update_normalization(actor, obs)
+            future.result() if future is not None else _update_normalization(critic, obs)
         finally:
             if parallel:
                 torch.set_num_threads(threads)
-        with torch.no_grad():  # rsl_rl's update leaves the actor's distribution set (logged action std)
-            actor.distribution.update(actor.mlp(actor.obs_normalizer(actor_fields[0][:1])))
-        _update_normalization(actor, obs)
-        _update_normalization(critic, obs)
         value, surrogate, entropy = (sums / (self.num_learning_epochs * n_mb)).tolist()
         st.clear()
         return {"value": value, "surrogate": surrogate, "entropy": entropy}
+
+
+def _in_modes(modes: tuple[bool, bool], fn, *args):
+    """``fn(*args)`` under the caller's (inference mode, grad mode): both are thread-local."""
+    inference, grad = modes
+    with torch.inference_mode(inference), torch.set_grad_enabled(grad):
+        return fn(*args)
 
 
 def _update_normalization(model: MLPModel, obs) -> None:
