@@ -234,8 +234,9 @@ class FastPPO(PPO):
 
         With ``parallel_actor_critic`` on a CPU, everything that touches only the critic runs on the
         second thread while the actor's counterpart runs on the calling one: gathering its rollout
-        fields, its loss and gradient, its grad-norm clip (after a multi-process gradient reduction
-        the clips wait for it, as in rsl_rl), its normaliser update. Actor and critic share no
+        fields, its loss and gradient, its grad-norm clip and its normaliser update (with several
+        processes the clips wait for the gradient reduction and the normaliser updates, which
+        all-reduce, run one after the other, as in rsl_rl). Actor and critic share no
         parameters, so this is the same arithmetic as one serial update.
         """
         if not self.fast_path_supported():
@@ -303,7 +304,9 @@ class FastPPO(PPO):
                     sums += torch.stack((value_loss, surrogate_loss, entropy))
             with torch.no_grad():  # rsl_rl's update leaves the actor's distribution set (logged action std)
                 actor.distribution.update(actor.mlp(actor.obs_normalizer(actor_fields[0][:1])))
-            future = pool.submit(_update_normalization, critic, obs) if pool is not None else None
+            # (several processes: rsl_rl's normaliser update all-reduces; collectives stay in one order on one thread)
+            future = (pool.submit(_update_normalization, critic, obs)
+                      if pool is not None and not torch.distributed.is_initialized() else None)
             _update_normalization(actor, obs)
             future.result() if future is not None else _update_normalization(critic, obs)
         finally:
