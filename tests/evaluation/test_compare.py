@@ -78,6 +78,12 @@ def test_compare_restitution_fixes_e_and_the_release_height(tmp_path):
     assert {p.name for p in folder.iterdir()} == {"results.json", "table.md", "restitution.png"}
     d = json.loads((folder / "results.json").read_text())
     assert d["variable"] == "restitution" and d["values"] == [0.75, 0.9]
+    # the physical limit of the sweep (evaluation/feasibility.py) is recorded and shown in the table
+    assert 0.45 < d["limits"]["restitution_floor"] < 0.55
+    share = d["limits"]["racket_speed_share"]
+    assert len(share) == 2 and 0.0 < share[1] < share[0] < 1.0
+    table = (folder / "table.md").read_text()
+    assert "racket speed needed" in table and "impossible below restitution" in table
     assert d["fixed"] == {"release_height": 4.0}
     assert "sweet-spot restitution" in (folder / "table.md").read_text()
     assert main(["compare", "restitution", "--restitutions", "1.5", "--controllers", "mbpp", "--out",

@@ -96,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
                             lambda e: make_task(args.preset, release_height=args.release_height, restitution=e),
                             args.restitutions, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="restitution", fixed={"release_height": args.release_height})
+        from jugglerl.evaluation.feasibility import racket_speed_share, restitution_floor
+
+        task = make_task(args.preset, release_height=args.release_height)
+        cmp.limits = {"restitution_floor": restitution_floor(task).e_min,
+                      "racket_speed_share": [racket_speed_share(task, e) for e in args.restitutions]}
         png_name = "restitution.png"
     out = args.out or Path("runs") / f"compare_{args.what}"
     out.mkdir(parents=True, exist_ok=True)

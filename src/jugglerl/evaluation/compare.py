@@ -58,6 +58,10 @@ class Comparison:
     """The swept quantity (a key of VARIABLES)."""
     fixed: dict[str, float] = field(default_factory=dict)
     """Other quantities held fixed in every cell (e.g. the release height of a restitution sweep)."""
+    limits: dict[str, float | list[float]] = field(default_factory=dict)
+    """Physical limits of the sweep (restitution sweeps: ``restitution_floor``, the lowest restitution a
+    steady juggle can reach under the thrust cap, and ``racket_speed_share``, per value the racket speed
+    that needs as a share of that cap's limit; evaluation/feasibility.py)."""
 
     @property
     def heights(self) -> list[float]:
@@ -82,7 +86,8 @@ def load_comparison(data: dict) -> Comparison:
     values = data["values"] if "values" in data else data["heights"]
     return Comparison(preset=data["preset"], values=list(values), episodes=data["episodes"], seconds=data["seconds"],
                       seed=data["seed"], cells=cells, labels=data.get("labels", {}),
-                      variable=data.get("variable", "release_height"), fixed=data.get("fixed", {}))
+                      variable=data.get("variable", "release_height"), fixed=data.get("fixed", {}),
+                      limits=data.get("limits", {}))
 
 
 def compare_sweep(make_controller: Callable[[str, object, int], tuple[object, str]], controllers: Sequence[str],
@@ -131,12 +136,14 @@ def sweep_table(cmp: Comparison) -> str:
     and the mean longest run of consecutive successful hits (the paper's wording of its metric)."""
     names = list(cmp.cells)
     label, unit = VARIABLES.get(cmp.variable, (cmp.variable, ""))
-    head = f"| {label}{f' ({unit})' if unit else ''} | " + " | ".join(
+    share = cmp.limits.get("racket_speed_share")
+    share = share if isinstance(share, list) and len(share) == len(cmp.values) else None
+    head = f"| {label}{f' ({unit})' if unit else ''} | " + ("racket speed needed | " if share else "") + " | ".join(
         f"{n}: hits (mean ± std) | {n}: survival | {n}: longest run" for n in names) + " |"
-    sep = "|---|" + "---|---|---|" * len(names)
+    sep = "|---|" + ("---|" if share else "") + "---|---|---|" * len(names)
     rows = [head, sep]
     for i, v in enumerate(cmp.values):
-        cells = []
+        cells = [f"{100 * share[i]:.0f}%"] if share else []
         for n in names:
             r = cmp.cells[n][i]
             cells += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%",
@@ -147,6 +154,11 @@ def sweep_table(cmp: Comparison) -> str:
     rows.append("")
     rows.append(f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}, seed {cmp.seed}{fixed}; "
                 f"cycle-limited maximum {limit:.1f} successful hits per episode.")
+    if "restitution_floor" in cmp.limits:
+        rows.append("")
+        rows.append(f"Steady juggling is impossible below restitution {cmp.limits['restitution_floor']:.3f} in this "
+                    "preset: the racket would have to move up faster than the thrust cap allows every cycle "
+                    "(racket speed needed > 100% of that limit; docs/baseline.md).")
     return "\n".join(rows) + "\n"
 
 

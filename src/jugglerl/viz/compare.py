@@ -34,6 +34,11 @@ def plot_heights(cmp: Comparison, path: Path | str, dpi: int = 120) -> Path:
     if cmp.cells:
         limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits
         ax.axhline(limit, color="grey", ls="--", lw=1, label=f"cycle limit ({limit:.0f})")
+    floor = cmp.limits.get("restitution_floor")
+    values = list(cmp.values)
+    if isinstance(floor, float) and values == sorted(values) and values[0] <= floor <= values[-1]:
+        at = float(np.interp(floor, values, x))  # between the bars of the neighbouring values
+        ax.axvline(at, color="#a01010", ls=":", lw=1.5, label=f"steady juggling impossible below e = {floor:.2f}")
     label, unit = VARIABLES.get(cmp.variable, (cmp.variable, ""))
     ax.set_xticks(x, [f"{h:g}" for h in cmp.values])
     ax.set_xlabel((f"ball {label}" if cmp.variable == "release_height" else label) + (f" [{unit}]" if unit else ""))
