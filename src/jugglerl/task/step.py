@@ -26,7 +26,7 @@ import torch
 from jugglerl.physics.sim import reset as sim_reset
 from jugglerl.physics.state import ContactEvents, SimState
 from jugglerl.task.bounce_memory import BounceMemory, update_bounce_memory
-from jugglerl.task.config import TaskConfig
+from jugglerl.task.config import DR_MIXTURES, TaskConfig
 from jugglerl.task.events import HitTracker, StepEvents, update_events
 from jugglerl.task.interface import ACTION_DIM, action_to_ctbr, hover_action
 from jugglerl.task.observations import critic_observation, policy_observation
@@ -273,12 +273,19 @@ def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: 
     # random stream of the other fields does not depend on them
     motor_tc = u(dr.motor_time_constant, 1.0) * cfg.sim.quad.motor_time_constant if dr.motor_time_constant else None
     thrust_scale = u(dr.thrust_scale, 1.0) if dr.thrust_scale else None
-    if dr.ball_z and dr.ball_z_short_prob > 0:  # short-drop mixture, drawn after everything else
-        short = torch.rand(n, generator=gen, device=device, dtype=dtype) < dr.ball_z_short_prob
-        ball[:, 2] = torch.where(short, u(dr.ball_z_short, cfg.release_height), ball[:, 2])
-    if dr.restitution and dr.restitution_low_prob > 0:  # low-restitution mixture, drawn after that
-        low = torch.rand(n, generator=gen, device=device, dtype=dtype) < dr.restitution_low_prob
-        e_sweet = torch.where(low, u(dr.restitution_low, cfg.sim.racket.e_sweet), e_sweet)
+    # the mixtures (DR_MIXTURES: main range -> second range, probability), drawn after everything else
+    # in the table's order, so a config without them keeps its random stream
+    drawn = {"ball_z": ball[:, 2], "restitution": e_sweet}
+    nominal = {"ball_z": cfg.release_height, "restitution": cfg.sim.racket.e_sweet}
+    if drawn.keys() != DR_MIXTURES.keys():  # a new mixture must say here which drawn field it replaces
+        raise NotImplementedError(f"sample_initial_state draws mixtures for {sorted(drawn)}, not {sorted(DR_MIXTURES)}")
+    for main, (second, prob_field) in DR_MIXTURES.items():
+        prob = getattr(dr, prob_field)
+        if getattr(dr, main) and prob > 0:
+            pick = torch.rand(n, generator=gen, device=device, dtype=dtype) < prob
+            drawn[main] = torch.where(pick, u(getattr(dr, second), nominal[main]), drawn[main])
+    ball[:, 2] = drawn["ball_z"]
+    e_sweet = drawn["restitution"]
     return sim_reset(
         cfg.sim, pos, ball,
         e_sweet=e_sweet,

@@ -252,8 +252,8 @@ class FastPPO(PPO):
         parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu"
         clip_in_stream = not self.is_multi_gpu  # the critic clips its own gradient right after computing it
         threads = torch.get_num_threads()
-        if parallel:
-            self._stream()
+        pool = self._stream() if parallel else None
+        if pool is not None:
             torch.set_num_threads(1)
 
         def gather(x: torch.Tensor) -> torch.Tensor:
@@ -273,7 +273,6 @@ class FastPPO(PPO):
 
         sums = torch.zeros(3, device=self.device)
         try:
-            pool = self._pool if parallel else None
             future = pool.submit(critic_gather) if pool is not None else None
             actor_fields = (torch.cat([obs[g] for g in actor.obs_groups], -1).index_select(0, order),
                             gather(st.actions), gather(st.advantages), gather(st.actions_log_prob),
