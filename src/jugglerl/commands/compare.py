@@ -19,7 +19,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="compare controllers (RL policy vs MBPP) across release heights or restitution",
                        description="Evaluate each controller at each fixed release height (heights) or sweet-spot "
                                    "restitution (restitution) with the paper's metric and write results.json, "
-                                   "table.md and heights.png / restitution.png to --out.")
+                                   "table.md and heights.png / restitution.png to --out. A restitution sweep also "
+                                   "records how fast the racket must move for a steady juggle at each value, as a "
+                                   "share of what the thrust cap allows, and the restitution below which that is "
+                                   "impossible (docs/baseline.md).")
     p.add_argument("what", choices=("heights", "restitution"),
                    help="the sweep: heights (the paper's Fig. 3) or restitution (drop-test e of the sweet spot)")
     p.add_argument("--heights", type=float, nargs="+", default=list(DEFAULT_HEIGHTS),
