@@ -109,3 +109,18 @@ def test_compare_restitution_defaults_to_a_release_height_inside_the_preset(tmp_
     assert main(["compare", "restitution", "--preset", "real", "--restitutions", "0.8", "--controllers", "mbpp",
                  "--episodes", "1", "--seconds", "1", "--out", str(folder), "--no-progress"]) == 0
     assert json.loads((folder / "results.json").read_text())["fixed"] == {"release_height": 1.75}
+
+
+@pytest.mark.parametrize("what", ["heights", "restitution"])
+def test_compare_reads_its_params_file(tmp_path, what):
+    """--params is applied, not silently ignored: a missing file fails before any cell runs, and an
+    empty one is rejected with its reason."""
+    from jugglerl.cli import main
+
+    out = tmp_path / "cmp"
+    args = ["compare", what, "--controllers", "mbpp", "--episodes", "1", "--seconds", "1", "--out", str(out)]
+    assert main([*args, "--params", str(tmp_path / "missing.yaml")]) == 2
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    assert main([*args, "--params", str(empty)]) == 2
+    assert not out.exists()

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
             print(msg, file=sys.stderr, flush=True)
 
     if args.what == "heights":
-        cmp = compare_sweep(make, args.controllers, lambda h: make_task(args.preset, release_height=h),
+        cmp = compare_sweep(make, args.controllers, lambda h: make_task(args.preset, args.params, release_height=h),
                             args.heights, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="release_height")
         png_name = "heights.png"
@@ -94,14 +94,14 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError(f"--restitutions must lie in [0, 1] (got {e})")
         if args.release_height is None:
             args.release_height = restitution_release_height(args.preset)
-        make_task(args.preset, release_height=args.release_height)  # validates the height up front
+        make_task(args.preset, args.params, release_height=args.release_height)  # validates height and params up front
         cmp = compare_sweep(make, args.controllers,
-                            lambda e: make_task(args.preset, release_height=args.release_height, restitution=e),
+                            lambda e: make_task(args.preset, args.params, release_height=args.release_height, restitution=e),
                             args.restitutions, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="restitution", fixed={"release_height": args.release_height})
         from jugglerl.evaluation.feasibility import racket_speed_share, restitution_floor
 
-        task = make_task(args.preset, release_height=args.release_height)
+        task = make_task(args.preset, args.params, release_height=args.release_height)
         cmp.limits = {"restitution_floor": restitution_floor(task).e_min,
                       "racket_speed_share": [racket_speed_share(task, e) for e in args.restitutions]}
         png_name = "restitution.png"

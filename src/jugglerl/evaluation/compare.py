@@ -61,7 +61,7 @@ class Comparison:
     limits: dict[str, float | list[float]] = field(default_factory=dict)
     """Physical limits of the sweep (restitution sweeps: ``restitution_floor``, the lowest restitution a
     steady juggle can reach under the thrust cap, and ``racket_speed_share``, per value the racket speed
-    that needs as a share of that cap's limit; evaluation/feasibility.py)."""
+    a steady juggle needs as a share of what the cap allows; evaluation/feasibility.py)."""
 
     @property
     def heights(self) -> list[float]:
