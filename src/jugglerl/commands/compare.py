@@ -95,8 +95,11 @@ def run(args: argparse.Namespace) -> int:
         if args.release_height is None:
             args.release_height = restitution_release_height(args.preset)
         make_task(args.preset, args.params, release_height=args.release_height)  # validates height and params up front
-        cmp = compare_sweep(make, args.controllers,
-                            lambda e: make_task(args.preset, args.params, release_height=args.release_height, restitution=e),
+
+        def task_for(e: float):
+            return make_task(args.preset, args.params, release_height=args.release_height, restitution=e)
+
+        cmp = compare_sweep(make, args.controllers, task_for,
                             args.restitutions, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="restitution", fixed={"release_height": args.release_height})
         from jugglerl.evaluation.feasibility import racket_speed_share, restitution_floor
