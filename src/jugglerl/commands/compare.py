@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
     from jugglerl.evaluation.compare import compare_sweep, restitution_release_height, sweep_table
     from jugglerl.evaluation.evaluate import evaluate
+    from jugglerl.evaluation.feasibility import racket_speed_share, restitution_floor
     from jugglerl.viz.compare import plot_heights
 
     if args.episodes < 1:
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
                 raise ValueError(f"--restitutions must lie in [0, 1] (got {e})")
         if args.release_height is None:
             args.release_height = restitution_release_height(args.preset)
-        make_task(args.preset, args.params, release_height=args.release_height)  # validates height and params up front
+        task = make_task(args.preset, args.params, release_height=args.release_height)  # validates both up front
 
         def task_for(e: float):
             return make_task(args.preset, args.params, release_height=args.release_height, restitution=e)
@@ -102,9 +103,6 @@ def run(args: argparse.Namespace) -> int:
         cmp = compare_sweep(make, args.controllers, task_for,
                             args.restitutions, args.episodes, args.seconds, args.seed, evaluate_fn, progress=say,
                             variable="restitution", fixed={"release_height": args.release_height})
-        from jugglerl.evaluation.feasibility import racket_speed_share, restitution_floor
-
-        task = make_task(args.preset, args.params, release_height=args.release_height)
         cmp.limits = {"restitution_floor": restitution_floor(task).e_min,
                       "racket_speed_share": [racket_speed_share(task, e) for e in args.restitutions]}
         png_name = "restitution.png"
