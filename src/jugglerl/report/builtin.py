@@ -116,19 +116,25 @@ def _sweep_result(ctx: RunContext, argv: list[str], cfg: dict, label: str, paper
     run_cli([*argv, "--out", str(ctx.folder)], on_stderr_line=cell_done)
     cmp = load_comparison(json.loads((ctx.folder / "results.json").read_text()))
     names = list(cmp.cells)
+    share = cmp.limits.get("racket_speed_share")  # restitution sweeps (evaluation/feasibility.py)
+    share = share if isinstance(share, list) and len(share) == len(cmp.values) else None
     rows = []
     for i, v in enumerate(cmp.values):
-        row: list = [f"{v:g}"]
+        row: list = [f"{v:g}"] + ([f"{100 * share[i]:.0f}%"] if share else [])
         for n in names:
             r = cmp.cells[n][i]
             row += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%"]
         rows.append(row + [fn(v) for fn in paper_cols.values()])
-    cols = [label] + [f"{n}: {k}" for n in names for k in ("hits", "survival")] + list(paper_cols)
+    cols = ([label] + (["racket speed needed (share of the thrust cap's)"] if share else [])
+            + [f"{n}: {k}" for n in names for k in ("hits", "survival")] + list(paper_cols))
     limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits
     fixed = "".join(f", {k.replace('_', ' ')} {v:g}" for k, v in cmp.fixed.items())
+    floor = cmp.limits.get("restitution_floor")
+    floor_note = (f" No controller can juggle steadily below restitution {floor:.3f}: the racket would have to move up "
+                  "faster than the thrust cap allows (docs/baseline.md)." if isinstance(floor, float) else "")
     return {"command": _cmd(argv), "seed": cfg["seed"],
             "summary": f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}{fixed}; the "
-                       f"windows allow at most {limit:.1f} successful hits per episode.",
+                       f"windows allow at most {limit:.1f} successful hits per episode.{floor_note}",
             "tables": [{"title": f"Successful hits by {label}", "columns": cols, "rows": rows}],
             "figures": [{"title": f"Successful hits vs {label}", "file": png}]}
 
