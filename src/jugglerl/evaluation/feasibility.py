@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import torch
 
 from jugglerl.baseline.impact import vertical_apex
+from jugglerl.physics.racket import restitution_factor
 
 if TYPE_CHECKING:
     from jugglerl.task.config import TaskConfig
@@ -81,14 +82,19 @@ class RestitutionFloor:
 
 
 def _impulse_gain(e: torch.Tensor | float, task: TaskConfig, ball_mass: float) -> torch.Tensor | float:
-    """G with v_out = (G - 1) v_in + G u at a centred contact (racket.restitution_factor's meaning)."""
+    """G with v_out = (G - 1) v_in + G u at a centred contact.
+
+    The ball's speed change is the normal impulse over its mass, j / m_ball = restitution_factor * u_n /
+    (m_ball k_n) (``physics.racket``), with u_n = v_in + u and, at the centre (no lever arm),
+    k_n = 1 / m_ball + 1 / m_drone (1 / m_ball when the drone ignores impacts)."""
     sim = task.sim
-    if sim.ball_reaction and sim.racket.restitution_meaning != "drop_test":
-        return (1.0 + e) * sim.quad.mass / (sim.quad.mass + ball_mass)
-    return 1.0 + e
+    inv_mb = 1.0 / ball_mass
+    k_n = inv_mb + (1.0 / sim.quad.mass if sim.ball_reaction else 0.0)
+    return restitution_factor(e, k_n, inv_mb, sim) / (ball_mass * k_n)
 
 
 def _restitution_of_gain(gain: torch.Tensor, task: TaskConfig, ball_mass: float) -> torch.Tensor:
+    """The inverse of :func:`_impulse_gain`: the restitution that gives impulse gain ``gain``."""
     sim = task.sim
     if sim.ball_reaction and sim.racket.restitution_meaning != "drop_test":
         return gain * (sim.quad.mass + ball_mass) / sim.quad.mass - 1.0
