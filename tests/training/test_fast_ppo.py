@@ -106,6 +106,55 @@ def test_fused_adam_update_matches_rsl_rl() -> None:
         assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-5, abs=1e-7), k
 
 
+def test_bfloat16_update_is_rsl_rls_up_to_bfloat16_rounding() -> None:
+    alg = _rollout_runner(CFG)
+    assert alg.update_precision == "float32"
+    ref = _update_as(alg, PPO)
+    f32 = _update_as(alg, FastPPO, compile_update=False, parallel_actor_critic=True)
+    bf16 = _update_as(alg, FastPPO, compile_update=False, parallel_actor_critic=True, update_precision="bfloat16")
+    start = torch.cat([p.detach().flatten() for p in (*alg.actor.parameters(), *alg.critic.parameters())])
+    step, step_bf16 = ref["params"] - start, bf16["params"] - start
+    # the rounding shows (it is not the float32 update), but the update keeps its direction and size
+    # (Adam divides each gradient by its own scale, so the rounding of the smallest ones is amplified:
+    # ~10 % of the step's norm over these 12 minibatches)
+    assert float((bf16["params"] - f32["params"]).abs().max()) > 1e-6
+    cos = float(torch.nn.functional.cosine_similarity(step, step_bf16, dim=0))
+    assert cos > 0.99, cos
+    assert float(step_bf16.norm() / step.norm()) == pytest.approx(1.0, abs=0.1)
+    for k in ("value", "entropy"):
+        assert bf16["losses"][k] == pytest.approx(ref["losses"][k], rel=0.02), k
+    # the surrogate is a mean of near-cancelling terms (~1e-2): compared absolutely
+    assert bf16["losses"]["surrogate"] == pytest.approx(ref["losses"]["surrogate"], abs=5e-3)
+
+
+def test_bfloat16_hidden_layers_and_float32_output() -> None:
+    alg = _rollout_runner(CFG)
+    mlp = alg._raw_actor.mlp
+    x = torch.randn(512, mlp[0].in_features)
+    alg.update_precision = "bfloat16"
+    seen: list[tuple[str, torch.dtype]] = []
+    hooks = [m.register_forward_hook(lambda m, i, o, n=n: seen.append((n, o.dtype)))
+             for n, m in mlp.named_children() if isinstance(m, torch.nn.Linear)]
+    out = alg._mlp(mlp, x)
+    for h in hooks:
+        h.remove()
+    last = max(int(n) for n, _ in seen)
+    assert out.dtype == torch.float32
+    assert all(d == (torch.float32 if int(n) == last else torch.bfloat16) for n, d in seen), seen
+    exact = mlp(x)
+    assert not torch.equal(out, exact)
+    assert torch.allclose(out, exact, rtol=0.02, atol=0.02 * float(exact.abs().mean()))
+
+
+def test_update_precision_is_checked() -> None:
+    with pytest.raises(ValueError, match="update_precision"):
+        TrainConfig(update_precision="float16")
+    with pytest.raises(ValueError, match="fast_update"):
+        TrainConfig(update_precision="bfloat16", fast_update=False)
+    cfg = replace(CFG, update_precision="bfloat16")
+    assert cfg.to_rsl_rl()["algorithm"]["update_precision"] == "bfloat16"
+
+
 def test_unsupported_configurations_fall_back_to_rsl_rl() -> None:
     alg = _rollout_runner(TrainConfig(num_envs=64, steps_per_env=4, hidden_dims=(8,), threads=1,
                                       compiled_physics=False))

@@ -17,6 +17,9 @@ _WRITERS = {"wandb": "rsl_rl.utils.wandb_log_writer:WandbLogWriter",
             "neptune": "rsl_rl.utils.neptune_log_writer:NeptuneLogWriter"}
 """rsl_rl writer class for each non-default logger."""
 
+UPDATE_PRECISIONS = ("float32", "bfloat16")
+"""Valid ``TrainConfig.update_precision`` values."""
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -97,6 +100,12 @@ class TrainConfig:
     parallel_act: bool = True
     """Fast update's rollout at ``threads=1`` on a CPU: the critic's forward (the values) on a second
     thread while the actor's runs on the first (the same values)."""
+    update_precision: str = "float32"
+    """Fast update: precision of the hidden layers' matrix products in the PPO losses, 'float32' (rsl_rl's
+    arithmetic) or 'bfloat16' (autocast: products in bfloat16, accumulated in float32; inputs, output
+    layers, losses, gradients and Adam stay float32). Not rsl_rl's arithmetic: the mean action and the
+    value differ by ~0.3 % rounding. Pays on CPUs with bfloat16 matrix units (AMX, AVX512-BF16;
+    BENCHMARKS.md, issue 12) and on GPUs; slower elsewhere."""
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""
@@ -130,6 +139,12 @@ class TrainConfig:
         for name in ("entropy_coef", "value_loss_coef", "max_grad_norm"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TrainConfig.{name} must be >= 0 (got {getattr(self, name)})")
+        if self.update_precision not in UPDATE_PRECISIONS:
+            raise ValueError(f"TrainConfig.update_precision must be one of {', '.join(UPDATE_PRECISIONS)} "
+                             f"(got {self.update_precision!r})")
+        if self.update_precision != "float32" and not self.fast_update:
+            raise ValueError("TrainConfig.update_precision other than 'float32' needs fast_update=true "
+                             "(rsl_rl's own PPO.update runs in float32)")
         if self.logger not in LOGGERS:
             raise ValueError(f"TrainConfig.logger must be one of {', '.join(LOGGERS)} (got {self.logger!r})")
 
@@ -158,7 +173,8 @@ class TrainConfig:
             "algorithm": {
                 **({"class_name": "jugglerl.training.fast_ppo:FastPPO", "compile_update": self.compile_update,
                     "parallel_actor_critic": self.parallel_update, "fused_optimizer": self.fused_optimizer,
-                    "compile_act": self.compile_act, "parallel_act": self.parallel_act}
+                    "compile_act": self.compile_act, "parallel_act": self.parallel_act,
+                    "update_precision": self.update_precision}
                    if self.fast_update else {"class_name": "PPO"}),
                 "num_learning_epochs": self.num_epochs,
                 "num_mini_batches": self.num_minibatches,

@@ -5,7 +5,9 @@ schedule, checkpoints and export are used unchanged); only the minibatch loop of
 :meth:`rsl_rl.algorithms.PPO.update` is rewritten, for feed-forward ``MLPModel`` actor/critic with a
 ``GaussianDistribution`` (every other configuration -- recurrent models, RND, symmetry, other
 distributions, per-minibatch advantage normalisation, mixed precision -- falls back to rsl_rl's own
-``update``). Per PPO update, the same maths as rsl_rl 5.5:
+``update``). ``update_precision='bfloat16'`` (opt-in, ``TrainConfig.update_precision``) runs the
+hidden layers of the losses under autocast: a rounding change, not rsl_rl's arithmetic. Per PPO
+update, the same maths as rsl_rl 5.5:
 
 * one ``torch.randperm`` of the batch, shared by all epochs (as in rsl_rl); the rollout data are
   gathered into that order **once** per update with ``index_select`` (rsl_rl gathers every field of
@@ -44,6 +46,8 @@ from rsl_rl.modules.distribution import GaussianDistribution
 from rsl_rl.modules.normalization import EmpiricalNormalization
 from torch import nn
 
+_AUTOCAST_DTYPES: dict[str, torch.dtype | None] = {"float32": None, "bfloat16": torch.bfloat16}
+"""``update_precision`` -> the autocast dtype of the losses' hidden layers (None: plain float32)."""
 _LOG_SQRT_2PI = math.log(math.sqrt(2.0 * math.pi))
 _ENTROPY_CONST = 0.5 + 0.5 * math.log(2.0 * math.pi)
 
@@ -69,12 +73,21 @@ class FastPPO(PPO):
             ``torch.compile`` (eager PyTorch's ELU alone is about half of that forward on a CPU).
         parallel_act: when the rollout runs single-threaded on a CPU, compute the critic's forward
             (the values) on the second thread while the actor's runs on the calling one.
+        update_precision: 'float32' (default) or 'bfloat16': the dtype of the hidden layers' matrix
+            products in the update's losses (autocast; see :meth:`_mlp`).
     """
 
     def __init__(self, *args, compile_update: bool = False, parallel_actor_critic: bool = False,
                  fused_optimizer: bool = False, compile_act: bool = False, parallel_act: bool = False,
-                 **kwargs) -> None:
+                 update_precision: str = "float32", **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        if update_precision not in _AUTOCAST_DTYPES:
+            raise ValueError(f"update_precision must be one of {', '.join(_AUTOCAST_DTYPES)} "
+                             f"(got {update_precision!r})")
+        if update_precision != "float32" and not self.fast_path_supported():
+            raise ValueError(f"update_precision={update_precision!r} needs FastPPO's fast path (feed-forward "
+                             "MLPModel actor/critic, Gaussian head, no RND/symmetry/mixed precision)")
+        self.update_precision = update_precision
         opt = self.optimizer
         if fused_optimizer and torch.device(self.device).type == "cpu" and type(opt) is torch.optim.Adam:
             d = opt.defaults
@@ -110,7 +123,7 @@ class FastPPO(PPO):
         loss, mean entropy, mean KL(old || new)), scalars, all but the first detached.
         """
         actor = self._raw_actor
-        mean = actor.mlp(actor.obs_normalizer(obs_a))
+        mean = self._mlp(actor.mlp, actor.obs_normalizer(obs_a))
         std_a = _gaussian_std(actor.distribution)
         std = std_a.expand_as(mean)
         log_std = std.log()
@@ -139,13 +152,30 @@ class FastPPO(PPO):
         loss are exactly those of rsl_rl's single loss.
         """
         critic = self._raw_critic
-        values = critic.mlp(critic.obs_normalizer(obs_c))
+        values = self._mlp(critic.mlp, critic.obs_normalizer(obs_c))
         if self.use_clipped_value_loss:
             value_clipped = old_values + (values - old_values).clamp(-self.clip_param, self.clip_param)
             value_loss = torch.max((values - returns) ** 2, (value_clipped - returns) ** 2).mean()
         else:
             value_loss = ((returns - values) ** 2).mean()
         return self.value_loss_coef * value_loss, value_loss.detach()
+
+    def _mlp(self, mlp: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+        """(B, out) = ``mlp(x)`` for (B, in) float32 ``x``; with a lower ``update_precision`` the layers
+        before the last ``nn.Linear`` run under autocast (products in that dtype, float32 accumulation)
+        and the output layer and everything after it in float32."""
+        dtype = _AUTOCAST_DTYPES[self.update_precision]
+        if dtype is None:
+            return mlp(x)
+        layers = list(mlp)
+        last = max(i for i, m in enumerate(layers) if isinstance(m, nn.Linear))
+        with torch.autocast(device_type=x.device.type, dtype=dtype):
+            for m in layers[:last]:
+                x = m(x)
+        x = x.float()
+        for m in layers[last:]:
+            x = m(x)
+        return x
 
     def _losses(self) -> tuple:
         if self._loss_fns is None:
