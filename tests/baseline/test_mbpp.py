@@ -18,6 +18,19 @@ def test_end_to_end_episode_from_a_high_release_scores_at_least_5_hits():
     assert result.min_successful_hits >= 5, result.successful_hits
 
 
+def test_mean_apex_height_follows_the_target_and_counts_the_misses_by_side():
+    # MBPP aiming low vs high in paper-sim's window (2.85-3.2 m): the reported mean apex height moves
+    # with the aim, and every scored apex is inside, below or above the window
+    task = make_task("paper-sim", release_height=4.0, restitution=0.82)
+    lo, hi = (evaluate(MBPPController(task, 2, MBPPConfig(target_apex=z)), task, episodes=2, seconds=10.0, seed=0)
+              for z in (2.9, 3.15))
+    assert lo.apex_window_m == [2.85, 3.2]
+    assert lo.mean_apex_z_m + 0.1 < hi.mean_apex_z_m
+    for r in (lo, hi):
+        assert 2.6 < r.mean_apex_z_m < 3.4
+        assert 0.0 <= r.apex_below_window + r.apex_above_window <= 1.0
+
+
 def test_command_to_action_inverts_the_env_mapping():
     task = make_task("paper-sim")
     env = JuggleEnv(task, 3)

@@ -1,6 +1,7 @@
 """Release-height comparison: one evaluate call per (controller, height), table and plot."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
@@ -25,14 +26,18 @@ def test_compare_heights_runs_every_cell_with_the_fixed_release_height(tmp_path)
 
     def fake_eval(ctrl, task, episodes, seconds, seed):
         calls.append((ctrl, task.dr.ball_z, episodes))
-        return _fake_result(10.0 * task.release_height + (1 if ctrl[0] == "mbpp" else 0))
+        r = _fake_result(10.0 * task.release_height + (1 if ctrl[0] == "mbpp" else 0))
+        if ctrl[0] == "mbpp":  # the policy's cells stand for result files from before the apex columns
+            r = replace(r, mean_apex_z_m=2.84, apex_below_window=0.6, apex_above_window=0.0,
+                        apex_window_m=[2.85, 3.2])
+        return r
 
     cmp = compare_heights(make, ["policy", "mbpp"], lambda h: make_task("paper-sim", release_height=h),
                           [2.0, 4.0], 3, 60.0, 0, fake_eval)
     assert [c[0] for c in calls] == [("policy", 2.0), ("policy", 4.0), ("mbpp", 2.0), ("mbpp", 4.0)]
     assert all(c[1] == () and c[2] == 3 for c in calls)  # release randomisation off, episodes passed on
     table = heights_table(cmp)
-    assert "| 4 | 40.0 ± 1.0 | 50% | nan | 41.0 ± 1.0 | 50% | nan |" in table
+    assert "| 4 | 40.0 ± 1.0 | 50% | nan | n/a | 41.0 ± 1.0 | 50% | nan | 2.840, 60% below |" in table
     data = json.loads(json.dumps(cmp.to_dict()))
     assert data["cells"]["mbpp"][1]["mean_successful_hits"] == 41.0 and data["labels"]["policy"] == "policy-label"
     png = plot_heights(cmp, tmp_path / "h.png")

@@ -11,7 +11,7 @@ from jugglerl.registry import make_task
 
 KEYS = ("mean_successful_hits", "std_successful_hits", "min_successful_hits", "max_successful_hits",
         "survival_rate", "cycle_limited_max_hits", "mean_apex_error_m", "mean_contact_radius_m",
-        "episodes", "seconds")
+        "episodes", "seconds", "mean_apex_z_m", "apex_below_window", "apex_above_window", "apex_window_m")
 
 
 def test_eval_json_has_the_documented_keys(tmp_path):

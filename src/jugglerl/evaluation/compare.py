@@ -131,29 +131,43 @@ def compare_heights(make_controller: Callable[[str, object, int], tuple[object, 
                          evaluate_fn, progress, variable="release_height")
 
 
+def _apex_cell(r: EvalResult) -> str:
+    """Mean apex height, and which side of the window the apexes miss on (when any do)."""
+    z = r.mean_apex_z_m
+    if z != z:  # nan: no hit, or a result file from before this column
+        return "n/a"
+    below, above = r.apex_below_window, r.apex_above_window
+    side = "".join((f", {100 * below:.0f}% below" if below >= 0.005 else "",
+                    f", {100 * above:.0f}% above" if above >= 0.005 else ""))
+    return f"{z:.3f}{side}"
+
+
 def sweep_table(cmp: Comparison) -> str:
-    """Markdown table: one row per value; per controller mean +- std successful hits (Eq. 4), survival
-    and the mean longest run of consecutive successful hits (the paper's wording of its metric)."""
+    """Markdown table: one row per value; per controller mean +- std successful hits (Eq. 4), survival,
+    the mean longest run of consecutive successful hits (the paper's wording of its metric) and the mean
+    apex height with the shares of apexes below / above the window."""
     names = list(cmp.cells)
     label, unit = VARIABLES.get(cmp.variable, (cmp.variable, ""))
     share = cmp.limits.get("racket_speed_share")
     share = share if isinstance(share, list) and len(share) == len(cmp.values) else None
     head = f"| {label}{f' ({unit})' if unit else ''} | " + ("racket speed needed | " if share else "") + " | ".join(
-        f"{n}: hits (mean ± std) | {n}: survival | {n}: longest run" for n in names) + " |"
-    sep = "|---|" + ("---|" if share else "") + "---|---|---|" * len(names)
+        f"{n}: hits (mean ± std) | {n}: survival | {n}: longest run | {n}: mean apex (m)" for n in names) + " |"
+    sep = "|---|" + ("---|" if share else "") + "---|---|---|---|" * len(names)
     rows = [head, sep]
     for i, v in enumerate(cmp.values):
         cells = [f"{100 * share[i]:.0f}%"] if share else []
         for n in names:
             r = cmp.cells[n][i]
             cells += [f"{r.mean_successful_hits:.1f} ± {r.std_successful_hits:.1f}", f"{100 * r.survival_rate:.0f}%",
-                      f"{r.mean_longest_streak:.1f}"]
+                      f"{r.mean_longest_streak:.1f}", _apex_cell(r)]
         rows.append(f"| {v:g} | " + " | ".join(cells) + " |")
     limit = next(iter(cmp.cells.values()))[0].cycle_limited_max_hits if cmp.cells else float("nan")
+    window = next(iter(cmp.cells.values()))[0].apex_window_m if cmp.cells else []
     fixed = "".join(f", {k.replace('_', ' ')} {v:g}" for k, v in cmp.fixed.items())
     rows.append("")
     rows.append(f"{cmp.episodes} episodes x {cmp.seconds:g} s per cell, preset {cmp.preset}, seed {cmp.seed}{fixed}; "
-                f"cycle-limited maximum {limit:.1f} successful hits per episode.")
+                f"cycle-limited maximum {limit:.1f} successful hits per episode"
+                + (f"; apex window {window[0]:g}-{window[1]:g} m." if len(window) == 2 else "."))
     if "restitution_floor" in cmp.limits:
         rows.append("")
         rows.append(f"Steady juggling is impossible below restitution {cmp.limits['restitution_floor']:.3f} in this "

@@ -54,6 +54,15 @@ class EvalResult:
     start_drop_height_m: list[float] = field(default_factory=list)
     """Per episode: height of the released ball above the drone's CoG at t = 0, m."""
     mean_longest_streak: float = float("nan")
+    mean_apex_z_m: float = float("nan")
+    """Mean height of the scored apexes (the one apex after each racket hit), m: where the hits land
+    relative to the apex window (an apex error does not say on which side)."""
+    apex_below_window: float = float("nan")
+    """Share of the scored apexes below the apex window."""
+    apex_above_window: float = float("nan")
+    """Share of the scored apexes above the apex window."""
+    apex_window_m: list[float] = field(default_factory=list)
+    """The task's apex window [low, high], m."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -91,6 +100,8 @@ def evaluate(
     causes = {c: 0 for c in (*TERMINATION_CAUSES, "time_out")}
     streak = torch.zeros(episodes, device=env.device)
     longest = torch.zeros(episodes, device=env.device)
+    alo, ahi = task.apex_window
+    apex_sums = torch.zeros(4, dtype=torch.float64, device=env.device)  # count, height sum, below, above
     t0 = time.time()
     for _ in show_progress(range(steps), enabled=progress, desc="eval", unit="step", leave=False):
         r = env.step(controller.act(obs))
@@ -99,6 +110,10 @@ def evaluate(
         streak = torch.where(ev.success, streak + 1, torch.where(ev.scored_apex, 0.0, streak))
         longest = torch.where(finished, longest, torch.maximum(longest, streak))
         streak = torch.where(r.done, 0.0, streak)
+        scored = ev.scored_apex & ~finished  # this episode's apexes (a finished row runs a new one)
+        z = ev.apex_z.double()
+        apex_sums += torch.stack((scored.sum(), torch.where(scored, z, 0.0).sum(), (scored & (z < alo)).sum(),
+                                  (scored & (z > ahi)).sum())).double()
         new = r.done & ~finished
         if bool(new.any()):
             for k, v in r.episode.items():
@@ -136,6 +151,10 @@ def evaluate(
         survived=[bool(x) for x in (stats["survived"] > 0.5).tolist()],
         start_offset_m=[float(x) for x in rel0[:, :2].norm(dim=1).tolist()],
         start_drop_height_m=[float(x) for x in rel0[:, 2].tolist()],
+        mean_apex_z_m=_nan_div(float(apex_sums[1]), float(apex_sums[0])),
+        apex_below_window=_nan_div(float(apex_sums[2]), float(apex_sums[0])),
+        apex_above_window=_nan_div(float(apex_sums[3]), float(apex_sums[0])),
+        apex_window_m=[float(alo), float(ahi)],
     )
 
 
@@ -165,6 +184,14 @@ def losses_by_start(r: EvalResult) -> list[tuple[str, str, int, int]]:
     return rows
 
 
+def _apex_line(r: EvalResult) -> str:
+    if math.isnan(r.mean_apex_z_m):
+        return "apex height: n/a (no hit)"
+    window = f"window {r.apex_window_m[0]:g}-{r.apex_window_m[1]:g} m; " if len(r.apex_window_m) == 2 else ""
+    return (f"apex height: mean {r.mean_apex_z_m:.3f} m ({window}{100 * r.apex_below_window:.0f}% below, "
+            f"{100 * r.apex_above_window:.0f}% above)")
+
+
 def format_result(r: EvalResult) -> str:
     """Human-readable summary."""
     causes = ", ".join(f"{k} {v}" for k, v in r.termination_causes.items() if v)
@@ -178,5 +205,6 @@ def format_result(r: EvalResult) -> str:
         f"survival: {100 * r.survival_rate:.0f}%  mean episode {r.mean_episode_s:.1f} s  "
         f"apex error {apex}  contact radius {rad}\n"
         f"longest run of consecutive successful hits: mean {r.mean_longest_streak:.1f}\n"
+        f"{_apex_line(r)}\n"
         f"episode ends: {causes}"
     )
