@@ -64,6 +64,12 @@ class Comparison:
     a steady juggle needs as a share of what the cap allows; evaluation/feasibility.py)."""
 
     @property
+    def speed_shares(self) -> list[float] | None:
+        """``limits['racket_speed_share']``, one per value, or None (not a restitution sweep, or malformed)."""
+        share = self.limits.get("racket_speed_share")
+        return share if isinstance(share, list) and len(share) == len(self.values) else None
+
+    @property
     def heights(self) -> list[float]:
         """The swept values (name kept for release-height sweeps)."""
         return self.values
@@ -148,8 +154,7 @@ def sweep_table(cmp: Comparison) -> str:
     apex height with the shares of apexes below / above the window."""
     names = list(cmp.cells)
     label, unit = VARIABLES.get(cmp.variable, (cmp.variable, ""))
-    share = cmp.limits.get("racket_speed_share")
-    share = share if isinstance(share, list) and len(share) == len(cmp.values) else None
+    share = cmp.speed_shares
     head = f"| {label}{f' ({unit})' if unit else ''} | " + ("racket speed needed | " if share else "") + " | ".join(
         f"{n}: hits (mean ± std) | {n}: survival | {n}: longest run | {n}: mean apex (m)" for n in names) + " |"
     sep = "|---|" + ("---|" if share else "") + "---|---|---|---|" * len(names)

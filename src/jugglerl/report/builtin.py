@@ -116,8 +116,7 @@ def _sweep_result(ctx: RunContext, argv: list[str], cfg: dict, label: str, paper
     run_cli([*argv, "--out", str(ctx.folder)], on_stderr_line=cell_done)
     cmp = load_comparison(json.loads((ctx.folder / "results.json").read_text()))
     names = list(cmp.cells)
-    share = cmp.limits.get("racket_speed_share")  # restitution sweeps (evaluation/feasibility.py)
-    share = share if isinstance(share, list) and len(share) == len(cmp.values) else None
+    share = cmp.speed_shares  # restitution sweeps (evaluation/feasibility.py)
     rows = []
     for i, v in enumerate(cmp.values):
         row: list = [f"{v:g}"] + ([f"{100 * share[i]:.0f}%"] if share else [])
