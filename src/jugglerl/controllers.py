@@ -1,8 +1,9 @@
 """The one controller interface: a trained policy and the model-based baseline both implement it.
 
 A controller maps the (N, D) observation to (N, ACTION_DIM) actions in [-1, 1] (thrust, roll, pitch,
-yaw rate); D = ``TaskConfig.policy_obs_dim``: 24 (the paper's observation) or 26 (with the bounce
-features). Sizes, slices and the action mapping are in ``jugglerl.task.interface``; build a controller
+yaw rate); D = ``TaskConfig.policy_obs_dim``: 24 (the paper's observation), 26 (with the bounce
+features) or 28 (with the apex features too). Sizes, slices and the action mapping are in
+``jugglerl.task.interface``; build a controller
 by name with ``jugglerl.registry.make_controller``. ``reset(mask)`` tells it which envs started a new
 episode (stateful controllers such as a Kalman-filter planner clear their memory there). A controller
 that needs task observation settings (a trained policy needs the observation it was trained on)

@@ -88,25 +88,30 @@ def test_missing_and_mismatched_onnx_fail_with_a_clear_message(tmp_path, wrong_w
         OnnxPolicy(junk)
 
 
-def test_bounce_feature_policy_exports_and_runs_with_the_stream_builder(tmp_path):
-    """A policy of the 'adaptive' recipe (26-d observation) exports with its 26-name layout, matches
-    torch, and the runtime's stream builder produces the same observation as the training env."""
+@pytest.mark.parametrize("apex", [False, True])
+def test_bounce_feature_policy_exports_and_runs_with_the_stream_builder(tmp_path, apex: bool):
+    """A policy of the 'adaptive' recipe (26-d observation; 28-d with ``apex_features``) exports with its
+    layout, matches torch, and the runtime's stream builder produces the same observation as the
+    training env."""
     from jugglerl.task.bounce_memory import StreamObservation, observation_names
     from jugglerl.training.config import TrainConfig
     from jugglerl.training.train import train
 
     run = tmp_path / "run"
-    train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1), run, iterations=1, progress=False)
+    train(TrainConfig(num_envs=16, steps_per_env=4, recipe="adaptive", threads=1,
+                      task_overrides=("apex_features=true",) if apex else ()), run, iterations=1, progress=False)
     out = tmp_path / "p.onnx"
     assert main(["export", "--checkpoint", str(run / "policy.pt"), "--out", str(out), "--check", "50"]) == 0
     onnx_policy = OnnxPolicy(out)
-    assert onnx_policy.bounce_features and onnx_policy.obs_dim == 26
-    assert json.loads(onnx_policy.meta["obs_layout"]) == observation_names(True)
+    assert onnx_policy.bounce_features and onnx_policy.apex_features == apex
+    assert onnx_policy.obs_dim == (28 if apex else 26)
+    assert json.loads(onnx_policy.meta["obs_layout"]) == observation_names(True, apex)
     policy = load_policy(run / "policy.pt")
+    assert policy.apex_features == apex and load_policy(run / "model_latest.pt").obs_dim == policy.obs_dim
     # the env with bounce features vs the stream builder fed the env's 24-d observations
-    task = TaskConfig.preset("real").with_overrides(bounce_features=True)
+    task = TaskConfig.preset("real").with_overrides(bounce_features=True, apex_features=apex)
     env = JuggleEnv(task, 1, seed=5)
-    stream = StreamObservation(True, task.control_dt, task.sim.quad.gravity)
+    stream = StreamObservation(True, task.control_dt, task.sim.quad.gravity, apex_features=apex)
     obs, _ = env.observations()
     assert torch.allclose(stream(obs[:, :24]), obs)
     for _ in range(120):

@@ -42,7 +42,8 @@ def bench_onnx(policy_path: Path, iters: int = 20000, seed: int = 0) -> dict:
     policy = OnnxPolicy(policy_path)
     task = TaskConfig.preset(policy.preset)
     # the runtime's observation builder (24-d, + the bounce memory for policies trained with it)
-    observation = StreamObservation(getattr(policy, "bounce_features", False), 0.02, task.sim.quad.gravity)
+    observation = StreamObservation(getattr(policy, "bounce_features", False), 0.02, task.sim.quad.gravity,
+                                    apex_features=getattr(policy, "apex_features", False))
     rng = np.random.default_rng(seed)
     obs = rng.normal(size=(iters, 1, observation.width)).astype(np.float32)
     for i in range(200):

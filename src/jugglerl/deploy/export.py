@@ -1,7 +1,8 @@
 """Export a policy to ONNX, with its observation normaliser and the deterministic action baked in.
 
 The ONNX graph maps ``obs`` (N, D) float32 (the observation of ``jugglerl.task.observations``, D one of
-``OBS_WIDTHS``: ``POLICY_OBS_DIM`` = 24, or 26 with the bounce features of ``jugglerl.task.bounce_memory``) to
+``OBS_WIDTHS``: ``POLICY_OBS_DIM`` = 24, 26 with the bounce features of ``jugglerl.task.bounce_memory``, 28 with
+its apex features too) to
 ``action`` (N, 4) float32 in [-1, 1]: normalise -> MLP -> mean action -> clip. It is written with a
 pinned opset and carries metadata (``metadata_props``) that the runtime checks at start-up:
 
@@ -33,10 +34,10 @@ import torch
 from jugglerl.registry import portable_path
 from jugglerl.task.bounce_memory import observation_names
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
+from jugglerl.task.interface import ACTION_DIM, OBSERVATION_FEATURES
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
-OBS_WIDTHS = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
+OBS_WIDTHS = tuple(OBSERVATION_FEATURES)
 """Observation widths a policy may take (from ``task.interface``; = ``training.checkpoints.OBS_DIMS``, which
 the runtime does not import: it would load the training stack)."""
 INPUT_NAME = "obs"
@@ -111,7 +112,7 @@ def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: Ex
                           opset_version=cfg.opset, dynamic_axes=dyn, dynamo=False)
     meta = {
         "jugglerl_format": EXPORT_FORMAT,
-        "obs_layout": json.dumps(observation_names(policy.bounce_features)),
+        "obs_layout": json.dumps(observation_names(policy.bounce_features, policy.apex_features)),
         "action_mapping": json.dumps(action_mapping(task, policy.meta.get("task"))),
         "preset": str(task.name),
         "train_config_hash": config_hash(policy.meta),
@@ -163,15 +164,20 @@ class OnnxPolicy:
         if self.meta.get("jugglerl_format") != EXPORT_FORMAT:
             raise ValueError(f"{path}: not exported by `jugglerl export` (format "
                              f"{self.meta.get('jugglerl_format')!r}, expected {EXPORT_FORMAT!r})")
-        if json.loads(self.meta.get("obs_layout", "[]")) != observation_names(width > POLICY_OBS_DIM):
+        if json.loads(self.meta.get("obs_layout", "[]")) != observation_names(*OBSERVATION_FEATURES[width]):
             raise ValueError(f"{path}: observation layout differs from this version's {width}-d layout")
         self.path = path
         self.obs_dim = int(width)
 
     @property
     def bounce_features(self) -> bool:
-        """The policy needs the bounce-memory features (the wider observation of ``OBS_WIDTHS``)."""
-        return self.obs_dim == OBS_WIDTHS[1]
+        """The policy needs the bounce-memory features (26-d or 28-d)."""
+        return OBSERVATION_FEATURES[self.obs_dim][0]
+
+    @property
+    def apex_features(self) -> bool:
+        """The policy needs the apex features too (28-d)."""
+        return OBSERVATION_FEATURES[self.obs_dim][1]
 
     @property
     def preset(self) -> str:

@@ -190,8 +190,10 @@ class ControlRows:
         self._delays: list[deque[tuple[int, int]]] = [deque() for _ in range(n)]
         # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
         # code as training, task/bounce_memory.py), updated once per control cycle
-        bounce = getattr(policy if row_policies is None else row_policies[0], "bounce_features", False)
-        self.observation = StreamObservation(bounce, self.period, task.sim.quad.gravity, n)
+        first = policy if row_policies is None else row_policies[0]
+        self.observation = StreamObservation(getattr(first, "bounce_features", False), self.period,
+                                             task.sim.quad.gravity, n,
+                                             apex_features=getattr(first, "apex_features", False))
 
     def failsafe_counts(self, row: int = 0) -> dict[str, int]:
         """Failsafe cycles of ``row`` by reason."""

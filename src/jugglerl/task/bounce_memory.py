@@ -1,4 +1,5 @@
-"""Memory of the last bounces, built from the observation stream: an online restitution estimate.
+"""Memory of the last bounces, built from the observation stream: an online restitution estimate
+and the height of the last apex.
 
 A policy that sees only the current 24-d observation cannot tell a bouncy racket from a dull one
 before it hits, so it learns one hit strength (docs/training.md). This module gives it what MBPP
@@ -25,6 +26,17 @@ index  name                meaning
 24     bounce_seen         1 after the episode's first bounce, else 0
 25     bounce_restitution  restitution estimate (0 before the first bounce)
 ====== =================== ==============================================
+
+The apex features (``TaskConfig.apex_features``, 2 more columns, only with the bounce features) tell the
+policy how high its last hit sent the ball, so that it can correct the next one (feedback on the apex
+error, which the restitution estimate alone leaves to the policy to infer). An apex is a step in which
+the ball's vertical velocity turns from v0 > 0 to v1 <= 0 while the ball is more than ``apex_min_rel_z``
+above the drone; its height is the ballistic peak from the step's start, z0 + min(v0, g dt)^2 / (2 g).
+
+====== =================== ==============================================
+26     apex_seen           1 after the episode's first apex, else 0
+27     last_apex_z         height of the last apex, world z in m (0 before)
+====== =================== ==============================================
 """
 
 from __future__ import annotations
@@ -33,7 +45,15 @@ from dataclasses import dataclass
 
 import torch
 
-from jugglerl.task.interface import BOUNCE_FEATURE_DIM, BOUNCE_FEATURE_NAMES, OBS_NAMES, OBS_SLICES, POLICY_OBS_DIM
+from jugglerl.task.interface import (
+    APEX_FEATURE_NAMES,
+    BOUNCE_FEATURE_DIM,
+    BOUNCE_FEATURE_NAMES,
+    OBS_NAMES,
+    OBS_SLICES,
+    POLICY_OBS_DIM,
+    observation_width,
+)
 
 __all__ = ["BOUNCE_FEATURE_DIM", "BOUNCE_FEATURE_NAMES", "BounceMemory", "BounceMemoryConfig", "StreamObservation",
            "observation_names", "update_bounce_memory"]
@@ -42,6 +62,7 @@ __all__ = ["BOUNCE_FEATURE_DIM", "BOUNCE_FEATURE_NAMES", "BounceMemory", "Bounce
 _QUAD_VZ = OBS_SLICES["quad_vel"].start + 2
 _BALL_VZ = OBS_SLICES["ball_vel"].start + 2
 _REL_Z = OBS_SLICES["rel_pos"].start + 2
+_BALL_Z = OBS_SLICES["ball_pos"].start + 2
 
 
 @dataclass(frozen=True)
@@ -56,6 +77,8 @@ class BounceMemoryConfig:
     """Weight of the newest bounce in the running estimate (1 = last bounce only)."""
     min_approach: float = 0.5
     """Bounces approaching slower than this (m/s) are ignored (the ratio is ill-conditioned)."""
+    apex_min_rel_z: float = 0.2
+    """An apex counts only with the ball more than this far above the drone's CoG, m (not a dribble)."""
 
 
 @dataclass
@@ -66,25 +89,37 @@ class BounceMemory:
     """1.0 after the first bounce of the episode."""
     restitution: torch.Tensor
     """Running drop-test restitution estimate (0 before the first bounce)."""
+    apex_seen: torch.Tensor
+    """1.0 after the first apex of the episode."""
+    last_apex: torch.Tensor
+    """Height of the last apex, world z in m (0 before the first)."""
 
     @staticmethod
     def initial(n: int, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32) -> BounceMemory:
         z = torch.zeros(n, device=device, dtype=dtype)
-        return BounceMemory(seen=z, restitution=z.clone())
+        return BounceMemory(seen=z, restitution=z.clone(), apex_seen=z.clone(), last_apex=z.clone())
 
     def where(self, mask: torch.Tensor, other: BounceMemory) -> BounceMemory:
         """Rows of ``other`` where (N,) bool ``mask``, else rows of self."""
-        return BounceMemory(seen=torch.where(mask, other.seen, self.seen),
-                            restitution=torch.where(mask, other.restitution, self.restitution))
+        return BounceMemory(*(torch.where(mask, o, m) for o, m in zip(other.fields(), self.fields(), strict=True)))
 
-    def features(self) -> torch.Tensor:
-        """(N, 2) features in BOUNCE_FEATURE_NAMES order."""
-        return torch.stack((self.seen, self.restitution), dim=-1)
+    def fields(self) -> tuple[torch.Tensor, ...]:
+        """The (N,) fields in declaration order."""
+        return self.seen, self.restitution, self.apex_seen, self.last_apex
+
+    def rows(self, r) -> BounceMemory:
+        """The memory of rows ``r`` (an index tensor or a slice)."""
+        return BounceMemory(*(f[r] for f in self.fields()))
+
+    def features(self, apex: bool = False) -> torch.Tensor:
+        """(N, 2) features in BOUNCE_FEATURE_NAMES order, (N, 4) with the APEX_FEATURE_NAMES (``apex``)."""
+        return torch.stack(self.fields() if apex else (self.seen, self.restitution), dim=-1)
 
 
 def update_bounce_memory(mem: BounceMemory, prev_obs: torch.Tensor, obs: torch.Tensor, dt: float,
-                         gravity: float, cfg: BounceMemoryConfig | None = None) -> BounceMemory:
-    """Advance the memory by one step. prev_obs, obs: (N, >=24) consecutive policy observations."""
+                         gravity: float, cfg: BounceMemoryConfig | None = None, apex: bool = True) -> BounceMemory:
+    """Advance the memory by one step. prev_obs, obs: (N, >=24) consecutive policy observations.
+    ``apex=False`` leaves the apex fields as they are (a policy without the apex features)."""
     cfg = cfg or BounceMemoryConfig()
     v0, v1 = prev_obs[:, _BALL_VZ], obs[:, _BALL_VZ]
     rel_z = prev_obs[:, _REL_Z]
@@ -92,33 +127,46 @@ def update_bounce_memory(mem: BounceMemory, prev_obs: torch.Tensor, obs: torch.T
     bounce = (v1 - v0 > cfg.jump) & (rel_z > 0.0) & (rel_z < cfg.max_rel_z) & (approach > cfg.min_approach)
     e = ((v1 - v0 + gravity * dt) / approach.clamp_min(cfg.min_approach) - 1.0).clamp(0.0, 1.2)
     avg = torch.where(mem.seen > 0, (1.0 - cfg.alpha) * mem.restitution + cfg.alpha * e, e)
-    return BounceMemory(seen=torch.where(bounce, torch.ones_like(mem.seen), mem.seen),
-                        restitution=torch.where(bounce, avg, mem.restitution))
+    seen = torch.where(bounce, torch.ones_like(mem.seen), mem.seen)
+    restitution = torch.where(bounce, avg, mem.restitution)
+    if not apex:
+        return BounceMemory(seen, restitution, mem.apex_seen, mem.last_apex)
+    # apex: the vertical velocity turns from up to down while the ball is well above the drone
+    at_apex = (v0 > 0.0) & (v1 <= 0.0) & (rel_z > cfg.apex_min_rel_z)
+    rise = v0.clamp(0.0, gravity * dt)
+    peak = prev_obs[:, _BALL_Z] + rise * rise / (2.0 * gravity)
+    return BounceMemory(seen, restitution, torch.where(at_apex, torch.ones_like(mem.apex_seen), mem.apex_seen),
+                        torch.where(at_apex, peak, mem.last_apex))
 
 
-def observation_names(bounce_features: bool) -> list[str]:
-    """Names of the policy observation entries, in order (24, or 26 with the bounce features)."""
-    return list(OBS_NAMES) + (list(BOUNCE_FEATURE_NAMES) if bounce_features else [])
+def observation_names(bounce_features: bool, apex_features: bool = False) -> list[str]:
+    """Names of the policy observation entries, in order (24, 26 with the bounce features, 28 with the
+    apex features too)."""
+    observation_width(bounce_features, apex_features)  # apex without bounce: ValueError
+    return (list(OBS_NAMES) + (list(BOUNCE_FEATURE_NAMES) if bounce_features else [])
+            + (list(APEX_FEATURE_NAMES) if apex_features else []))
 
 
 class StreamObservation:
     """Stateful observation builder for ``num`` streams of 24-d observations (the deployment runtime, the
-    twin's batched runtimes): appends the bounce features when ``bounce_features``, else passes the
-    observation through.
+    twin's batched runtimes): appends the bounce features when ``bounce_features`` (and the apex features
+    when ``apex_features``), else passes the observation through.
 
-    ``__call__(obs24 (num, 24)) -> (num, 24|26)``, or with ``rows`` (k distinct row indices) the k streams
-    that tick now: ``obs24`` (k, 24) -> (k, 24|26), each stream on its own clock. A stream's
+    ``__call__(obs24 (num, 24)) -> (num, 24|26|28)``, or with ``rows`` (k distinct row indices) the k
+    streams that tick now: ``obs24`` (k, 24) -> (k, 24|26|28), each stream on its own clock. A stream's
     consecutive calls are ``dt`` s apart. ``reset()`` clears the memory (a new trial).
     """
 
     def __init__(self, bounce_features: bool, dt: float, gravity: float, num: int = 1,
-                 cfg: BounceMemoryConfig | None = None) -> None:
+                 cfg: BounceMemoryConfig | None = None, apex_features: bool = False) -> None:
+        observation_width(bounce_features, apex_features)  # apex without bounce: ValueError
         self.bounce_features, self.dt, self.gravity, self.num, self.cfg = bounce_features, dt, gravity, num, cfg
+        self.apex_features = apex_features
         self.reset()
 
     @property
     def width(self) -> int:
-        return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if self.bounce_features else 0)
+        return observation_width(self.bounce_features, self.apex_features)
 
     def reset(self) -> None:
         self.memory = BounceMemory.initial(self.num)
@@ -133,11 +181,12 @@ class StreamObservation:
         is_numpy = not isinstance(obs24, torch.Tensor)
         t = torch.as_tensor(obs24, dtype=torch.float32)
         r = slice(None) if rows is None else torch.as_tensor(rows, dtype=torch.long)
-        mem = BounceMemory(seen=self.memory.seen[r], restitution=self.memory.restitution[r])
+        mem = self.memory.rows(r)
         # a stream's first call has nothing to compare with: its memory stays as it is
         mem = mem.where(self._has_prev[r], update_bounce_memory(mem, self._prev[r], t, self.dt, self.gravity,
-                                                                self.cfg))
-        self.memory.seen[r], self.memory.restitution[r] = mem.seen, mem.restitution
+                                                                self.cfg, apex=self.apex_features))
+        for stored, new in zip(self.memory.fields(), mem.fields(), strict=True):
+            stored[r] = new
         self._prev[r], self._has_prev[r] = t, True
-        out = torch.cat((t, mem.features().to(t.dtype)), dim=-1)
+        out = torch.cat((t, mem.features(self.apex_features).to(t.dtype)), dim=-1)
         return out.numpy() if is_numpy else out

@@ -187,8 +187,13 @@ class TaskConfig:
     bounce_features: bool = False
     """Append the bounce-memory features (online restitution estimate, task/bounce_memory.py) to the
     policy observation: 26-d instead of the paper's 24-d."""
+    apex_features: bool = False
+    """Also append the apex features (the height of the ball's last apex, task/bounce_memory.py): 28-d.
+    Needs ``bounce_features``. Not in the paper: feedback on the apex error for the next hit."""
 
     def __post_init__(self) -> None:
+        if self.apex_features and not self.bounce_features:
+            raise ValueError("TaskConfig.apex_features needs bounce_features (--task bounce_features=true)")
         if self.episode_length < 1:
             raise ValueError(f"TaskConfig.episode_length must be >= 1 (got {self.episode_length})")
         for name in ("contact_window", "apex_window", "quad_z_bounds", "ball_z_bounds"):
@@ -242,7 +247,8 @@ class TaskConfig:
 
     @property
     def policy_obs_dim(self) -> int:
-        """Width of the policy observation: 24 (the paper's), + 2 with ``bounce_features``."""
+        """Width of the policy observation: 24 (the paper's), + 2 with ``bounce_features``, + 2 more with
+        ``apex_features``."""
         from jugglerl.task.interface import policy_obs_dim
 
         return policy_obs_dim(self)

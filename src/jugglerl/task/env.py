@@ -138,7 +138,7 @@ class JuggleEnv:
         return self.observations()
 
     def observations(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Current (policy obs (N, D), critic obs (N, D + 1|3)); D = ``cfg.policy_obs_dim`` (24 or 26)."""
+        """Current (policy obs (N, D), critic obs (N, D + 1|3)); D = ``cfg.policy_obs_dim`` (24, 26 or 28)."""
         return task_step.observe(self.cfg, self.task_state)
 
     def action_to_command(self, action: torch.Tensor) -> torch.Tensor:

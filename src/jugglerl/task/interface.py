@@ -18,6 +18,8 @@ index  quantity                        frame
 18:21  ball velocity                   world, m/s
 21:24  ball - drone relative position  world, m
 24:26  bounce features (optional)      see BOUNCE_FEATURE_NAMES
+26:28  apex features (optional, needs   see APEX_FEATURE_NAMES
+       the bounce features)
 ====== ============================== =====
 """
 
@@ -58,16 +60,38 @@ BOUNCE_FEATURE_NAMES = ("bounce_seen", "bounce_restitution")
 """Columns appended after the POLICY_OBS_DIM entries when ``TaskConfig.bounce_features`` is on
 (``task/bounce_memory.py``: 1 after the episode's first bounce; the online restitution estimate)."""
 BOUNCE_FEATURE_DIM = len(BOUNCE_FEATURE_NAMES)
+APEX_FEATURE_NAMES = ("apex_seen", "last_apex_z")
+"""Columns appended after the bounce features when ``TaskConfig.apex_features`` is on
+(``task/bounce_memory.py``: 1 after the episode's first apex; the height of the last apex, world z in m)."""
+APEX_FEATURE_DIM = len(APEX_FEATURE_NAMES)
+
+OBSERVATION_FEATURES: dict[int, tuple[bool, bool]] = {
+    POLICY_OBS_DIM: (False, False),
+    POLICY_OBS_DIM + BOUNCE_FEATURE_DIM: (True, False),
+    POLICY_OBS_DIM + BOUNCE_FEATURE_DIM + APEX_FEATURE_DIM: (True, True),
+}
+"""Policy observation width -> (bounce features, apex features): 24 (the paper's), 26, 28. The apex
+features come only with the bounce features, so a width names its features unambiguously (policy files
+and ONNX exports store only the width)."""
+
+
+def observation_width(bounce_features: bool, apex_features: bool = False) -> int:
+    """Width of the policy observation with these optional feature blocks (ValueError for apex without bounce)."""
+    if apex_features and not bounce_features:
+        raise ValueError("the apex features need the bounce features (--task bounce_features=true)")
+    return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if bounce_features else 0) + (APEX_FEATURE_DIM if apex_features else 0)
 
 
 def policy_obs_dim(cfg: TaskConfig) -> int:
-    """Width of ``cfg``'s policy observation: POLICY_OBS_DIM, + BOUNCE_FEATURE_DIM with the bounce features."""
-    return POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if cfg.bounce_features else 0)
+    """Width of ``cfg``'s policy observation: POLICY_OBS_DIM, + BOUNCE_FEATURE_DIM with the bounce features,
+    + APEX_FEATURE_DIM with the apex features."""
+    return observation_width(cfg.bounce_features, cfg.apex_features)
 
 
 def obs_names(cfg: TaskConfig) -> tuple[str, ...]:
     """Names of ``cfg``'s policy observation columns, in order."""
-    return (*OBS_NAMES, *(BOUNCE_FEATURE_NAMES if cfg.bounce_features else ()))
+    return (*OBS_NAMES, *(BOUNCE_FEATURE_NAMES if cfg.bounce_features else ()),
+            *(APEX_FEATURE_NAMES if cfg.apex_features else ()))
 
 
 def obs_part(obs: torch.Tensor, name: str) -> torch.Tensor:

@@ -51,7 +51,8 @@ class TaskState:
     episode_step: torch.Tensor
     """(N,) int64 control steps into the episode."""
     bounce: BounceMemory
-    """Memory of the episode's bounces (the bounce features; updated only with ``cfg.bounce_features``)."""
+    """Memory of the episode's bounces and apexes (the bounce and apex features; updated only with
+    ``cfg.bounce_features``)."""
     seen: torch.Tensor | None = None
     """(N, POLICY_OBS_DIM) what the policy perceives of the current state (``cfg.perception`` on), or
     None: the true observation (task/perception.py)."""
@@ -139,14 +140,14 @@ def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.d
 
 
 def observe(cfg: TaskConfig, state: TaskState, base: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """(policy obs (N, D), critic obs (N, D + 1|3)) of ``state``; D = ``cfg.policy_obs_dim`` (24, or 26
-    with the bounce features). ``base``: the state's true (N, POLICY_OBS_DIM) part if already built.
-    The policy sees ``state.seen`` where perception is on; the critic always sees the truth."""
+    """(policy obs (N, D), critic obs (N, D + 1|3)) of ``state``; D = ``cfg.policy_obs_dim`` (24, 26
+    with the bounce features, 28 with the apex features too). ``base``: the state's true (N, POLICY_OBS_DIM)
+    part if already built. The policy sees ``state.seen`` where perception is on; the critic always sees the truth."""
     s = state.sim
     true = policy_observation(s.pos, s.quat, s.vel, s.ball_pos, s.ball_vel) if base is None else base
     obs = true if state.seen is None else state.seen
     if cfg.bounce_features:
-        features = state.bounce.features()
+        features = state.bounce.features(cfg.apex_features)
         obs = torch.cat((obs, features), dim=-1)
         true = obs if state.seen is None else torch.cat((true, features), dim=-1)
     progress = state.episode_step.to(obs.dtype) / cfg.episode_length
@@ -202,7 +203,8 @@ def step_outcome(cfg: TaskConfig, state: TaskState, action: torch.Tensor, sim: S
     if cfg.bounce_features or state.seen is not None:
         prev_base = policy_observation(prev.pos, prev.quat, prev.vel, prev.ball_pos, prev.ball_vel)
         if cfg.bounce_features and state.seen is None:
-            bounce = update_bounce_memory(state.bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity)
+            bounce = update_bounce_memory(state.bounce, prev_base, base, cfg.control_dt, cfg.sim.quad.gravity,
+                                          apex=cfg.apex_features)
     transition = Transition(reward, terms, terminated, truncated, causes, ev, contacts, action, base)
     return Outcome(transition, tracker, episode_step, prev_base, bounce)
 
@@ -235,7 +237,8 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one
         seen = perceive(cfg.perception, out.transition.obs_base, out.prev_base, state.obs_delay, gen)
         if cfg.bounce_features:
-            bounce = update_bounce_memory(bounce, state.seen, seen, cfg.control_dt, cfg.sim.quad.gravity)
+            bounce = update_bounce_memory(bounce, state.seen, seen, cfg.control_dt, cfg.sim.quad.gravity,
+                                          apex=cfg.apex_features)
     new = TaskState(sim=sim, tracker=out.tracker, prev_action=action, episode_step=out.episode_step,
                     bounce=bounce, seen=seen, obs_delay=state.obs_delay)
     return new, out.transition

@@ -24,10 +24,11 @@ import torch
 from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
-from jugglerl.task.interface import ACTION_DIM, BOUNCE_FEATURE_DIM, POLICY_OBS_DIM
+from jugglerl.task.interface import ACTION_DIM, OBSERVATION_FEATURES, POLICY_OBS_DIM, observation_width
 
-OBS_DIMS = (POLICY_OBS_DIM, POLICY_OBS_DIM + BOUNCE_FEATURE_DIM)
-"""Observation widths a policy file may declare: the paper's 24, or 26 with the bounce features."""
+OBS_DIMS = tuple(OBSERVATION_FEATURES)
+"""Observation widths a policy file may declare: the paper's 24, 26 with the bounce features, 28 with the
+apex features too (``task.interface.OBSERVATION_FEATURES``)."""
 
 FORMAT = "jugglerl-policy-1"
 MAX_CONFIG_BYTES = 1_000_000
@@ -37,8 +38,8 @@ SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
 
 
 class Policy(torch.nn.Module):
-    """Deterministic policy: (N, D) observations -> (N, 4) actions in [-1, 1] (D = 24, or 26 with the
-    bounce features; see :meth:`observation_overrides`)."""
+    """Deterministic policy: (N, D) observations -> (N, 4) actions in [-1, 1] (D = 24, 26 with the
+    bounce features, 28 with the apex features too; see :meth:`observation_overrides`)."""
 
     def __init__(self, hidden_dims: list[int], activation: str, obs_dim: int = POLICY_OBS_DIM,
                  meta: dict | None = None) -> None:
@@ -63,12 +64,17 @@ class Policy(torch.nn.Module):
 
     @property
     def bounce_features(self) -> bool:
-        """The policy was trained on the observation with the bounce features (26-d)."""
-        return self.obs_dim == POLICY_OBS_DIM + BOUNCE_FEATURE_DIM
+        """The policy was trained on the observation with the bounce features (26-d or 28-d)."""
+        return OBSERVATION_FEATURES[self.obs_dim][0]
+
+    @property
+    def apex_features(self) -> bool:
+        """The policy was trained on the observation with the apex features too (28-d)."""
+        return OBSERVATION_FEATURES[self.obs_dim][1]
 
     def observation_overrides(self) -> dict:
         """Task observation settings this policy needs (see controllers.task_for_controller)."""
-        return {"bounce_features": self.bounce_features}
+        return {"bounce_features": self.bounce_features, "apex_features": self.apex_features}
 
 
 def save_policy(path: Path, runner, cfg, task, info: dict) -> None:
@@ -154,7 +160,8 @@ def _from_training_checkpoint(path: Path, blob: dict) -> dict:
     state = {k.removeprefix("actor."): v for k, v in blob["actor_state_dict"].items()}
     return {"format": FORMAT, "actor_state_dict": state, "hidden_dims": meta["train"]["hidden_dims"],
             "activation": meta["train"]["activation"],
-            "obs_dim": POLICY_OBS_DIM + (BOUNCE_FEATURE_DIM if meta["task"].get("bounce_features") else 0),
+            "obs_dim": observation_width(bool(meta["task"].get("bounce_features")),
+                                         bool(meta["task"].get("apex_features"))),
             "preset": meta["task"]["name"], "info": {"command": meta.get("command"), "seed": meta.get("seed")}}
 
 
