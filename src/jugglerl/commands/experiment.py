@@ -26,7 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--trials", type=int, default=10, help="trials per setting (default 10, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same trials")
     p.add_argument("--checkpoint", "--policy", dest="policy", default="default",
-                   help="'default' (the shipped policy), a policy.pt / model_*.pt (24-d or 26-d observation: the "
+                   help="'default' (the shipped policy), a policy.pt / model_*.pt (24-, 26- or 28-d observation: the "
                         "twin builds what the policy needs), or a policy.onnx (default: default)")
     p.add_argument("--twin", default="paper",
                    help=f"twin preset ({', '.join(sorted(TWIN_PRESETS))}) or a YAML twin config file (default paper)")
