@@ -19,10 +19,10 @@ from jugglerl.training.checkpoints import load_policy
 
 def _observations(n: int = 256) -> torch.Tensor:
     """Random observations and observations from the env (the distribution the policy sees), as wide
-    as the shipped `real` policy's input (24, or 26 with the bounce features)."""
+    as the shipped `real` policy's input (24, 26 with the bounce features, 28 with the apex features)."""
     policy = load_policy("default", preset="real")
     gen = torch.Generator().manual_seed(1)
-    task = TaskConfig.preset("real").with_overrides(bounce_features=policy.bounce_features)
+    task = TaskConfig.preset("real").with_overrides(**policy.observation_overrides())
     env = JuggleEnv(task, num_envs=n // 2, seed=3)
     env_obs = env.observations()[0]
     return torch.cat((torch.randn(n - n // 2, policy.obs_dim, generator=gen), env_obs), dim=0)

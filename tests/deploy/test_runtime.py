@@ -51,8 +51,8 @@ def test_fresh_state_gives_the_policys_ctbr_and_failsafe_covers_every_reason(onn
     cmd, row = rt.cycle(now_ns=t + 5_000_000)  # arrived 5 ms ago: fresh
     assert cmd.mode == MODE_CTBR and row["failsafe"] == 0
     obs = state_observation(STATE)
-    if policy.bounce_features:  # first observation of the stream: no bounce seen yet (features 0, 0)
-        obs = np.concatenate((obs, np.zeros((1, 2), dtype=np.float32)), axis=1)
+    if policy.bounce_features:  # first observation of the stream: no bounce or apex seen yet (features 0)
+        obs = np.concatenate((obs, np.zeros((1, policy.obs_dim - obs.shape[1]), dtype=np.float32)), axis=1)
     action = policy(obs)
     want = action_to_ctbr(torch.from_numpy(action), TASK)[0].numpy()
     np.testing.assert_allclose([cmd.thrust, *cmd.rates], want, rtol=1e-6)

@@ -49,7 +49,8 @@ def test_ideal_twin_is_the_simulator_env(onnx_policy):
     task = _task()
     task = replace(task, dr=replace(task.dr, restitution=()), episode_length=200)
     res = run_lockstep(replace(twin_preset("ideal"), trial_cap_s=4.0), task, lambda i: onnx_policy, 3, seed=5)
-    env = JuggleEnv(replace(task, bounce_features=onnx_policy.bounce_features), 3, seed=5)
+    env = JuggleEnv(replace(task, bounce_features=onnx_policy.bounce_features,
+                            apex_features=onnx_policy.apex_features), 3, seed=5)
     obs, _ = env.observations()
     hits = torch.zeros(3)
     alive = torch.ones(3, dtype=torch.bool)
