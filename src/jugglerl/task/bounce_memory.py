@@ -107,7 +107,7 @@ class BounceMemory:
         """The (N,) fields in declaration order."""
         return self.seen, self.restitution, self.apex_seen, self.last_apex
 
-    def rows(self, r) -> BounceMemory:
+    def rows(self, r: torch.Tensor | slice) -> BounceMemory:
         """The memory of rows ``r`` (an index tensor or a slice)."""
         return BounceMemory(*(f[r] for f in self.fields()))
 
