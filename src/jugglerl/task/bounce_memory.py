@@ -46,12 +46,11 @@ from dataclasses import dataclass
 import torch
 
 from jugglerl.task.interface import (
-    APEX_FEATURE_NAMES,
     BOUNCE_FEATURE_DIM,
     BOUNCE_FEATURE_NAMES,
-    OBS_NAMES,
     OBS_SLICES,
     POLICY_OBS_DIM,
+    observation_names,  # re-exported: the deployment side imports it from here
     observation_width,
 )
 
@@ -137,14 +136,6 @@ def update_bounce_memory(mem: BounceMemory, prev_obs: torch.Tensor, obs: torch.T
     peak = prev_obs[:, _BALL_Z] + rise * rise / (2.0 * gravity)
     return BounceMemory(seen, restitution, torch.where(at_apex, torch.ones_like(mem.apex_seen), mem.apex_seen),
                         torch.where(at_apex, peak, mem.last_apex))
-
-
-def observation_names(bounce_features: bool, apex_features: bool = False) -> list[str]:
-    """Names of the policy observation entries, in order (24, 26 with the bounce features, 28 with the
-    apex features too)."""
-    observation_width(bounce_features, apex_features)  # apex without bounce: ValueError
-    return (list(OBS_NAMES) + (list(BOUNCE_FEATURE_NAMES) if bounce_features else [])
-            + (list(APEX_FEATURE_NAMES) if apex_features else []))
 
 
 class StreamObservation:

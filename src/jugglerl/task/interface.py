@@ -88,10 +88,17 @@ def policy_obs_dim(cfg: TaskConfig) -> int:
     return observation_width(cfg.bounce_features, cfg.apex_features)
 
 
+def observation_names(bounce_features: bool, apex_features: bool = False) -> list[str]:
+    """Names of the policy observation columns with these optional feature blocks, in order (24, 26 with
+    the bounce features, 28 with the apex features too; ValueError for apex without bounce)."""
+    observation_width(bounce_features, apex_features)
+    return [*OBS_NAMES, *(BOUNCE_FEATURE_NAMES if bounce_features else ()),
+            *(APEX_FEATURE_NAMES if apex_features else ())]
+
+
 def obs_names(cfg: TaskConfig) -> tuple[str, ...]:
     """Names of ``cfg``'s policy observation columns, in order."""
-    return (*OBS_NAMES, *(BOUNCE_FEATURE_NAMES if cfg.bounce_features else ()),
-            *(APEX_FEATURE_NAMES if cfg.apex_features else ()))
+    return tuple(observation_names(cfg.bounce_features, cfg.apex_features))
 
 
 def obs_part(obs: torch.Tensor, name: str) -> torch.Tensor:
