@@ -134,3 +134,50 @@ def test_low_restitution_mixture_bad_values() -> None:
                 ["dr.restitution_low=0.6,1.5"]):
         with pytest.raises(ValueError, match="restitution_low"):
             apply_task_overrides(base, bad)
+
+
+def test_mixture_start_is_a_curriculum_over_the_envs_control_steps() -> None:
+    import torch
+
+    from jugglerl.task.env import JuggleEnv
+    from jugglerl.task.overrides import apply_task_overrides
+    from jugglerl.task.step import sample_initial_state
+
+    base = TaskConfig.preset("real")
+    mix = apply_task_overrides(base, ["dr.ball_z_short=2.5,2.8", "dr.ball_z_short_prob=0.5"])
+    late = apply_task_overrides(mix, ["dr.ball_z_short_start=3"])
+
+    def draw(cfg: TaskConfig, step: int | None):
+        return sample_initial_state(cfg, 256, torch.Generator().manual_seed(4), torch.device("cpu"), control_step=step)
+
+    plain, on = draw(base, None), draw(mix, None)
+    assert float(on.ball_pos[:, 2].max()) >= 2.5  # the mixture draws (p = 0.5 of 256)
+    # before its start: the main range only, every field as without the mixture (the coin is still tossed,
+    # so the draws after it are those of the mixture's config)
+    before = draw(late, 2)
+    assert float(before.ball_pos[:, 2].max()) <= base.dr.ball_z[1]
+    assert torch.equal(before.ball_pos, plain.ball_pos) and torch.equal(before.e_sweet, plain.e_sweet)
+    # from its start on (and with no step given: evaluation, the twin): the mixture's draws exactly
+    for step in (3, 10_000, None):
+        assert torch.equal(draw(late, step).ball_pos, on.ball_pos)
+    # the env counts its steps and hands them to every reset
+    env = JuggleEnv(late, 64, seed=0)
+    assert env.control_steps == 0 and float(env.state.ball_pos[:, 2].max()) <= base.dr.ball_z[1]
+    hover = env.hover_action.expand(64, -1)
+    for _ in range(2):
+        env.step(hover)
+    assert env.control_steps == 2
+    env.control_steps = 3  # past the start (what a resumed run sets): resets draw the mixture
+    env.reset()
+    assert float(env.state.ball_pos[:, 2].max()) >= 2.5
+
+
+def test_mixture_start_bad_values() -> None:
+    from jugglerl.task.overrides import apply_task_overrides
+
+    base = TaskConfig.preset("real")
+    for bad in ("-1", "1.5", "nan", "inf", "true"):
+        with pytest.raises(ValueError, match="ball_z_short_start"):
+            apply_task_overrides(base, [f"dr.ball_z_short_start={bad}"])
+    with pytest.raises(ValueError, match="restitution_low_start"):
+        apply_task_overrides(base, ["dr.restitution_low_start=-5"])

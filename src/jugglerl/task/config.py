@@ -74,6 +74,10 @@ class DomainRandomization:
     empty (a fixed restitution)."""
     restitution_low_prob: float = 0.0
     """Probability that a reset draws R_s from ``restitution_low`` (0 = off)."""
+    restitution_low_start: int = 0
+    """Control steps of the env (``JuggleEnv.step`` calls; 16 per training iteration by default) before
+    ``restitution_low`` is drawn at all: a curriculum, the main range only while the basic task is
+    learnt (0 = from the start)."""
     ball_z: Range = (1.5, 2.0)
     """Ball release height (nominal: ``release_height``)."""
     ball_z_short: Range = ()
@@ -82,6 +86,9 @@ class DomainRandomization:
     drops (hard first catches) are common in training. Ignored when ``ball_z`` is empty (fixed release)."""
     ball_z_short_prob: float = 0.0
     """Probability that a reset draws its release height from ``ball_z_short`` (0 = off)."""
+    ball_z_short_start: int = 0
+    """Control steps of the env before ``ball_z_short`` is drawn at all (as ``restitution_low_start``;
+    0 = from the start)."""
     ball_xy: Range = (-0.07, 0.07)
     """Ball release x and y (nominal 0)."""
     quad_z: Range = (0.9, 1.1)
@@ -125,12 +132,13 @@ class Perception:
         return bool(self.delay_steps) or any(getattr(self, f) > 0 for f in NOISE_BLOCKS)
 
 
-DR_MIXTURES = {"ball_z": ("ball_z_short", "ball_z_short_prob"),
-               "restitution": ("restitution_low", "restitution_low_prob")}
-"""DomainRandomization main range -> (second range, probability of drawing from it): the mixtures a
-reset can draw from (``task.step.sample_initial_state``), each off while its probability is 0."""
+DR_MIXTURES = {"ball_z": ("ball_z_short", "ball_z_short_prob", "ball_z_short_start"),
+               "restitution": ("restitution_low", "restitution_low_prob", "restitution_low_start")}
+"""DomainRandomization main range -> (second range, probability of drawing from it, control step it
+starts at): the mixtures a reset can draw from (``task.step.sample_initial_state``), each off while its
+probability is 0."""
 
-DR_SCALARS = tuple(prob for _, prob in DR_MIXTURES.values())
+DR_SCALARS = tuple(f for _, prob, start in DR_MIXTURES.values() for f in (prob, start))
 """DomainRandomization fields that are numbers, not (lo, hi) ranges."""
 
 
@@ -221,7 +229,11 @@ class TaskConfig:
             rng = getattr(self.dr, fname)
             if rng and rng[0] <= 0:
                 raise ValueError(f"DomainRandomization.{fname} must be > 0 (got {rng})")
-        for second, prob in DR_MIXTURES.values():
+        for second, prob, start in DR_MIXTURES.values():
+            first = getattr(self.dr, start)
+            if isinstance(first, bool) or not isinstance(first, int) or first < 0:
+                raise ValueError(f"DomainRandomization.{start} must be a whole number of control steps >= 0 "
+                                 f"(got {first!r})")
             p = getattr(self.dr, prob)
             if not 0.0 <= p <= 1.0:  # also rejects nan
                 raise ValueError(f"DomainRandomization.{prob} must lie in [0, 1] (got {p})")

@@ -95,6 +95,9 @@ class JuggleEnv:
         self._physics = make_step(cfg.sim, compiled=compiled)
         self._outcome = task_step.make_outcome(compiled if compiled_task is None else compiled_task)
         self.hover_action = hover_action(cfg, self.device)
+        self.control_steps = 0
+        """Control steps run since construction (``step`` calls): when the DR mixtures' ``*_start``
+        curricula begin (a resumed training run sets it to the steps it has done)."""
         self.reset()
 
     # the task state, as attributes (views of ``task_state``) -----------------------------------
@@ -132,7 +135,7 @@ class JuggleEnv:
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Reset every env. Returns (policy obs (N, D), critic obs); D = ``cfg.policy_obs_dim``."""
         n, dev = self.num_envs, self.device
-        self.task_state = task_step.initial_state(self.cfg, n, self.generator, dev, self.dtype)
+        self.task_state = task_step.initial_state(self.cfg, n, self.generator, dev, self.dtype, self.control_steps)
         self._stats = {k: torch.zeros(n, device=dev) for k in EPISODE_STATS}
         self._term_sums = {k: torch.zeros(n, device=dev) for k in REWARD_TERMS}
         return self.observations()
@@ -152,7 +155,8 @@ class JuggleEnv:
         episode = self._accumulate(tr)
         final_obs, final_critic = task_step.observe(self.cfg, after, tr.obs_base)
         done = tr.done
-        self.task_state = task_step.reset_done(self.cfg, after, done, self.generator)
+        self.control_steps += 1
+        self.task_state = task_step.reset_done(self.cfg, after, done, self.generator, self.control_steps)
         keep = (~done).to(self.dtype)
         for d in (self._stats, self._term_sums):
             for k in d:

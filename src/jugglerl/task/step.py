@@ -119,11 +119,12 @@ class Transition:
 
 
 def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
-                  dtype: torch.dtype = torch.float32) -> TaskState:
+                  dtype: torch.dtype = torch.float32, control_step: int | None = None) -> TaskState:
     """N fresh episodes: initial states from the domain randomisation, fresh hit memory, hover as the
-    previous action, step 0, empty bounce memory. Draws from ``gen`` as ``sample_initial_state``, then
-    (``cfg.perception`` on) the observation latencies; the first perceived observation is the truth."""
-    sim = sample_initial_state(cfg, n, gen, device, dtype)
+    previous action, step 0, empty bounce memory. Draws from ``gen`` as ``sample_initial_state`` (with
+    ``control_step``), then (``cfg.perception`` on) the observation latencies; the first perceived
+    observation is the truth."""
+    sim = sample_initial_state(cfg, n, gen, device, dtype, control_step)
     seen = delay = None
     if cfg.perception.enabled:
         delay = sample_delay(cfg.perception, n, gen, device, dtype)
@@ -244,10 +245,12 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     return new, out.transition
 
 
-def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator) -> TaskState:
+def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator,
+               control_step: int | None = None) -> TaskState:
     """``state`` with the rows where ``done`` (N,) replaced by fresh episodes (samples all N from ``gen``,
-    so the random stream does not depend on which envs finished)."""
-    fresh = initial_state(cfg, state.num_envs, gen, state.sim.device, state.sim.dtype)
+    so the random stream does not depend on which envs finished; ``control_step`` as in
+    :func:`sample_initial_state`)."""
+    fresh = initial_state(cfg, state.num_envs, gen, state.sim.device, state.sim.dtype, control_step)
     return state.where(done, fresh)
 
 
@@ -260,9 +263,14 @@ def _uniform(rng: tuple[float, ...], nominal: float, n: int, gen: torch.Generato
 
 
 def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.device,
-                         dtype: torch.dtype = torch.float32) -> SimState:
+                         dtype: torch.dtype = torch.float32, control_step: int | None = None) -> SimState:
     """Sample N initial simulator states from the task's domain randomisation (drone level and
-    hovering, ball at rest)."""
+    hovering, ball at rest).
+
+    control_step: how many control steps the caller's env has run (``JuggleEnv.control_steps``); a
+    mixture whose ``*_start`` is above it draws from its main range only (its coin is still tossed, so
+    the random stream does not depend on it). None = every mixture on (evaluation, the twin).
+    """
     dr = cfg.dr
 
     def u(rng: tuple[float, ...], nominal: float) -> torch.Tensor:
@@ -282,10 +290,12 @@ def sample_initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: 
     nominal = {"ball_z": cfg.release_height, "restitution": cfg.sim.racket.e_sweet}
     if drawn.keys() != DR_MIXTURES.keys():  # a new mixture must say here which drawn field it replaces
         raise NotImplementedError(f"sample_initial_state draws mixtures for {sorted(drawn)}, not {sorted(DR_MIXTURES)}")
-    for main, (second, prob_field) in DR_MIXTURES.items():
+    for main, (second, prob_field, start_field) in DR_MIXTURES.items():
         prob = getattr(dr, prob_field)
         if getattr(dr, main) and prob > 0:
             pick = torch.rand(n, generator=gen, device=device, dtype=dtype) < prob
+            if control_step is not None and control_step < getattr(dr, start_field):
+                pick = torch.zeros_like(pick)
             drawn[main] = torch.where(pick, u(getattr(dr, second), nominal[main]), drawn[main])
     ball[:, 2] = drawn["ball_z"]
     e_sweet = drawn["restitution"]

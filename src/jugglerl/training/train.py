@@ -142,6 +142,7 @@ def train(
                                init_policy=not resume)
     if resume:
         runner.load_checkpoint(latest)
+        env.control_steps = runner.current_learning_iteration * cfg.steps_per_env  # DR curricula go on
         if rank == 0:  # the curve continues from the checkpoint: rows a killed run logged past it go
             last = CsvCurve.truncate(out / "curve.csv", runner.current_learning_iteration)
             if last is not None and runner.wall_offset_s == 0.0:  # a checkpoint without its wall time
