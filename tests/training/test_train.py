@@ -191,3 +191,26 @@ def test_finite_check_fast_path_is_exact() -> None:
     assert not _all_finite(y)
     huge = torch.full((8,), 3e38)  # finite values whose float32 sum overflows: still finite
     assert not torch.isfinite(huge.sum()) and _all_finite(huge)
+
+
+def test_resume_carries_the_dr_curricula_on(tmp_path, monkeypatch) -> None:
+    """A resumed run's env starts its control-step count where the checkpoint's iterations left it, so a
+    mixture's ``*_start`` (a curriculum over the env's steps) is not replayed from zero."""
+    import jugglerl.training.train as train_module
+
+    cfg = TrainConfig(num_envs=16, steps_per_env=4, num_minibatches=2, num_epochs=1, hidden_dims=(8,),
+                      save_interval=1, task_overrides=("dr.ball_z_short=2.0,2.8", "dr.ball_z_short_prob=0.5",
+                                                       "dr.ball_z_short_start=8"))
+    envs = []
+    build = train_module.build_runner
+
+    def recording_build(*args, **kwargs):
+        env, runner = build(*args, **kwargs)
+        envs.append(env)
+        return env, runner
+
+    monkeypatch.setattr(train_module, "build_runner", recording_build)
+    train(cfg, tmp_path / "run", iterations=3, progress=False)
+    assert envs[0].control_steps == 3 * 4
+    train(cfg, tmp_path / "run", iterations=1, progress=False, resume=True)
+    assert envs[1].control_steps == 4 * 4  # 3 iterations restored + 1 run
