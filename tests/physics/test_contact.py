@@ -343,3 +343,27 @@ def test_coulomb_friction_on_oblique_impact(mu: float, expected_vx: float) -> No
     assert ev.contact.any()
     assert abs(float(state.ball_vel[0, 0]) - expected_vx) < 1e-9
     assert abs(float(state.ball_vel[0, 2]) - 0.82 * 3.0) < 1e-9
+
+
+def test_first_contact_is_the_earliest_substep_and_zero_without_one() -> None:
+    """``ContactEvents.first`` against the argmax + gather it replaced, on random contact patterns with
+    several contacts in a step (the earliest sub-step wins) and rows without any (zeros)."""
+    from jugglerl.physics.state import ContactEvents
+
+    gen = torch.Generator().manual_seed(0)
+    n, s = 257, 4
+    contact = torch.rand(n, s, generator=gen) < 0.3
+    contact[:5] = False  # rows without a contact
+    contact[5] = True  # a contact in every sub-step
+
+    def field(*shape):
+        return torch.where(contact.view(n, s, *([1] * (len(shape) - 2))), torch.randn(*shape, generator=gen), 0.0)
+
+    ev = ContactEvents(contact=contact, position=field(n, s, 2), radius=field(n, s), relative_speed=field(n, s),
+                       restitution=field(n, s), world_position=field(n, s, 3))
+    idx = torch.argmax(contact.to(torch.int8), dim=1)
+    ar = torch.arange(n)
+    expected = (ev.radius[ar, idx], ev.relative_speed[ar, idx], ev.restitution[ar, idx], ev.world_position[ar, idx])
+    for got, want in zip(ev.first(), expected, strict=True):
+        assert torch.equal(got, want)
+    assert torch.equal(ev.first()[3][:5], torch.zeros(5, 3)) and int(idx[5]) == 0

@@ -118,7 +118,14 @@ class ContactEvents:
 
         Values are zero where there was no contact in the step.
         """
-        idx = torch.argmax(self.contact.to(torch.int8), dim=1)
-        ar = torch.arange(self.contact.shape[0], device=self.contact.device)
-        return (self.radius[ar, idx], self.relative_speed[ar, idx], self.restitution[ar, idx],
-                self.world_position[ar, idx])
+        # a select per sub-step, the earliest contact last (so it wins): elementwise, which a compiled
+        # task step fuses into its loop (an argmax + gather did not vectorise: ~0.5 ms at 4096 envs)
+        c = self.contact
+        out = [torch.zeros_like(self.radius[:, 0]), torch.zeros_like(self.relative_speed[:, 0]),
+               torch.zeros_like(self.restitution[:, 0]), torch.zeros_like(self.world_position[:, 0])]
+        for s in reversed(range(c.shape[1])):
+            hit, hit3 = c[:, s], c[:, s].unsqueeze(-1)
+            out = [torch.where(hit, self.radius[:, s], out[0]), torch.where(hit, self.relative_speed[:, s], out[1]),
+                   torch.where(hit, self.restitution[:, s], out[2]),
+                   torch.where(hit3, self.world_position[:, s], out[3])]
+        return out[0], out[1], out[2], out[3]
