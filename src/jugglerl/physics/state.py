@@ -120,12 +120,11 @@ class ContactEvents:
         """
         # a select per sub-step, the earliest contact last (so it wins): elementwise, which a compiled
         # task step fuses into its loop (an argmax + gather did not vectorise: ~0.5 ms at 4096 envs)
-        c = self.contact
-        out = [torch.zeros_like(self.radius[:, 0]), torch.zeros_like(self.relative_speed[:, 0]),
-               torch.zeros_like(self.restitution[:, 0]), torch.zeros_like(self.world_position[:, 0])]
-        for s in reversed(range(c.shape[1])):
-            hit, hit3 = c[:, s], c[:, s].unsqueeze(-1)
-            out = [torch.where(hit, self.radius[:, s], out[0]), torch.where(hit, self.relative_speed[:, s], out[1]),
-                   torch.where(hit, self.restitution[:, s], out[2]),
-                   torch.where(hit3, self.world_position[:, s], out[3])]
-        return out[0], out[1], out[2], out[3]
+        def first_of(x: torch.Tensor) -> torch.Tensor:
+            out = torch.zeros_like(x[:, 0])
+            for s in reversed(range(x.shape[1])):
+                out = torch.where(self.contact[:, s].view(-1, *([1] * (x.dim() - 2))), x[:, s], out)
+            return out
+
+        return (first_of(self.radius), first_of(self.relative_speed), first_of(self.restitution),
+                first_of(self.world_position))
