@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="jugglerl",
         description="Quadrotor ball juggling with deep RL: simulate, train, evaluate, watch.",
         epilog="Every command has --help. Shared conventions: --json FILE|- (- : stdout), --no-progress on "
-               "long commands, --device cpu|cuda|cuda:N|auto, --threads (default 2), --seed.",
+               "long commands, --device cpu|cuda|cuda:N|auto, --threads (default 1), --seed.",
     )
     parser.add_argument("--version", action="version", version=f"jugglerl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -58,8 +58,9 @@ def _update_as(alg, cls, fused: bool = False, **attrs) -> dict:
             "count": int(alg.critic.obs_normalizer.count)}
 
 
+# float32: these tests compare FastPPO with rsl_rl's float32 arithmetic ('auto' picks bfloat16 on AMX CPUs)
 CFG = TrainConfig(num_envs=256, steps_per_env=8, num_minibatches=4, num_epochs=3, hidden_dims=(32, 32),
-                  threads=1, compiled_physics=False)
+                  threads=1, compiled_physics=False, update_precision="float32")
 
 
 @pytest.mark.parametrize("parallel", [False, True])
@@ -153,6 +154,47 @@ def test_update_precision_is_checked() -> None:
         TrainConfig(update_precision="bfloat16", fast_update=False)
     cfg = replace(CFG, update_precision="bfloat16")
     assert cfg.to_rsl_rl()["algorithm"]["update_precision"] == "bfloat16"
+
+
+def test_auto_update_precision_follows_the_cpus_bfloat16_tiles(monkeypatch: pytest.MonkeyPatch) -> None:
+    from jugglerl.training import config as config_module
+
+    for amx, expected in ((True, "bfloat16"), (False, "float32")):
+        monkeypatch.setattr(torch.cpu, "get_capabilities", lambda amx=amx: {"amx_bf16": amx, "avx512_bf16": True})
+        assert config_module.auto_update_precision("cpu") == expected
+        cfg = replace(CFG, update_precision="auto")
+        assert cfg.resolved("cpu").update_precision == expected
+        assert cfg.to_rsl_rl("cpu")["algorithm"]["update_precision"] == expected
+        # a GPU: not measured there, so float32
+        assert cfg.resolved("cuda").update_precision == "float32"
+        # an explicit choice is kept
+        assert replace(CFG, update_precision="float32").resolved("cpu").update_precision == "float32"
+        # rsl_rl's own update: float32 (no error for the default)
+        assert replace(cfg, fast_update=False).resolved("cpu").update_precision == "float32"
+    assert TrainConfig().update_precision in ("auto", "float32")  # the default is one of the documented ones
+
+
+def test_update_at_two_threads_uses_the_kernels_not_a_second_stream(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``parallel_actor_critic`` puts the critic on a second stream only at one torch thread; at two
+    the update's kernels use both (BENCHMARKS.md) -- and compute the same update."""
+    alg = _rollout_runner(CFG)
+    ref = _update_as(alg, PPO)
+    streams: list[int] = []
+    real_stream = FastPPO._stream
+    monkeypatch.setattr(FastPPO, "_stream", lambda self: streams.append(torch.get_num_threads()) or real_stream(self))
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        new = _update_as(alg, FastPPO, compile_update=False, parallel_actor_critic=True)
+        assert torch.get_num_threads() == 2 and streams == []  # no second stream, threads left as they were
+        torch.set_num_threads(1)
+        _update_as(alg, FastPPO, compile_update=False, parallel_actor_critic=True)
+        assert streams  # at one thread: the second stream (so the check above can fail)
+    finally:
+        torch.set_num_threads(threads)
+    assert torch.allclose(new["params"], ref["params"], atol=1e-6, rtol=1e-5)
+    for k in ("value", "surrogate", "entropy"):
+        assert new["losses"][k] == pytest.approx(ref["losses"][k], rel=1e-5, abs=1e-7), k
 
 
 def test_unsupported_configurations_fall_back_to_rsl_rl() -> None:

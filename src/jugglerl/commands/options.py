@@ -15,8 +15,8 @@ from typing import TextIO
 
 DEFAULT_THREADS = 1
 """torch CPU threads of every command that runs torch. One: on a 2-core machine two-thread kernels wait
-on each other whenever the other core is busy (BENCHMARKS.md, "Training throughput"), and training's PPO
-update already runs as two single-threaded streams."""
+on each other whenever the other core is busy (BENCHMARKS.md, "Training throughput"); at one thread
+training still uses both cores (the critic's share of its rollout and PPO update on a second stream)."""
 
 PRESET_NAMES = ("paper-sim", "real", "twin")
 """Task presets (``jugglerl.task.config.PRESETS``; a test keeps the two equal without importing torch here)."""

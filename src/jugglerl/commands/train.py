@@ -34,7 +34,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     add_device_arg(p)
     p.add_argument("--threads", type=int, default=None,
-                   help="torch CPU threads of the rollout (default 1; the PPO update runs two streams)")
+                   help="torch CPU threads (default 1: single-threaded kernels, the critic's work on a second "
+                        "stream; 2: two-thread kernels, faster on an idle machine, much slower when another "
+                        "job shares the cores: docs/training.md)")
     p.add_argument("--out", type=Path, default=None,
                    help="run FOLDER (checkpoints, policy.pt, config.yaml, curve.csv, logs) "
                         "(default runs/<preset>-s<seed>)")

@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import torch
 
 LOGGERS = ("tensorboard", "wandb", "neptune")
 """Experiment loggers (rsl_rl's writers); wandb and neptune also write the TensorBoard files."""
@@ -17,8 +21,21 @@ _WRITERS = {"wandb": "rsl_rl.utils.wandb_log_writer:WandbLogWriter",
             "neptune": "rsl_rl.utils.neptune_log_writer:NeptuneLogWriter"}
 """rsl_rl writer class for each non-default logger."""
 
-UPDATE_PRECISIONS = ("float32", "bfloat16")
-"""Valid ``TrainConfig.update_precision`` values."""
+UPDATE_PRECISIONS = ("auto", "float32", "bfloat16")
+"""Valid ``TrainConfig.update_precision`` values ('auto': see :func:`auto_update_precision`)."""
+
+
+def auto_update_precision(device: str | torch.device = "cpu") -> str:
+    """What ``update_precision='auto'`` runs on ``device``: 'bfloat16' on a CPU with AMX bfloat16 tiles
+    (``torch.cpu.get_capabilities()['amx_bf16']``: Intel Sapphire Rapids and later, where the bfloat16
+    update was measured faster with an unchanged learning curve: BENCHMARKS.md, issue 12), else
+    'float32' (CPUs without bfloat16 matrix units emulate it, slower; on GPUs it was not measured)."""
+    import torch  # here, not at import: building the CLI's parsers imports this module
+
+    if torch.device(device).type != "cpu":
+        return "float32"
+    caps = torch.cpu.get_capabilities() if hasattr(torch.cpu, "get_capabilities") else {}
+    return "bfloat16" if caps.get("amx_bf16") else "float32"
 
 
 @dataclass(frozen=True)
@@ -77,9 +94,11 @@ class TrainConfig:
     seed: int = 0
     """Seed for torch, the env generator and PPO."""
     threads: int = 1
-    """torch.set_num_threads for the run (CPU): the rollout's kernels. The fast update runs actor and
-    critic as two single-threaded streams whatever this is (``parallel_update``). Default 1: on a
-    shared 2-core CPU two-thread kernels collapse (BENCHMARKS.md, issue 12)."""
+    """torch.set_num_threads for the run (CPU). 1 (default): single-threaded kernels, and the fast update and
+    rollout put the critic's work on a second single-threaded stream (``parallel_update``, ``parallel_act``),
+    so a run still uses two cores and keeps its speed when another job shares them. 2 or more: every kernel
+    uses that many threads (the update's too), 1.2-1.35x faster end to end on an idle 2-core machine but
+    4-5x slower than 1 when one other busy process shares it (BENCHMARKS.md, issue 12)."""
     save_interval: int = 25
     """Iterations between checkpoints."""
     fast_update: bool = True
@@ -89,8 +108,9 @@ class TrainConfig:
     """``torch.compile`` the per-minibatch loss (forward + backward) of the fast update (compiles once
     per run, ~20-60 s on a 2-core CPU the first time, seconds from Inductor's on-disk cache)."""
     parallel_update: bool = True
-    """Fast update: the critic's loss and gradient on a second thread while the actor's run on the first
-    (two single-threaded streams instead of two-thread kernels; the same gradients)."""
+    """Fast update at ``threads=1`` on a CPU: the critic's loss and gradient on a second single-threaded
+    stream while the actor's run on the first (the same gradients). At ``threads`` >= 2 the update's
+    kernels use the threads instead."""
     fused_optimizer: bool = True
     """Fast update on CPU: Adam as one fused kernel per step (``torch.optim.Adam(fused=True)``, the same
     update rule) instead of a loop of ops per parameter tensor."""
@@ -100,12 +120,12 @@ class TrainConfig:
     parallel_act: bool = True
     """Fast update's rollout at ``threads=1`` on a CPU: the critic's forward (the values) on a second
     thread while the actor's runs on the first (the same values)."""
-    update_precision: str = "float32"
-    """Fast update: precision of the hidden layers' matrix products in the PPO losses, 'float32' (rsl_rl's
-    arithmetic) or 'bfloat16' (autocast: products in bfloat16, accumulated in float32; inputs, output
-    layers, losses, gradients and Adam stay float32). Not rsl_rl's arithmetic: the mean action and the
-    value differ by ~0.3 % rounding. Pays on CPUs with bfloat16 matrix units (AMX, AVX512-BF16;
-    BENCHMARKS.md, issue 12) and on GPUs; slower elsewhere."""
+    update_precision: str = "auto"
+    """Fast update: precision of the hidden layers' matrix products in the PPO losses: 'float32' (rsl_rl's
+    arithmetic), 'bfloat16' (autocast: products in bfloat16, accumulated in float32; inputs, output
+    layers, losses, gradients and Adam stay float32; the mean action and the value differ by ~0.3 %
+    rounding) or 'auto' (default): 'bfloat16' on a CPU with AMX bfloat16 tiles, else 'float32'
+    (:func:`auto_update_precision`; a run records what it resolved to). BENCHMARKS.md, issue 12."""
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""
@@ -142,8 +162,8 @@ class TrainConfig:
         if self.update_precision not in UPDATE_PRECISIONS:
             raise ValueError(f"TrainConfig.update_precision must be one of {', '.join(UPDATE_PRECISIONS)} "
                              f"(got {self.update_precision!r})")
-        if self.update_precision != "float32" and not self.fast_update:
-            raise ValueError("TrainConfig.update_precision other than 'float32' needs fast_update=true "
+        if self.update_precision == "bfloat16" and not self.fast_update:
+            raise ValueError("TrainConfig.update_precision='bfloat16' needs fast_update=true "
                              "(rsl_rl's own PPO.update runs in float32)")
         if self.logger not in LOGGERS:
             raise ValueError(f"TrainConfig.logger must be one of {', '.join(LOGGERS)} (got {self.logger!r})")
@@ -159,8 +179,18 @@ class TrainConfig:
             raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(PROFILES)}")
         return replace(TrainConfig(profile=name, **PROFILES[name]), **overrides)
 
-    def to_rsl_rl(self) -> dict:
-        """The OnPolicyRunner ``train_cfg`` dict."""
+    def resolved(self, device: str | torch.device = "cpu") -> TrainConfig:
+        """This config with machine-dependent choices made for ``device`` ('auto' update precision
+        -> :func:`auto_update_precision`); what a run's ``config.yaml`` records."""
+        if self.update_precision != "auto":
+            return self
+        # rsl_rl's own update (fast_update=False) runs in float32 only
+        return replace(self, update_precision=auto_update_precision(device) if self.fast_update else "float32")
+
+    def to_rsl_rl(self, device: str | torch.device = "cpu") -> dict:
+        """The OnPolicyRunner ``train_cfg`` dict (for ``device``: see :meth:`resolved`)."""
+        if self.update_precision == "auto":
+            return self.resolved(device).to_rsl_rl(device)
         mlp = {"class_name": "MLPModel", "hidden_dims": list(self.hidden_dims), "activation": self.activation,
                "obs_normalization": True}
         return {

@@ -5,9 +5,9 @@ schedule, checkpoints and export are used unchanged); only the minibatch loop of
 :meth:`rsl_rl.algorithms.PPO.update` is rewritten, for feed-forward ``MLPModel`` actor/critic with a
 ``GaussianDistribution`` (every other configuration -- recurrent models, RND, symmetry, other
 distributions, per-minibatch advantage normalisation, mixed precision -- falls back to rsl_rl's own
-``update``). ``update_precision='bfloat16'`` (opt-in, ``TrainConfig.update_precision``) runs the
-hidden layers of the losses under autocast: a rounding change, not rsl_rl's arithmetic. Per PPO
-update, the same maths as rsl_rl 5.5:
+``update``). ``update_precision='bfloat16'`` (``TrainConfig.update_precision``; its default 'auto' picks
+it on CPUs with AMX bfloat16 tiles) runs the hidden layers of the losses under autocast: a rounding
+change, not rsl_rl's arithmetic. Per PPO update, the same maths as rsl_rl 5.5:
 
 * one ``torch.randperm`` of the batch, shared by all epochs (as in rsl_rl); the rollout data are
   gathered into that order **once** per update with ``index_select`` (rsl_rl gathers every field of
@@ -64,8 +64,9 @@ class FastPPO(PPO):
 
     Args (in addition to rsl_rl's ``PPO``):
         compile_update: run the per-minibatch losses (forward + backward) through ``torch.compile``.
-        parallel_actor_critic: compute the critic's loss and gradient on a second thread while the
-            actor's run on the calling one (each single-threaded during the update).
+        parallel_actor_critic: on a CPU at one torch thread (``torch.get_num_threads() == 1``),
+            compute the critic's loss and gradient on a second single-threaded thread while the
+            actor's run on the calling one; at more threads the update's kernels use them instead.
         fused_optimizer: on CPU, replace rsl_rl's Adam by the same Adam with ``fused=True`` (one
             kernel per step for all parameters; same update rule and hyperparameters, same state
             layout in checkpoints).
@@ -262,12 +263,12 @@ class FastPPO(PPO):
     def update(self) -> dict[str, float]:
         """One PPO update over the stored rollout; returns the mean losses (rsl_rl's keys).
 
-        With ``parallel_actor_critic`` on a CPU, everything that touches only the critic runs on the
-        second thread while the actor's counterpart runs on the calling one: gathering its rollout
-        fields, its loss and gradient, its grad-norm clip and its normaliser update (with several
-        processes the clips wait for the gradient reduction and the normaliser updates, which
-        all-reduce, run one after the other, as in rsl_rl). Actor and critic share no
-        parameters, so this is the same arithmetic as one serial update.
+        With ``parallel_actor_critic`` on a CPU at one torch thread, everything that touches only the
+        critic runs on the second thread while the actor's counterpart runs on the calling one:
+        gathering its rollout fields, its loss and gradient, its grad-norm clip and its normaliser
+        update (with several processes the clips wait for the gradient reduction and the normaliser
+        updates, which all-reduce, run one after the other, as in rsl_rl). Actor and critic share no
+        parameters, so this is the same arithmetic as one serial update (which runs at more threads).
         """
         if not self.fast_path_supported():
             return super().update()
@@ -279,9 +280,11 @@ class FastPPO(PPO):
         actor, critic = self._raw_actor, self._raw_critic
         actor_loss_fn, critic_loss_fn = self._losses()
         adaptive = self.desired_kl is not None and self.schedule == "adaptive"
-        parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu"
-        clip_in_stream = not self.is_multi_gpu  # the critic clips its own gradient right after computing it
         threads = torch.get_num_threads()
+        # two single-threaded streams only where the kernels run single-threaded anyway: with more
+        # threads the kernels themselves use the cores (faster on an idle machine: BENCHMARKS.md)
+        parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu" and threads == 1
+        clip_in_stream = not self.is_multi_gpu  # the critic clips its own gradient right after computing it
         pool = self._stream() if parallel else None
         if pool is not None:
             torch.set_num_threads(1)

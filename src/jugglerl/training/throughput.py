@@ -52,9 +52,9 @@ def measure_training(
     log: Callable[[str], None] = lambda msg: None,
 ) -> list[dict]:
     """Time the training loop of each variant (see module docstring); one record per variant:
-    ``name, num_envs, threads, env_steps_per_s, rollout_s, update_s`` (medians, seconds per
-    iteration), ``rollout_env_steps_per_s``, ``first_s`` (warm-up incl. compile), ``speedup``,
-    ``rates`` (every round)."""
+    ``name, num_envs, threads, update_precision`` (as resolved), ``env_steps_per_s, rollout_s,
+    update_s`` (medians, seconds per iteration), ``rollout_env_steps_per_s``, ``first_s`` (warm-up incl.
+    compile), ``speedup``, ``rates`` (every round)."""
     if not variants:
         raise ValueError("measure_training: give at least one variant")
     for name, value in (("iterations", iterations), ("repeats", repeats), ("warmup", warmup)):
@@ -104,6 +104,7 @@ def measure_training(
             "compiled_physics": v.cfg.compiled_physics,
             "compiled_task": v.cfg.compiled_task,
             "compile_act": v.cfg.compile_act,
+            "update_precision": v.cfg.resolved(device).update_precision,
             "env_steps_per_s": statistics.median(x["rate"] for x in rounds),
             "rollout_s": rollout,
             "update_s": statistics.median(x["update"] for x in rounds),

@@ -60,12 +60,13 @@ def build_runner(cfg: TrainConfig, task: TaskConfig, device: str = "cpu", log_di
     Sets the torch CPU threads and the global seed (``cfg.seed + rank``); ``init_policy`` applies
     ``cfg.init_thrust_at_hover``. ``train`` and ``jugglerl bench --train`` build runs with this.
     """
+    cfg = cfg.resolved(device)
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
     env = JuggleEnv(task, cfg.num_envs, device=device, seed=cfg.seed + 1000 * rank, compiled=cfg.compiled_physics,
                     compiled_task=cfg.compiled_task)
-    runner = JuggleRunner(RslRlVecEnv(env), cfg.to_rsl_rl(), log_dir=log_dir, device=device,
+    runner = JuggleRunner(RslRlVecEnv(env), cfg.to_rsl_rl(device), log_dir=log_dir, device=device,
                           reward_scale=cfg.reward_scale)
     if init_policy and cfg.init_thrust_at_hover:
         _init_thrust_bias(runner, float(env.hover_action[0]))
@@ -118,6 +119,8 @@ def train(
     Raises FileExistsError if ``out`` holds a run and neither ``resume`` nor ``force`` is set.
     """
     out = Path(out)
+    auto_precision = cfg.update_precision == "auto"
+    cfg = cfg.resolved(device)  # config.yaml and policy.pt record what ran ('auto' made concrete)
     latest = out / "model_latest.pt"
     rank = int(os.getenv("RANK", "0"))
     _check_budget(iterations, minutes)
@@ -138,6 +141,11 @@ def train(
         raise FileNotFoundError(f"--resume: no checkpoint {latest}")
     if resume and rank == 0:
         read_run_config(out / "config.yaml")  # a truncated or partial run config stops the resume here
+    if auto_precision and rank == 0:  # 'auto' changes the update's rounding with the hardware: say so
+        why = ("this CPU multiplies bfloat16 on AMX tiles" if cfg.update_precision == "bfloat16" else
+               "no AMX bfloat16 tiles on this device" if cfg.fast_update else "rsl_rl's own update")
+        print(f"jugglerl train: PPO update in {cfg.update_precision} (update_precision=auto: {why}; "
+              "--set update_precision=float32|bfloat16 chooses)", file=sys.stderr)
     env, runner = build_runner(cfg, task, device, log_dir=str(out) if rank == 0 else None, rank=rank,
                                init_policy=not resume)
     if resume:
