@@ -214,3 +214,25 @@ def test_resume_carries_the_dr_curricula_on(tmp_path, monkeypatch) -> None:
     assert envs[0].control_steps == 3 * 4
     train(cfg, tmp_path / "run", iterations=1, progress=False, resume=True)
     assert envs[1].control_steps == 4 * 4  # 3 iterations restored + 1 run
+
+
+@pytest.mark.parametrize("amx", [True, False])
+def test_auto_update_precision_is_recorded_as_what_ran(tmp_path, monkeypatch, capsys, eager_training, amx):
+    """``update_precision='auto'`` (the default) is made concrete for the machine: config.yaml says
+    what ran, and the run says so on stderr."""
+    import yaml
+
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {"amx_bf16": amx})
+    cfg = TrainConfig(num_envs=16, steps_per_env=4, num_minibatches=2, num_epochs=1, hidden_dims=(8,), threads=1)
+    assert cfg.update_precision == "auto"
+    out = tmp_path / "run"
+    train(cfg, out, iterations=1, progress=False)
+    expected = "bfloat16" if amx else "float32"
+    meta = yaml.safe_load((out / "config.yaml").read_text())
+    assert meta["train"]["update_precision"] == expected
+    assert f"PPO update in {expected} (update_precision=auto" in capsys.readouterr().err
+    # an explicit choice is not 'auto': nothing to say
+    train(TrainConfig(num_envs=16, steps_per_env=4, num_minibatches=2, num_epochs=1, hidden_dims=(8,), threads=1,
+                      update_precision="float32"), tmp_path / "explicit", iterations=1, progress=False)
+    assert "update_precision=auto" not in capsys.readouterr().err
+    assert yaml.safe_load((tmp_path / "explicit" / "config.yaml").read_text())["train"]["update_precision"] == "float32"
