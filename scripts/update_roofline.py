@@ -10,8 +10,9 @@
 2. Times, single-threaded, only the matrix products one PPO update must compute for the default
    actor/critic MLPs: per minibatch of B samples and per linear layer the forward ``addmm``, the
    weight gradient and (except the first layer) the input gradient; epochs x minibatches of them.
-   Actor and critic run on two single-threaded streams in ``FastPPO``, so the floor of the update is
-   the slower of the two streams (and their sum on one core).
+   At one torch thread actor and critic run on two single-threaded streams in ``FastPPO``, so the
+   floor of the update is the slower of the two streams (and their sum on one core). The update is
+   timed in float32 (``update_precision='float32'``), the precision of the products timed here.
 3. Prints the update's remainder above that floor (elementwise work, optimiser, clipping, Python)
    and the update time a 2x end-to-end speed-up over the baseline would need with today's rollout.
 """
@@ -72,7 +73,7 @@ def main() -> int:
     p.add_argument("--json", default=None)
     p.add_argument("--bench-json", default=None, help="records of `jugglerl bench --train --baseline --json`")
     args = p.parse_args()
-    cfg = replace(TrainConfig(), num_envs=args.envs)
+    cfg = replace(TrainConfig(), num_envs=args.envs, update_precision="float32")
     task = apply_task_overrides(TaskConfig.preset(cfg.preset), list(cfg.training_task_overrides))
     if args.bench_json:
         with open(args.bench_json) as f:

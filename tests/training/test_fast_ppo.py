@@ -171,7 +171,7 @@ def test_auto_update_precision_follows_the_cpus_bfloat16_tiles(monkeypatch: pyte
         assert replace(CFG, update_precision="float32").resolved("cpu").update_precision == "float32"
         # rsl_rl's own update: float32 (no error for the default)
         assert replace(cfg, fast_update=False).resolved("cpu").update_precision == "float32"
-    assert TrainConfig().update_precision in ("auto", "float32")  # the default is one of the documented ones
+    assert TrainConfig().update_precision == "auto"  # the default (docs/training.md)
 
 
 def test_update_at_two_threads_uses_the_kernels_not_a_second_stream(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -236,3 +236,25 @@ def test_auto_update_precision_is_recorded_as_what_ran(tmp_path, monkeypatch, ca
                       update_precision="float32"), tmp_path / "explicit", iterations=1, progress=False)
     assert "update_precision=auto" not in capsys.readouterr().err
     assert yaml.safe_load((tmp_path / "explicit" / "config.yaml").read_text())["train"]["update_precision"] == "float32"
+
+
+def test_resume_keeps_the_update_precision_the_run_started_with(tmp_path, monkeypatch, capsys, eager_training):
+    """A run started in float32 (every run before 'auto') resumed with the default 'auto' on an AMX CPU
+    goes on in float32, not bfloat16."""
+    import yaml
+
+    from jugglerl.training.checkpoints import load_policy
+
+    monkeypatch.setattr(torch.cpu, "get_capabilities", lambda: {"amx_bf16": True})
+    small = {"num_envs": 16, "steps_per_env": 4, "num_minibatches": 2, "num_epochs": 1, "hidden_dims": (8,),
+             "threads": 1, "save_interval": 1}
+    out = tmp_path / "run"
+    train(TrainConfig(**small, update_precision="float32"), out, iterations=1, progress=False)
+    capsys.readouterr()
+    train(TrainConfig(**small), out, iterations=1, progress=False, resume=True)
+    assert "PPO update in float32 (update_precision=auto: the run being resumed used it" in capsys.readouterr().err
+    assert yaml.safe_load((out / "config_resume_1.yaml").read_text())["train"]["update_precision"] == "float32"
+    assert load_policy(out / "policy.pt").meta["info"]["update_precision"] == "float32"
+    # a fresh run with the same config chooses for itself
+    train(TrainConfig(**small), tmp_path / "fresh", iterations=1, progress=False)
+    assert load_policy(tmp_path / "fresh" / "policy.pt").meta["info"]["update_precision"] == "bfloat16"

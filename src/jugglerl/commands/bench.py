@@ -191,15 +191,17 @@ def _run_train(args: argparse.Namespace) -> int:
         items = [x for x in spec.split(";") if x]
         variants.append(Variant(";".join(items), replace(cfg, **parse_fields(TrainConfig, items, "--variant"))))
     _log(f"jugglerl bench --train: device {device}, {cfg.num_envs} envs x {cfg.steps_per_env} steps, "
-         f"{cfg.threads} thread(s), {args.repeats} round(s) of {args.iterations} iteration(s) after "
-         f"{args.warmup_iterations} warm-up, torch {torch.__version__}")
+         f"{cfg.threads} thread(s), update precision {cfg.resolved(device).update_precision}, "
+         f"{args.repeats} round(s) of {args.iterations} iteration(s) after {args.warmup_iterations} warm-up, "
+         f"torch {torch.__version__}")
     records = measure_training(variants, iterations=args.iterations, repeats=args.repeats,
                                warmup=args.warmup_iterations, device=device, log=_log)
     width = max(9, *(len(r["name"]) for r in records))
-    print(f"{'variant':<{width}} {'k env-steps/s':>14} {'rollout ms':>11} {'update ms':>10} {'warm-up s':>10} "
-          f"{'speed-up':>9}")
+    print(f"{'variant':<{width}} {'threads':>7} {'update':>8} {'k env-steps/s':>14} {'rollout ms':>11} "
+          f"{'update ms':>10} {'warm-up s':>10} {'speed-up':>9}")
     for r in records:
-        print(f"{r['name']:<{width}} {r['env_steps_per_s'] / 1e3:>14.1f} {1000 * r['rollout_s']:>11.0f} "
-              f"{1000 * r['update_s']:>10.0f} {r['first_s']:>10.1f} {r['speedup']:>8.2f}x")
+        print(f"{r['name']:<{width}} {r['threads']:>7} {r['update_precision']:>8} {r['env_steps_per_s'] / 1e3:>14.1f} "
+              f"{1000 * r['rollout_s']:>11.0f} {1000 * r['update_s']:>10.0f} {r['first_s']:>10.1f} "
+              f"{r['speedup']:>8.2f}x")
     _write_json(args.json, records)
     return 0

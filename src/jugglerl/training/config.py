@@ -29,13 +29,31 @@ def auto_update_precision(device: str | torch.device = "cpu") -> str:
     """What ``update_precision='auto'`` runs on ``device``: 'bfloat16' on a CPU with AMX bfloat16 tiles
     (``torch.cpu.get_capabilities()['amx_bf16']``: Intel Sapphire Rapids and later, where the bfloat16
     update was measured faster with an unchanged learning curve: BENCHMARKS.md, issue 12), else
-    'float32' (CPUs without bfloat16 matrix units emulate it, slower; on GPUs it was not measured)."""
+    'float32' (other CPUs and GPUs: not measured; CPUs without bfloat16 units are slower in it)."""
+    return "bfloat16" if _has_amx_bf16(device) else "float32"
+
+
+def _has_amx_bf16(device: str | torch.device) -> bool | None:
+    """Whether ``device`` is a CPU with AMX bfloat16 tiles (None: torch cannot tell)."""
     import torch  # here, not at import: building the CLI's parsers imports this module
 
     if torch.device(device).type != "cpu":
-        return "float32"
-    caps = torch.cpu.get_capabilities() if hasattr(torch.cpu, "get_capabilities") else {}
-    return "bfloat16" if caps.get("amx_bf16") else "float32"
+        return False
+    if not hasattr(torch.cpu, "get_capabilities"):
+        return None
+    return bool(torch.cpu.get_capabilities().get("amx_bf16"))
+
+
+def auto_update_precision_reason(device: str | torch.device = "cpu", fast_update: bool = True) -> str:
+    """Why ``update_precision='auto'`` resolves as it does on ``device`` (one clause, for the run's log)."""
+    import torch
+
+    if not fast_update:
+        return "rsl_rl's own update runs in float32"
+    if torch.device(device).type != "cpu":
+        return "bfloat16 is not measured on GPUs"
+    return {True: "this CPU multiplies bfloat16 on AMX tiles", False: "this CPU has no AMX bfloat16 tiles",
+            None: "this torch cannot report the CPU's capabilities"}[_has_amx_bf16(device)]
 
 
 @dataclass(frozen=True)

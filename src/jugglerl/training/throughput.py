@@ -28,7 +28,7 @@ from jugglerl.training.config import TrainConfig
 from jugglerl.training.train import build_runner
 
 BASELINE_OVERRIDES: dict[str, object] = {"fast_update": False, "compile_update": False, "compiled_physics": False,
-                                         "compiled_task": False, "compile_act": False}
+                                         "compiled_task": False, "compile_act": False, "update_precision": "float32"}
 """The training loop before issue 12: rsl_rl's own ``PPO.update`` and the eager simulator."""
 
 

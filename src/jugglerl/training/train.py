@@ -18,6 +18,7 @@ import platform
 import shutil
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -30,7 +31,7 @@ from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 from jugglerl.task.overrides import apply_task_overrides
 from jugglerl.training.checkpoints import read_run_config, save_policy
-from jugglerl.training.config import TrainConfig
+from jugglerl.training.config import TrainConfig, auto_update_precision_reason
 from jugglerl.training.runner import CsvCurve, JuggleRunner
 
 
@@ -120,7 +121,6 @@ def train(
     """
     out = Path(out)
     auto_precision = cfg.update_precision == "auto"
-    cfg = cfg.resolved(device)  # config.yaml and policy.pt record what ran ('auto' made concrete)
     latest = out / "model_latest.pt"
     rank = int(os.getenv("RANK", "0"))
     _check_budget(iterations, minutes)
@@ -139,11 +139,13 @@ def train(
         out.mkdir(parents=True, exist_ok=True)
     if resume and not latest.exists():
         raise FileNotFoundError(f"--resume: no checkpoint {latest}")
-    if resume and rank == 0:
-        read_run_config(out / "config.yaml")  # a truncated or partial run config stops the resume here
+    if resume:  # a truncated or partial run config stops the resume here
+        saved = read_run_config(out / "config.yaml")
+        if auto_precision:  # a resumed run keeps the update arithmetic it started with (runs before 'auto': float32)
+            cfg = replace(cfg, update_precision=str(saved["train"].get("update_precision", "float32")))
+    cfg = cfg.resolved(device)  # config.yaml and policy.pt record what runs ('auto' made concrete)
     if auto_precision and rank == 0:  # 'auto' changes the update's rounding with the hardware: say so
-        why = ("this CPU multiplies bfloat16 on AMX tiles" if cfg.update_precision == "bfloat16" else
-               "no AMX bfloat16 tiles on this device" if cfg.fast_update else "rsl_rl's own update")
+        why = "the run being resumed used it" if resume else auto_update_precision_reason(device, cfg.fast_update)
         print(f"jugglerl train: PPO update in {cfg.update_precision} (update_precision=auto: {why}; "
               "--set update_precision=float32|bfloat16 chooses)", file=sys.stderr)
     env, runner = build_runner(cfg, task, device, log_dir=str(out) if rank == 0 else None, rank=rank,
@@ -196,6 +198,7 @@ def train(
             "iterations": runner.current_learning_iteration + 1,
             "env_steps": metrics.get("env_steps"),
             "date": time.strftime("%Y-%m-%d"),
+            "update_precision": cfg.update_precision,
         }
         save_policy(out / "policy.pt", runner, cfg, task, info)
     return metrics
