@@ -37,6 +37,20 @@ def test_bad_values_are_one_line_errors(argv, capsys):
     _fails_cleanly(argv, capsys)
 
 
+@pytest.mark.parametrize("threads", ["0", "-1", "1000000000"])
+@pytest.mark.parametrize("command", [
+    ["eval", "--episodes", "1", "--seconds", "1"], ["bench", "--steps", "1"], ["play", "--seconds", "1", "--out"],
+    ["compare", "heights", "--episodes", "1", "--out"], ["report", "--quick", "--out"],
+    ["train", "--iterations", "1", "--out"],
+])
+def test_thread_counts_outside_the_machine_are_one_line_errors(tmp_path, capsys, command, threads):
+    """A thread count must be one the machine has: 1000000000 would make torch start that many threads."""
+    out = tmp_path / "out"
+    argv = [*command, out] if command[-1] == "--out" else list(command)
+    err = _fails_cleanly([*argv, "--threads", threads], capsys, out)
+    assert "--threads must be between 1 and this machine's" in err, err
+
+
 @pytest.mark.parametrize("extra", [
     ["--minutes", "nan"], ["--minutes", "inf"], ["--minutes", "0"], ["--minutes", "-1"],
     ["--iterations", "0"], ["--iterations", "-1"],

@@ -22,6 +22,7 @@ from jugglerl.commands.options import (
     add_device_arg,
     add_json_arg,
     add_no_progress_arg,
+    check_threads,
     progress_enabled,
     write_json,
 )
@@ -97,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
         args.repeats = 50 if args.mbpp else 3 if args.train else 5
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
-    if args.threads is not None and args.threads < 1:
-        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    if args.threads is not None:
+        check_threads(args.threads)
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1 (omit it for automatic) (got {args.steps})")
     if args.train:

@@ -9,7 +9,13 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
-from jugglerl.commands.options import add_device_arg, add_no_progress_arg, add_threads_arg, progress_enabled
+from jugglerl.commands.options import (
+    add_device_arg,
+    add_no_progress_arg,
+    add_threads_arg,
+    check_threads,
+    progress_enabled,
+)
 from jugglerl.registry import CONTROLLERS, make_controller, make_task
 
 
@@ -65,8 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1 (got {args.episodes})")
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    check_threads(args.threads)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
 

@@ -14,6 +14,7 @@ from jugglerl.commands.options import (
     add_json_arg,
     add_no_progress_arg,
     add_threads_arg,
+    check_threads,
     progress_enabled,
     write_json,
 )
@@ -77,8 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import ENV_BYTES, check_memory, resolve_device
     from jugglerl.evaluation.evaluate import evaluate, format_result, losses_by_start
 
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    check_threads(args.threads)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     check_memory(args.episodes, ENV_BYTES, device, "--episodes")  # before any controller allocates them

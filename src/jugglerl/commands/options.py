@@ -34,6 +34,16 @@ def add_device_arg(p: argparse.ArgumentParser, default: str = "cpu") -> None:
                    help=f"torch device: cpu, cuda, cuda:N, or auto (CUDA if available, else cpu) (default {default})")
 
 
+def check_threads(threads: int, flag: str = "--threads") -> None:
+    """ValueError unless 1 <= ``threads`` <= this machine's logical CPUs (more would only oversubscribe the
+    cores, and a typo such as 1000000000 makes torch start that many threads and hang)."""
+    import os
+
+    cpus = os.cpu_count() or 1
+    if not 1 <= threads <= cpus:
+        raise ValueError(f"{flag} must be between 1 and this machine's {cpus} logical CPU(s) (got {threads})")
+
+
 def add_threads_arg(p: argparse.ArgumentParser) -> None:
     """--threads N, with the one project-wide default."""
     p.add_argument("--threads", type=int, default=DEFAULT_THREADS,

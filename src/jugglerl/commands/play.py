@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from jugglerl.commands import add_policy_args
-from jugglerl.commands.options import add_device_arg, add_threads_arg
+from jugglerl.commands.options import add_device_arg, add_threads_arg, check_threads
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -51,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out} exists and is not a folder")
     if args.html is not None and args.html.is_dir():
         raise ValueError(f"--html {args.html} is a folder; give an .html file name")
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    check_threads(args.threads)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     task = make_task(args.preset, args.params)

@@ -7,7 +7,13 @@ import argparse
 import subprocess
 from pathlib import Path
 
-from jugglerl.commands.options import add_device_arg, add_no_progress_arg, add_threads_arg, progress_enabled
+from jugglerl.commands.options import (
+    add_device_arg,
+    add_no_progress_arg,
+    add_threads_arg,
+    check_threads,
+    progress_enabled,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -55,8 +61,7 @@ def run(args: argparse.Namespace) -> int:
     for name in [*(args.only or []), *[n for n in args.recompute if n != "all"]]:
         if name not in exps:
             raise ValueError(f"unknown experiment {name!r}; choose from {', '.join(exps)}")
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1 (got {args.threads})")
+    check_threads(args.threads)
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"--out {args.out} exists and is not a folder")
     chosen = [e for n, e in exps.items() if args.only is None or n in args.only]

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands import add_params_arg
-from jugglerl.commands.options import PRESET_NAMES, add_device_arg, add_no_progress_arg
+from jugglerl.commands.options import PRESET_NAMES, add_device_arg, add_no_progress_arg, check_threads
 from jugglerl.training.config import LOGGERS, PROFILES, RECIPES
 
 
@@ -90,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
     if args.task:
         base = overrides.get("task_overrides", TrainConfig.from_profile(profile).task_overrides)
         overrides["task_overrides"] = (*base, *args.task)
+    if isinstance(overrides.get("threads"), int):  # --threads, --set threads=N or the config file's
+        check_threads(overrides["threads"])
     cfg = TrainConfig.from_profile(profile, **overrides)
     # preset, then the parameter file, then the config file's task section; train() then applies
     # cfg.task_overrides (the training defaults, then --task); the result is saved in the run's
