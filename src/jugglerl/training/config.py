@@ -30,30 +30,27 @@ def auto_update_precision(device: str | torch.device = "cpu") -> str:
     (``torch.cpu.get_capabilities()['amx_bf16']``: Intel Sapphire Rapids and later, where the bfloat16
     update was measured faster with an unchanged learning curve: BENCHMARKS.md, issue 12), else
     'float32' (other CPUs and GPUs: not measured; CPUs without bfloat16 units are slower in it)."""
-    return "bfloat16" if _has_amx_bf16(device) else "float32"
-
-
-def _has_amx_bf16(device: str | torch.device) -> bool | None:
-    """Whether ``device`` is a CPU with AMX bfloat16 tiles (None: torch cannot tell)."""
-    import torch  # here, not at import: building the CLI's parsers imports this module
-
-    if torch.device(device).type != "cpu":
-        return False
-    if not hasattr(torch.cpu, "get_capabilities"):
-        return None
-    return bool(torch.cpu.get_capabilities().get("amx_bf16"))
+    return _auto_choice(device, True)[0]
 
 
 def auto_update_precision_reason(device: str | torch.device = "cpu", fast_update: bool = True) -> str:
     """Why ``update_precision='auto'`` resolves as it does on ``device`` (one clause, for the run's log)."""
-    import torch
+    return _auto_choice(device, fast_update)[1]
+
+
+def _auto_choice(device: str | torch.device, fast_update: bool) -> tuple[str, str]:
+    """(precision, why) of ``update_precision='auto'`` for ``device`` and ``TrainConfig.fast_update``."""
+    import torch  # here, not at import: building the CLI's parsers imports this module
 
     if not fast_update:
-        return "rsl_rl's own update runs in float32"
+        return "float32", "rsl_rl's own update runs in float32"
     if torch.device(device).type != "cpu":
-        return "bfloat16 is not measured on GPUs"
-    return {True: "this CPU multiplies bfloat16 on AMX tiles", False: "this CPU has no AMX bfloat16 tiles",
-            None: "this torch cannot report the CPU's capabilities"}[_has_amx_bf16(device)]
+        return "float32", "bfloat16 is not measured on GPUs"
+    if not hasattr(torch.cpu, "get_capabilities"):
+        return "float32", "this torch cannot report the CPU's capabilities"
+    if torch.cpu.get_capabilities().get("amx_bf16"):
+        return "bfloat16", "this CPU multiplies bfloat16 on AMX tiles"
+    return "float32", "this CPU has no AMX bfloat16 tiles"
 
 
 @dataclass(frozen=True)
@@ -202,8 +199,7 @@ class TrainConfig:
         -> :func:`auto_update_precision`); what a run's ``config.yaml`` records."""
         if self.update_precision != "auto":
             return self
-        # rsl_rl's own update (fast_update=False) runs in float32 only
-        return replace(self, update_precision=auto_update_precision(device) if self.fast_update else "float32")
+        return replace(self, update_precision=_auto_choice(device, self.fast_update)[0])
 
     def to_rsl_rl(self, device: str | torch.device = "cpu") -> dict:
         """The OnPolicyRunner ``train_cfg`` dict (for ``device``: see :meth:`resolved`)."""
