@@ -1,16 +1,17 @@
 """``jugglerl bench``: simulator throughput (env-steps/s) and peak memory, eager and compiled;
-``--mbpp``: the MBPP baseline's batched planning time; ``--train``: end-to-end training throughput.
+``--mbpp``: the MBPP baseline's batched planning time; ``--train``: end-to-end training throughput;
+``--sb3``: Stable-Baselines3 PPO throughput on the batched VecEnv against a ``DummyVecEnv`` of single envs.
 
 ``--train``: the real training loop (``JuggleRunner.learn_for``, the default recipe plus ``--set``
 overrides) for ``--iterations`` PPO iterations per round, ``--repeats`` rounds (default 3) after
 ``--warmup-iterations`` untimed ones (which include torch.compile); printed and in ``--json``:
 env-steps/s and seconds per iteration in rollout and update, medians. ``--baseline`` also times the
-loop as it was before issue 12 (rsl_rl's PPO update, eager simulator), alternating with the default
-in one process, and reports the speed-up (median of per-round ratios); see
-:mod:`jugglerl.training.throughput`.
+reference loop (rsl_rl's PPO update, eager simulator), alternating with the default in one process,
+and reports the speed-up (median of per-round ratios); see :mod:`jugglerl.training.throughput`.
 
 Parsing and printing only: the simulator benchmark (scenario, timing, medians, peak memory) is
-:mod:`jugglerl.physics.bench`, the MBPP planning benchmark :mod:`jugglerl.baseline.bench`.
+:mod:`jugglerl.physics.bench`, the MBPP planning benchmark :mod:`jugglerl.baseline.bench`, the SB3
+benchmark :mod:`jugglerl.adapters.sb3_bench`.
 """
 
 from __future__ import annotations
@@ -34,12 +35,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                        description="Benchmark the batched simulator: env-steps/s (one env-step = one 50 Hz "
                                    "control step with its sub-steps), median of repeats, and peak memory.")
     p.add_argument("--envs", type=int, nargs="+", default=None,
-                   help="batch sizes (default 1024 4096 16384; with --train one value, default the profile's 4096)")
+                   help="batch sizes (default 1024 4096 16384; with --train one value, default the profile's 4096; "
+                        "with --sb3 default 256 1024)")
     p.add_argument("--mode", nargs="+", default=list(MODES), choices=MODES,
                    help="eager, compiled (make_step on a SimState) and/or packed (make_packed_step, compiled, "
                         "on one (29, N) state buffer: docs/physics.md) (default all three)")
     p.add_argument("--repeats", type=int, default=None,
-                   help="timed repeats per configuration, median reported (default 5; 50 with --mbpp)")
+                   help="timed repeats per configuration, median reported "
+                        "(default 5; 50 with --mbpp; 3 with --train, --sb3)")
     p.add_argument("--steps", type=int, default=None,
                    help="control steps per repeat (default: about 0.4 s of work, 20-400 steps)")
     add_device_arg(p)
@@ -49,7 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--dtype", default="float32", choices=("float32", "float64"), help="default float32")
     p.add_argument("--seed", type=int, default=0, help="seed of the commands and drops (default 0)")
     add_json_arg(p, '[{"envs", "mode", "env_steps_per_s", "peak_mem_mb"}, ...] (with --mbpp: '
-                    '[{"envs", "plan_ms", "act_ms"}, ...])')
+                    '[{"envs", "plan_ms", "act_ms"}, ...]; with --sb3: [{"vec_env", "envs", "env_steps_per_s"}, ...])')
     add_no_progress_arg(p)
     p.add_argument("--mbpp", action="store_true",
                    help="benchmark MBPP planning time per batched call (median ms) instead of the simulator")
@@ -58,11 +61,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t = p.add_argument_group("training throughput (--train)")
     t.add_argument("--train", action="store_true",
                    help="benchmark the end-to-end training loop (env-steps/s, rollout/update split) instead")
-    t.add_argument("--iterations", type=int, default=3, help="--train: PPO iterations per round (default 3)")
+    t.add_argument("--iterations", type=int, default=3,
+                   help="--train, --sb3: PPO iterations per round (default 3)")
     t.add_argument("--warmup-iterations", type=int, default=2,
                    help="--train: untimed iterations first, incl. torch.compile (default 2)")
     t.add_argument("--baseline", action="store_true",
-                   help="--train: also time the loop before issue 12 (rsl_rl PPO update, eager simulator), "
+                   help="--train: also time the reference loop (rsl_rl PPO update, eager simulator), "
                         "alternating, and report the speed-up")
     t.add_argument("--variant", action="append", default=[], metavar="FIELD=VALUE[;FIELD=VALUE]",
                    help="--train: also time the default with these TrainConfig overrides, e.g. "
@@ -71,6 +75,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="--train: TrainConfig override for every variant, as in `jugglerl train --set` "
                         "(repeatable; default: none)")
+    g = p.add_argument_group("Stable-Baselines3 throughput (--sb3)")
+    g.add_argument("--sb3", action="store_true",
+                   help="benchmark SB3's PPO (n_steps 16, one epoch, 64x64 MLP) on JuggleSB3VecEnv for each --envs "
+                        "and on a DummyVecEnv of single JuggleGymEnv instead (needs stable-baselines3)")
+    g.add_argument("--sb3-single", type=int, default=16, metavar="N",
+                   help="--sb3: single envs in the DummyVecEnv compared against (default 16; 0: skip it)")
     return p
 
 
@@ -92,10 +102,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.envs is not None and any(n < 1 for n in args.envs):
         raise ValueError(f"--envs must be positive integers (got {args.envs})")
-    if args.train and args.mbpp:
-        raise ValueError("--train and --mbpp are different benchmarks: give one")
+    if args.train + args.mbpp + args.sb3 > 1:
+        raise ValueError("--train, --mbpp and --sb3 are different benchmarks: give one")
     if args.repeats is None:
-        args.repeats = 50 if args.mbpp else 3 if args.train else 5
+        args.repeats = 50 if args.mbpp else 3 if args.train or args.sb3 else 5
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
     if args.threads is not None:
@@ -104,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--steps must be >= 1 (omit it for automatic) (got {args.steps})")
     if args.train:
         return _run_train(args)
+    if args.sb3:
+        return _run_sb3(args)
     if args.envs is None:
         args.envs = [1024, 4096, 16384]
     if args.threads is None:
@@ -162,6 +174,34 @@ def _run_mbpp(args: argparse.Namespace, device) -> int:
     print(f"{'envs':>7} {'plan ms':>9} {'step ms':>9}")
     for rec in records:
         print(f"{rec['envs']:>7} {rec['plan_ms']:>9.2f} {rec['act_ms']:>9.2f}")
+    _write_json(args.json, records)
+    return 0
+
+
+def _run_sb3(args: argparse.Namespace) -> int:
+    import torch
+
+    from jugglerl.adapters.sb3_bench import SB3BenchConfig, bench_sb3, require_sb3
+    from jugglerl.devices import resolve_device
+
+    if args.iterations < 1:
+        raise ValueError(f"--iterations must be >= 1 (got {args.iterations})")
+    if args.sb3_single < 0:
+        raise ValueError(f"--sb3-single must be >= 0 (got {args.sb3_single})")
+    require_sb3()
+    global _quiet
+    _quiet = not progress_enabled(args)
+    torch.set_num_threads(args.threads if args.threads is not None else 1)
+    cfg = SB3BenchConfig(iterations=args.iterations, repeats=args.repeats, seed=args.seed,
+                         device=str(resolve_device(args.device)))
+    envs = args.envs if args.envs is not None else [256, 1024]
+    _log(f"jugglerl bench --sb3: device {cfg.device}, {torch.get_num_threads()} thread(s), PPO n_steps "
+         f"{cfg.n_steps}, {cfg.n_epochs} epoch, {args.repeats} round(s) of {args.iterations} iteration(s), "
+         f"torch {torch.__version__}")
+    records = bench_sb3(envs, args.sb3_single, cfg, _log)
+    print(f"{'vec env':<16} {'envs':>6} {'env-steps/s':>12}")
+    for rec in records:
+        print(f"{rec['vec_env']:<16} {rec['envs']:>6} {rec['env_steps_per_s']:>12,.0f}")
     _write_json(args.json, records)
     return 0
 
