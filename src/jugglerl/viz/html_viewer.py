@@ -1,8 +1,8 @@
 """A 3-D replay of recorded episodes as one self-contained HTML page (three.js, offline).
 
 ``write_viewer(trajectories, path)`` writes a page that opens in any browser without a network: the
-three.js bundle (``viz/assets/three.bundle.min.js``, three.js r187, MIT, built by
-``scripts/vendor_three.sh``), the viewer script (``viz/assets/viewer.js``) and the episodes as JSON
+three.js bundle (``viz/assets/three.bundle.min.js``, three.js r187, MIT, built by the recipe in
+docs/viz.md, "Rebuilding the bundled three.js"), the viewer script (``viz/assets/viewer.js``) and the episodes as JSON
 are all inlined. The page shows the drone (body, X arms, rotor discs, racket and its sweet-spot ring),
 the ball with a 1 s fading trail, the contact and apex windows as translucent bands, the contact
 points of the episode so far on the racket (green: successful hit, red: counted hit whose apex missed
@@ -33,7 +33,7 @@ from jugglerl.viz.trajectory import Trajectory
 from jugglerl.viz.video import quat_to_matrix
 
 THREE_VERSION = "0.187.0"
-"""three.js release bundled in viz/assets (see scripts/vendor_three.sh)."""
+"""three.js release bundled in viz/assets (docs/viz.md, "Rebuilding the bundled three.js")."""
 
 
 @dataclass(frozen=True)
