@@ -63,8 +63,8 @@ def test_shipped_default_policy_loads():
 
 
 def test_shipped_policy_juggles():
-    """The shipped `real` policy keeps juggling over short episodes (a weak floor; BENCHMARKS.md has
-    the full 100 x 60 s evaluation)."""
+    """The shipped `real` policy keeps juggling over short episodes (a weak floor; BENCHMARKS.md,
+    "Shipped policies" has the full 100 x 60 s evaluation)."""
     from jugglerl.evaluation.evaluate import evaluate
     from jugglerl.task.config import TaskConfig
 

@@ -176,7 +176,7 @@ def test_auto_update_precision_follows_the_cpus_bfloat16_tiles(monkeypatch: pyte
 
 def test_update_at_two_threads_uses_the_kernels_not_a_second_stream(monkeypatch: pytest.MonkeyPatch) -> None:
     """``parallel_actor_critic`` puts the critic on a second stream only at one torch thread; at two
-    the update's kernels use both (BENCHMARKS.md) -- and compute the same update."""
+    the update's kernels use both (docs/training.md, "Speed") -- and compute the same update."""
     alg = _rollout_runner(CFG)
     ref = _update_as(alg, PPO)
     streams: list[int] = []

@@ -15,7 +15,7 @@ from typing import TextIO
 
 DEFAULT_THREADS = 1
 """torch CPU threads of every command that runs torch. One: on a 2-core machine two-thread kernels wait
-on each other whenever the other core is busy (BENCHMARKS.md, "Training throughput"); at one thread
+on each other whenever the other core is busy (docs/training.md, "Speed"); at one thread
 training still uses both cores (the critic's share of its rollout and PPO update on a second stream)."""
 
 PRESET_NAMES = ("paper-sim", "real", "twin")

@@ -18,7 +18,7 @@ end-16   16 B   tag: keyed BLAKE2b-128 (RFC 7693) of everything before it under 
 The tag is a MAC: it authenticates and checks integrity in one, so without the key a datagram
 cannot be forged or altered. Keyed BLAKE2b is a MAC by design (no HMAC construction needed), is in
 Python's standard library and in libsodium (``crypto_generichash``) for C peers, and costs ~10 us
-less per datagram than HMAC-SHA256 on a cold cache (measured, BENCHMARKS.md). ``key=None``
+less per datagram than HMAC-SHA256 on a cold cache (measured, docs/deploy.md). ``key=None``
 (``--no-auth``) computes the unkeyed hash, which still catches corruption (like a checksum) but
 authenticates nobody. Version 1 (CRC-32, no tag) is refused with a clear ``version`` error.
 

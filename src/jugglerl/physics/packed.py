@@ -3,7 +3,7 @@
 :func:`jugglerl.physics.sim.make_step` takes and returns a :class:`SimState` of (N, K) tensors and an
 (N, 4) command. Around its compiled graph that costs per call: splitting the state into rows, the
 command's transpose, the contact flag as a bool, and building the dataclasses (~170 µs at 4096 envs on
-a 2-core CPU, about a third of a step; BENCHMARKS.md, "Idle-machine remeasurement"). A caller that
+a 2-core CPU, about a third of a step; BENCHMARKS.md, "Simulator"). A caller that
 steps the simulator in a loop and reads the state only now and then (a benchmark, a rollout that
 keeps its own rows, a planner's forward simulation) can keep the state packed instead:
 

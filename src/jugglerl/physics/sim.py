@@ -8,7 +8,7 @@ Internally the step transposes the state to component-major "rows" (a (3, N) ten
 field), runs the sub-steps there and transposes back, so the public :class:`SimState` keeps its
 (N, ...) fields. The sub-step loop and its equations (:mod:`jugglerl.physics.substeps`) are shared
 with the compiled step, which runs them on the (N,) components of the same rows
-(:mod:`jugglerl.physics.fused`). See ``docs/physics.md`` for the model and ``BENCHMARKS.md`` for speed.
+(:mod:`jugglerl.physics.fused`). See ``docs/physics.md`` for the model and ``BENCHMARKS.md`` ("Simulator") for speed.
 """
 
 from __future__ import annotations

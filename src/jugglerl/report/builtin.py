@@ -1,6 +1,6 @@
 """The project's experiments in the report. Each runs the project's own CLI command in-process (so
 the report's numbers are exactly what a user gets from the ``command`` printed beside them) and
-reads the command's JSON; full configs are the ones behind BENCHMARKS.md, quick configs take
+reads the command's JSON; full configs are the ones behind BENCHMARKS.md's figures, quick configs take
 seconds (``jugglerl report --quick``, run in CI)."""
 
 from __future__ import annotations
@@ -252,7 +252,7 @@ def run_bench(cfg: dict, ctx: RunContext) -> dict:
              paper.TRAINING] for r in json.loads(js.read_text())]
     return {"command": _cmd(argv), "seed": 0,
             "summary": f"One env-step = one 50 Hz control step with its physics sub-steps; median of repeats. "
-                       f"Measured on {machine()} (a shared machine: see BENCHMARKS.md for quiet-machine numbers).",
+                       f"Measured on {machine()} (shared: idle-machine numbers in BENCHMARKS.md, 'Simulator').",
             "tables": [{"title": "Simulator throughput", "columns": ["envs", "mode", "env-steps/s", "peak MB", "paper"],
                         "rows": rows}]}
 

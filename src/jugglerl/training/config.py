@@ -28,7 +28,7 @@ UPDATE_PRECISIONS = ("auto", "float32", "bfloat16")
 def auto_update_precision(device: str | torch.device = "cpu") -> str:
     """What ``update_precision='auto'`` runs on ``device``: 'bfloat16' on a CPU with AMX bfloat16 tiles
     (``torch.cpu.get_capabilities()['amx_bf16']``: Intel Sapphire Rapids and later, where the bfloat16
-    update was measured faster with an unchanged learning curve: BENCHMARKS.md, issue 12), else
+    update was measured faster with an unchanged learning curve: docs/training.md, "Speed"), else
     'float32' (other CPUs and GPUs: not measured; CPUs without bfloat16 units are slower in it)."""
     return _auto_choice(device, True)[0]
 
@@ -113,7 +113,7 @@ class TrainConfig:
     rollout put the critic's work on a second single-threaded stream (``parallel_update``, ``parallel_act``),
     so a run still uses two cores and keeps its speed when another job shares them. 2 or more: every kernel
     uses that many threads (the update's too), 1.2-1.35x faster end to end on an idle 2-core machine but
-    4-5x slower than 1 when one other busy process shares it (BENCHMARKS.md, issue 12)."""
+    4-5x slower than 1 when one other busy process shares it (docs/training.md, "Speed")."""
     save_interval: int = 25
     """Iterations between checkpoints."""
     fast_update: bool = True
@@ -140,7 +140,7 @@ class TrainConfig:
     arithmetic), 'bfloat16' (autocast: products in bfloat16, accumulated in float32; inputs, output
     layers, losses, gradients and Adam stay float32; the mean action and the value differ by ~0.3 %
     rounding) or 'auto' (default): 'bfloat16' on a CPU with AMX bfloat16 tiles, else 'float32'
-    (:func:`auto_update_precision`; a run records what it resolved to). BENCHMARKS.md, issue 12."""
+    (:func:`auto_update_precision`; a run records what it resolved to). docs/training.md, "Speed"."""
     compiled_physics: bool = True
     """Roll out on the ``torch.compile``-d simulator step (``JuggleEnv(compiled=True)``; compiles once
     per num_envs, cached on disk)."""

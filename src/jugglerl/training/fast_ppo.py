@@ -282,7 +282,7 @@ class FastPPO(PPO):
         adaptive = self.desired_kl is not None and self.schedule == "adaptive"
         threads = torch.get_num_threads()
         # two single-threaded streams only where the kernels run single-threaded anyway: with more
-        # threads the kernels themselves use the cores (faster on an idle machine: BENCHMARKS.md)
+        # threads the kernels themselves use the cores (faster on an idle machine: docs/training.md, "Speed")
         parallel = self.parallel_actor_critic and torch.device(self.device).type == "cpu" and threads == 1
         clip_in_stream = not self.is_multi_gpu  # the critic clips its own gradient right after computing it
         pool = self._stream() if parallel else None

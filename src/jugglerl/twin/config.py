@@ -14,7 +14,8 @@ effect can be ablated from a YAML file or a preset:
   deployment stack's own estimators (``deploy.state_estimator``), which produce the state the
   runtime's observation is built from.
 * :class:`TransportEffects` -- the state transport's latency (LCP or the baseline JSON/TCP), as the
-  quantiles measured in BENCHMARKS.md, plus the runtime's compute time and the command's latency.
+  quantiles measured by ``jugglerl deploy bench`` (docs/twin.md), plus the runtime's compute time and the
+  command's latency.
 
 ``twin_preset(name)`` builds the presets (``TWIN_PRESETS``); ``load_twin_config(path)`` reads a YAML
 file (``preset: NAME`` to start from, then any nested field overrides; unknown keys raise
@@ -35,7 +36,7 @@ from jugglerl.params import from_dict, to_dict
 LCP_LATENCY_QUANTILES_S: tuple[tuple[float, float], ...] = (
     (0.0, 41e-6), (0.5, 82e-6), (0.99, 2.68e-3), (1.0, 7.6e-3))
 """One-way LCP/UDP state latency (quantile, s): p50/p99/max measured on loopback, SCHED_OTHER
-(BENCHMARKS.md, 'State transport at 200 Hz'); the p0 point (p50 / 2) is an assumption."""
+(``jugglerl deploy bench transport``, docs/twin.md); the p0 point (p50 / 2) is an assumption."""
 BASELINE_LATENCY_QUANTILES_S: tuple[tuple[float, float], ...] = (
     (0.0, 82e-6), (0.5, 3.55e-3), (0.99, 40.5e-3), (1.0, 49.5e-3))
 """One-way baseline JSON/TCP latency (quantile, s), same table; p0 = LCP's p50 (an assumption)."""
@@ -178,7 +179,7 @@ class TransportEffects:
     """(quantile, latency s) points of the one-way latency, log-interpolated; () takes the table measured
     for ``kind`` (LCP_LATENCY_QUANTILES_S / BASELINE_LATENCY_QUANTILES_S)."""
     compute_s: float = 0.9e-3
-    """Runtime cycle compute before the command leaves, s (BENCHMARKS: in-loop median 0.7-0.9 ms)."""
+    """Runtime cycle compute before the command leaves, s (in-loop median 0.7-0.9 ms, docs/twin.md)."""
     command_latency_s: float = 82e-6
     """Command latency runtime -> flight controller, s (LCP p50)."""
 
