@@ -75,14 +75,14 @@ def _wait_first(sock: socket.socket, proc: subprocess.Popen, timeout: float = 30
 def test_policy_juggles_the_twin_over_lcp_then_failsafe_and_sigterm(onnx_path, tmp_path, key_file):
     """Twin (simulator behind LCP) <-> `deploy run` (a real process) over loopback: the exported policy
     keeps juggling; when the twin goes silent the runtime hovers; SIGTERM stops it cleanly."""
-    from jugglerl.deploy.twin import Twin, TwinConfig
+    from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
     state_port, cmd_rx = _free_udp_port(), _listener()
     cmd_port = cmd_rx.getsockname()[1]
     cmd_rx.close()  # the twin binds the command port
     tel = tmp_path / "telemetry.csv"
-    twin = Twin(TwinConfig(seconds=3.0), f"lcp://127.0.0.1:{state_port}", f"lcp://127.0.0.1:{cmd_port}",
-                LinkSecurity(read_key_file(key_file)))
+    twin = SimVehicle(SimVehicleConfig(seconds=3.0), f"lcp://127.0.0.1:{state_port}", f"lcp://127.0.0.1:{cmd_port}",
+                      LinkSecurity(read_key_file(key_file)))
     proc = _start_runtime(onnx_path, state_port, f"lcp://127.0.0.1:{cmd_port}", key_file, "--telemetry", str(tel))
     try:
         result = twin.run()

@@ -23,6 +23,8 @@ from jugglerl.deploy.lcp import (
     RESYNC_IDLE_NS,
     SEQ_MOD,
     SIZES,
+    STATE_DIM,
+    STATE_SLICES,
     CommandMsg,
     LcpError,
     NewestFilter,
@@ -55,6 +57,22 @@ def test_state_and_command_round_trip_with_fixed_sizes():
     assert math.isclose(dc.msg.thrust, 12.5)
     assert len(pack(STATE, 0)) == SIZES[MSG_STATE] == 108
     assert len(pack(cmd, 0)) == SIZES[MSG_COMMAND] == 68
+
+
+def test_state_slices_tile_the_19_payload_floats_in_field_order():
+    import dataclasses
+
+    assert list(STATE_SLICES) == [f.name for f in dataclasses.fields(StateMsg)]
+    stop = 0
+    for name, s in STATE_SLICES.items():
+        assert s.start == stop and s.step is None and s.stop - s.start == len(getattr(STATE, name)), name
+        stop = s.stop
+    assert stop == STATE_DIM == 19
+    values = STATE.values()
+    assert len(values) == STATE_DIM
+    for name, s in STATE_SLICES.items():
+        assert values[s] == getattr(STATE, name), name
+    assert StateMsg.from_values(values) == STATE
 
 
 @pytest.mark.parametrize(("mutate", "reason"), [

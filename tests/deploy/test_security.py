@@ -86,12 +86,13 @@ def test_drain_is_bounded_so_a_flood_cannot_stall_the_loop():
 
 def test_twin_command_port_takes_only_authenticated_commands_from_allowed_addresses():
     from jugglerl.deploy.security import LinkSecurity
-    from jugglerl.deploy.twin import Twin, TwinConfig
+    from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     probe.bind(("127.0.0.1", 0))
     state_port = probe.getsockname()[1]
-    twin = Twin(TwinConfig(seconds=1.0), f"lcp://127.0.0.1:{state_port}", "lcp://127.0.0.1:0", LinkSecurity(KEY))
+    twin = SimVehicle(SimVehicleConfig(seconds=1.0), f"lcp://127.0.0.1:{state_port}", "lcp://127.0.0.1:0",
+                      LinkSecurity(KEY))
     cmd = CommandMsg(50.0, (3.0, 3.0, 0.0))
     s1, s2 = _sock_from("127.0.0.1"), _sock_from("127.0.0.2")
     try:

@@ -85,13 +85,14 @@ def test_batched_run_is_the_per_trial_path_without_noise(onnx_policy):
 class _OldDrawOrder:
     """The batched ``SensorSuite`` drawing its noise in the previous implementation's order (one generator
     per trial: phase, then per mocap sample dropout / attitude / position / dropout / marker, then the
-    IMU), each trial's filters fed row by row: the same random numbers as ``tests/reference``."""
+    IMU), each trial's filters fed trial by trial: the same random numbers as ``tests/reference``."""
 
     @staticmethod
     def install(monkeypatch) -> None:
         import numpy as np
 
         import jugglerl.twin.sensing as sensing
+        from jugglerl.deploy.lcp import STATE_SLICES as S
         from jugglerl.estimation.drone_filter import quat_exp, quat_matrix, quat_mul
 
         init = sensing.SensorSuite.__init__
@@ -104,29 +105,30 @@ class _OldDrawOrder:
 
         def step(self, t0, prev, state, active):
             t1, c = t0 + self.dt, self.cfg
-            a, b = sensing.state_rows(prev), sensing.state_rows(state)
+            a, b = sensing.state_values(prev), sensing.state_values(state)
             for i in active:
                 rng, tm, r = self.old_rngs[i], self.next_mocap[i], np.array([i])
                 while tm <= t1:
-                    row = a[i] + (tm - t0) / self.dt * (b[i] - a[i])
+                    true = a[i] + (tm - t0) / self.dt * (b[i] - a[i])
                     if rng.random() >= c.mocap_dropout:
-                        q = quat_mul(row[3:7] / np.linalg.norm(row[3:7]),
+                        q = quat_mul(true[S["quat"]] / np.linalg.norm(true[S["quat"]]),
                                      quat_exp(c.mocap_att_sigma * rng.standard_normal(3)))
-                        self.drone.mocap(r, tm, (row[0:3] + c.mocap_pos_sigma * rng.standard_normal(3))[None],
+                        self.drone.mocap(r, tm, (true[S["pos"]] + c.mocap_pos_sigma * rng.standard_normal(3))[None],
                                          q[None])
                     if rng.random() >= c.ball_dropout:
-                        self.ball.marker(r, tm, (row[13:16] + c.ball_marker_sigma * rng.standard_normal(3))[None])
+                        self.ball.marker(r, tm,
+                                         (true[S["ball_pos"]] + c.ball_marker_sigma * rng.standard_normal(3))[None])
                     tm += self.period
                 self.next_mocap[i] = tm
-                f = quat_matrix(b[i, 3:7]).T @ ((b[i, 7:10] - a[i, 7:10]) / self.dt - self.g) + self.ba
+                f = quat_matrix(b[i, S["quat"]]).T @ ((b[i, S["vel"]] - a[i, S["vel"]]) / self.dt - self.g) + self.ba
                 f = f + c.accel_sigma * rng.standard_normal(3)
-                gyro = b[i, 10:13] + self.bg + c.gyro_sigma * rng.standard_normal(3)
+                gyro = b[i, S["omega"]] + self.bg + c.gyro_sigma * rng.standard_normal(3)
                 self.drone.imu(r, t1, f[None], gyro[None])
-            rows = active[self.drone.initialised[active] & ~np.isnan(self.ball.t[active])]
+            ready = active[self.drone.initialised[active] & ~np.isnan(self.ball.t[active])]
             d, kf = self.drone, self.ball.kf
-            values = np.concatenate([d.p[rows], d.q[rows], d.v[rows], d.omega[rows], kf.pos.numpy()[rows],
-                                     kf.vel.numpy()[rows]], axis=-1)
-            return sensing.Published(rows, values, self.ball.t[rows], t1, self)
+            values = np.concatenate([d.p[ready], d.q[ready], d.v[ready], d.omega[ready], kf.pos.numpy()[ready],
+                                     kf.vel.numpy()[ready]], axis=-1)
+            return sensing.Published(ready, values, self.ball.t[ready], t1, self)
 
         monkeypatch.setattr(sensing.SensorSuite, "__init__", new_init)
         monkeypatch.setattr(sensing.SensorSuite, "step", step)

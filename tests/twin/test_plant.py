@@ -61,10 +61,10 @@ def test_thrust_spread_torques_the_airframe():
 
 
 def test_baseline_channel_delivers_in_order_lcp_newest_wins():
-    rows = np.array([0])
+    vehicles = np.array([0])
 
     def publish(t: float, tag: float) -> Published:
-        return Published(rows, np.full((1, 19), tag), np.array([t]), t, None)
+        return Published(vehicles, np.full((1, 19), tag), np.array([t]), t, None)
 
     for kind in ("baseline", "lcp"):
         ch = ChannelBank(TransportEffects(kind=kind, latency_quantiles_s=((0.0, 1e-4), (1.0, 1e-4))), 1, [0],
@@ -73,13 +73,13 @@ def test_baseline_channel_delivers_in_order_lcp_newest_wins():
         ch.send(publish(0.0, 1.0))  # 30 ms late
         ch.q = ((0.0, 1e-4), (1.0, 1e-4))
         ch.send(publish(0.005, 2.0))
-        ch.deliver(rows, np.array([0.01]))
+        ch.deliver(vehicles, np.array([0.01]))
         if kind == "baseline":
             assert ch.latest_seq[0] == -1  # TCP: the second state waits behind the first
-            ch.deliver(rows, np.array([0.031]))
+            ch.deliver(vehicles, np.array([0.031]))
             assert ch.latest_seq[0] == 2 and ch.rejected_stale[0] == 0
         else:
             assert ch.latest_seq[0] == 2 and ch.latest_values[0, 0] == 2.0  # UDP: the second overtakes
             assert ch.latest_rx_ns[0] == round((0.005 + 1e-4) * 1e9) and ch.latest_stamp_ns[0] == 5_000_000
-            ch.deliver(rows, np.array([0.031]))
+            ch.deliver(vehicles, np.array([0.031]))
             assert ch.latest_seq[0] == 2 and ch.rejected_stale[0] == 1 and ch.accepted[0] == 1

@@ -76,9 +76,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="where to send state: lcp://HOST:PORT (LCP) or json+tcp://HOST:PORT (baseline JSON); the "
                         "runtime's --state")
     t.add_argument("--command", dest="command_url", required=True,
-                   help="where to receive commands: lcp://BIND_HOST:PORT (LCP, the runtime's --command); with "
-                        "--twin also mavlink://BIND_HOST:PORT (SET_ATTITUDE_TARGET, signed with --key: the twin is "
-                        "the flight controller)")
+                   help="where to receive commands (the runtime's --command): lcp://BIND_HOST:PORT (LCP) or "
+                        "mavlink://BIND_HOST:PORT (SET_ATTITUDE_TARGET, signed with --key: the twin is the flight "
+                        "controller)")
     add_preset_arg(t)
     t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
     t.add_argument("--release-height", type=float, default=None,
@@ -203,12 +203,12 @@ def _twin(args: argparse.Namespace) -> int:
 
     from jugglerl.deploy.endpoints import COMMAND_SOURCES, STATE_SINKS, parse_endpoint
     from jugglerl.deploy.realtime import set_realtime
-    from jugglerl.deploy.twin import Twin, TwinConfig
+    from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
     torch.set_num_threads(1)
-    cfg = TwinConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height)
+    cfg = SimVehicleConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height)
     parse_endpoint(args.state, tuple(STATE_SINKS))
-    parse_endpoint(args.command_url, (*COMMAND_SOURCES, "mavlink") if args.twin is not None else tuple(COMMAND_SOURCES))
+    parse_endpoint(args.command_url, tuple(COMMAND_SOURCES))
     security = _security(args)
     if args.json is not None and args.json.is_dir():
         raise ValueError(f"--json {args.json} is a directory; give a file name")
@@ -226,7 +226,7 @@ def _twin(args: argparse.Namespace) -> int:
                               time_scale=args.time_scale)
         twin = RealtimeTwin(effects, rcfg, args.state, args.command_url, security)
     else:
-        twin = Twin(cfg, args.state, args.command_url, security)
+        twin = SimVehicle(cfg, args.state, args.command_url, security)
     print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
     try:
         result = twin.run()

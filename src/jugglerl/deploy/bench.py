@@ -266,7 +266,7 @@ def bench_closed_loop(policy_path: Path, seconds: float = 60.0, repeats: int = 1
 
     from jugglerl.deploy.security import LinkSecurity, read_key_file, write_key_file
     from jugglerl.deploy.telemetry import read_telemetry
-    from jugglerl.deploy.twin import Twin, TwinConfig
+    from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
     out: dict = {"bench": "closed_loop", "seconds": seconds, "repeats": repeats}
     for kind in ("lcp", "baseline"):
@@ -282,8 +282,8 @@ def bench_closed_loop(policy_path: Path, seconds: float = 60.0, repeats: int = 1
                        "--telemetry", str(tel), "--key", str(key)]
                 proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                         env=dict(os.environ, OMP_NUM_THREADS="1"))
-                twin = Twin(TwinConfig(seconds=seconds), f"{scheme}://127.0.0.1:{sport}",
-                            f"lcp://127.0.0.1:{cport}", LinkSecurity(read_key_file(key)))
+                twin = SimVehicle(SimVehicleConfig(seconds=seconds), f"{scheme}://127.0.0.1:{sport}",
+                                  f"lcp://127.0.0.1:{cport}", LinkSecurity(read_key_file(key)))
                 try:
                     res = twin.run()
                 finally:

@@ -10,12 +10,14 @@ lcp        state source/sink, command        LCP v2 over UDP (MAC-tagged, ``depl
            source/sink
 json+tcp   state source/sink                 baseline JSON lines over TCP (comparisons only; no
                                              authentication, source filtering only)
-mavlink    command sink                      MAVLink 2 SET_ATTITUDE_TARGET over UDP, signed with
-                                             the key (``deploy/mavlink_sink.py``)
+mavlink    command sink/source               MAVLink 2 SET_ATTITUDE_TARGET over UDP, signed with
+                                             the key (``deploy/mavlink_sink.py``; the source, the
+                                             twin as flight controller: ``deploy/mavlink_source.py``)
 ========== ================================= ======================================================
 
 URLs are ``scheme://HOST:PORT``; receivers bind HOST (an explicit interface, never a wildcard),
-senders send to it. A new transport is one class with the role's Protocol and one registry line.
+senders send to it. A new transport is one class with the role's Protocol and one registry line; a
+scheme that is not in a role's registry is a ``ValueError`` listing the role's valid schemes.
 """
 
 from __future__ import annotations
@@ -149,13 +151,21 @@ def _mavlink_sink(ep: Endpoint, sec: LinkSecurity, max_thrust: float | None = No
     return MavlinkSink(ep.host, ep.port, cfg, key=sec.key)
 
 
+def _mavlink_source(ep: Endpoint, sec: LinkSecurity, max_thrust: float | None = None, **_: object) -> Source:
+    from jugglerl.deploy.mavlink_sink import MavlinkSinkConfig
+    from jugglerl.deploy.mavlink_source import MavlinkCommandReceiver
+
+    thrust = MavlinkSinkConfig().max_thrust if max_thrust is None else max_thrust
+    return MavlinkCommandReceiver(ep.host, ep.port, max_thrust=thrust, security=sec)
+
+
 STATE_SOURCES: dict[str, Callable[..., Source]] = {"lcp": _lcp_source(MSG_STATE), "json+tcp": _json_source}
 """Scheme -> state receiver factory (``deploy run --state``)."""
 STATE_SINKS: dict[str, Callable[..., StateSink]] = {"lcp": _lcp_sender, "json+tcp": _json_sink}
 """Scheme -> state sender factory (the twin's and the fake vehicle's ``--state``)."""
 COMMAND_SINKS: dict[str, Callable[..., CommandSink]] = {"lcp": _lcp_command_sink, "mavlink": _mavlink_sink}
 """Scheme -> command sender factory (``deploy run --command``)."""
-COMMAND_SOURCES: dict[str, Callable[..., Source]] = {"lcp": _lcp_source(MSG_COMMAND)}
+COMMAND_SOURCES: dict[str, Callable[..., Source]] = {"lcp": _lcp_source(MSG_COMMAND), "mavlink": _mavlink_source}
 """Scheme -> command receiver factory (the twin's ``--command``)."""
 
 
@@ -180,5 +190,5 @@ def open_command_sink(url: str, security: LinkSecurity | None = None, **options)
 
 
 def open_command_source(url: str, security: LinkSecurity | None = None, **options) -> Source:
-    """Bind a command receiver for ``url`` (``lcp://``)."""
+    """Bind a command receiver for ``url`` (``lcp://``, ``mavlink://``; option ``max_thrust`` for MAVLink)."""
     return _open(COMMAND_SOURCES, url, security, options)

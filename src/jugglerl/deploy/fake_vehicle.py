@@ -46,11 +46,6 @@ def scripted_state(t: float, cfg: FakeVehicleConfig) -> StateMsg:
                     (vx, 0.0, v0 - g * tb))
 
 
-def true_velocity(t: float, cfg: FakeVehicleConfig) -> float:
-    """The drone's true x velocity at ``t`` (m/s)."""
-    return cfg.sway_amp * math.sin(2.0 * math.pi * cfg.sway_hz * t)
-
-
 class FakeVehicle(threading.Thread):
     """Streams ``scripted_state`` through ``sender.send(msg, stamp_ns)`` until ``stop()``.
 

@@ -24,7 +24,7 @@ authenticates nobody. Version 1 (CRC-32, no tag) is refused with a clear ``versi
 
 STATE payload (19 x f32, 76 B; datagram 108 B), world frame, SI units: drone position (3, m),
 attitude quaternion w, x, y, z (4, body->world), linear velocity (3, m/s), body angular velocity
-(3, rad/s), ball position (3, m), ball velocity (3, m/s).
+(3, rad/s), ball position (3, m), ball velocity (3, m/s); ``STATE_SLICES`` names each block's columns.
 
 COMMAND payload (8 x f32 + u8 + 3 pad, 36 B; datagram 68 B): collective thrust (N), body rates
 (3, rad/s), attitude target quaternion w, x, y, z (4; used in hover mode), mode (``MODE_CTBR`` = 0:
@@ -53,8 +53,22 @@ SEQ_MOD = 1 << 32
 TAG_SIZE = 16
 """Bytes of the keyed BLAKE2b tag."""
 
+STATE_SLICES: dict[str, slice] = {
+    "pos": slice(0, 3),
+    "quat": slice(3, 7),
+    "vel": slice(7, 10),
+    "omega": slice(10, 13),
+    "ball_pos": slice(13, 16),
+    "ball_vel": slice(16, 19),
+}
+"""The STATE payload's 19 floats: ``StateMsg`` field -> its columns, in payload order (= the fields'
+order). Every (k, 19) state array (the runtime's input, the twin's true and published states) uses it."""
+STATE_DIM = max(s.stop for s in STATE_SLICES.values())
+"""Floats in a STATE payload (19)."""
+_STATE_BLOCKS = tuple(STATE_SLICES.values())
+
 _HEADER = struct.Struct("<HBBIQ")
-_STATE = struct.Struct("<19f")
+_STATE = struct.Struct(f"<{STATE_DIM}f")
 _COMMAND = struct.Struct("<8fB3x")
 PAYLOADS = {MSG_STATE: _STATE, MSG_COMMAND: _COMMAND}
 SIZES = {t: _HEADER.size + p.size + TAG_SIZE for t, p in PAYLOADS.items()}
@@ -96,12 +110,13 @@ class StateMsg:
     """Ball velocity, m/s."""
 
     def values(self) -> tuple[float, ...]:
+        """The 19 payload floats (``STATE_SLICES`` layout: the fields in declaration order)."""
         return (*self.pos, *self.quat, *self.vel, *self.omega, *self.ball_pos, *self.ball_vel)
 
     @staticmethod
     def from_values(v: tuple[float, ...]) -> StateMsg:
-        return StateMsg(tuple(v[0:3]), tuple(v[3:7]), tuple(v[7:10]), tuple(v[10:13]), tuple(v[13:16]),
-                        tuple(v[16:19]))
+        """The message of 19 payload floats (``STATE_SLICES`` layout)."""
+        return StateMsg(*(tuple(v[s]) for s in _STATE_BLOCKS))
 
 
 @dataclass(frozen=True)

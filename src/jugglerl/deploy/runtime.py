@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from jugglerl.deploy.export import OnnxPolicy
-from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg, StateMsg
+from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, STATE_DIM, STATE_SLICES, CommandMsg, StateMsg
 from jugglerl.deploy.telemetry import TelemetryWriter
 from jugglerl.task.bounce_memory import StreamObservation
 from jugglerl.task.config import TaskConfig
@@ -92,10 +92,11 @@ class RuntimeConfig:
 
 
 def state_observations(values: np.ndarray) -> np.ndarray:
-    """(k, 19) received states (``StateMsg.values()`` order) -> (k, 24) float32 observations, built by the
+    """(k, 19) received states (``lcp.STATE_SLICES`` layout) -> (k, 24) float32 observations, built by the
     training code."""
     t = torch.as_tensor(np.asarray(values, np.float64)).to(torch.float32)
-    obs = policy_observation(t[:, 0:3], t[:, 3:7], t[:, 7:10], t[:, 13:16], t[:, 16:19])
+    s = STATE_SLICES
+    obs = policy_observation(t[:, s["pos"]], t[:, s["quat"]], t[:, s["vel"]], t[:, s["ball_pos"]], t[:, s["ball_vel"]])
     return obs.numpy()
 
 
@@ -104,22 +105,24 @@ def state_observation(msg: StateMsg) -> np.ndarray:
     return state_observations(np.array([msg.values()]))
 
 
-def implausible_rows(values: np.ndarray, task: TaskConfig, cfg: RuntimeConfig) -> list[str | None]:
-    """Why each of (k, 19) states cannot be a real state of this task (a short phrase), or None if plausible."""
+def implausible_states(values: np.ndarray, task: TaskConfig, cfg: RuntimeConfig) -> list[str | None]:
+    """Why each of (k, 19) states (``lcp.STATE_SLICES`` layout) cannot be a real state of this task (a short
+    phrase), or None if plausible."""
     v = np.asarray(values, np.float64)
     m = cfg.workspace_margin
+    s = STATE_SLICES
     checks = []
-    for what, cols, xy_bound, (z_lo, z_hi) in (("drone", slice(0, 3), task.quad_xy_bound, task.quad_z_bounds),
-                                               ("ball", slice(13, 16), task.ball_xy_bound, task.ball_z_bounds)):
+    for what, cols, xy_bound, (z_lo, z_hi) in (("drone", s["pos"], task.quad_xy_bound, task.quad_z_bounds),
+                                               ("ball", s["ball_pos"], task.ball_xy_bound, task.ball_z_bounds)):
         x = v[:, cols]
         bad = (np.maximum(np.abs(x[:, 0]), np.abs(x[:, 1])) > xy_bound + m) | ~((z_lo - m <= x[:, 2]) &
                                                                                (x[:, 2] <= z_hi + m))
         checks.append((f"{what} outside the workspace", bad))
-    checks += [("drone speed", np.hypot.reduce(v[:, 7:10], axis=1) > cfg.max_speed),
-               ("body rate", np.abs(v[:, 10:13]).max(axis=1) > cfg.max_rate),
-               ("ball speed", np.hypot.reduce(v[:, 16:19], axis=1) > cfg.max_ball_speed)]
+    checks += [("drone speed", np.hypot.reduce(v[:, s["vel"]], axis=1) > cfg.max_speed),
+               ("body rate", np.abs(v[:, s["omega"]]).max(axis=1) > cfg.max_rate),
+               ("ball speed", np.hypot.reduce(v[:, s["ball_vel"]], axis=1) > cfg.max_ball_speed)]
     out: list[str | None] = [None] * v.shape[0]
-    for why, bad in reversed(checks):  # the first failing check names the row
+    for why, bad in reversed(checks):  # the first failing check names the state
         for i in np.flatnonzero(bad):
             out[i] = why
     return out
@@ -127,7 +130,7 @@ def implausible_rows(values: np.ndarray, task: TaskConfig, cfg: RuntimeConfig) -
 
 def implausible(msg: StateMsg, task: TaskConfig, cfg: RuntimeConfig) -> str | None:
     """Why ``msg`` cannot be a real state of this task (a short phrase), or None if it is plausible."""
-    return implausible_rows(np.array([msg.values()]), task, cfg)[0]
+    return implausible_states(np.array([msg.values()]), task, cfg)[0]
 
 
 def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
@@ -144,10 +147,10 @@ def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
 
 @dataclass
 class Decisions:
-    """One control cycle's outcome for k vehicles (the rows given to ``ControlRows.decide``)."""
+    """One control cycle's outcome for k vehicles (the ``vehicles`` given to ``ControlBank.decide``)."""
 
     reasons: list[str | None]
-    """Failsafe reason per row (``FAILSAFE_REASONS``), None where the policy flies."""
+    """Failsafe reason per vehicle (``FAILSAFE_REASONS``), None where the policy flies."""
     age_s: np.ndarray
     """(k,) age of the state acted on, s (NaN without a state)."""
     actions: np.ndarray
@@ -162,44 +165,44 @@ class Decisions:
     """(k, 4) attitude target (hover: the last attitude seen; CTBR: identity)."""
 
     def command(self, j: int) -> CommandMsg:
-        """Row ``j`` as the command message the sink sends."""
+        """Vehicle ``j`` (of the k) as the command message the sink sends."""
         return CommandMsg(float(self.thrust[j]), tuple(float(x) for x in self.rates[j]),
                           tuple(float(x) for x in self.quat[j]), int(self.mode[j]))
 
 
-class ControlRows:
-    """The control cycle's decision for N vehicles (row = vehicle): the failsafe checks, observation, policy
+class ControlBank:
+    """The control cycle's decision for N vehicles (indices 0..N-1): the failsafe checks, observation, policy
     and action mapping of the module docstring. :class:`Runtime` is one vehicle (N = 1); the lockstep twin
-    runs N trials through the same code.
+    runs N trials (one vehicle each) through the same code.
 
-    ``policy`` is called once per ``decide`` on the (k, D) observations of the rows that fly (an
-    ``OnnxPolicy``: rows are independent); with ``row_policies`` (one per row, e.g. stateful
-    controllers) each row's own policy is called on its (1, D) observation instead.
+    ``policy`` is called once per ``decide`` on the (k, D) observations of the vehicles that fly (an
+    ``OnnxPolicy``: vehicles are independent); with ``vehicle_policies`` (one per vehicle, e.g. stateful
+    controllers) each vehicle's own policy is called on its (1, D) observation instead.
     """
 
     def __init__(self, policy, task: TaskConfig, cfg: RuntimeConfig, n: int = 1,
-                 row_policies: list | None = None) -> None:
-        self.policy, self.row_policies, self.task, self.cfg, self.n = policy, row_policies, task, cfg, n
+                 vehicle_policies: list | None = None) -> None:
+        self.policy, self.vehicle_policies, self.task, self.cfg, self.n = policy, vehicle_policies, task, cfg, n
         self.period = 1.0 / cfg.rate_hz
         self.hover_thrust = task.sim.quad.mass * task.sim.quad.gravity
         self.failsafe = np.zeros((n, len(FAILSAFE_REASONS)), dtype=np.int64)
-        """(N, len(FAILSAFE_REASONS)) failsafe cycles per row and reason."""
+        """(N, len(FAILSAFE_REASONS)) failsafe cycles per vehicle and reason."""
         self.in_failsafe = np.zeros(n, dtype=bool)
         self.last_quat = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
         self.seq_seen = np.full(n, -1, dtype=np.int64)
         self._delays: list[deque[tuple[int, int]]] = [deque() for _ in range(n)]
         # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
         # code as training, task/bounce_memory.py), updated once per control cycle
-        first = policy if row_policies is None else row_policies[0]
+        first = policy if vehicle_policies is None else vehicle_policies[0]
         self.observation = StreamObservation(getattr(first, "bounce_features", False), self.period,
                                              task.sim.quad.gravity, n,
                                              apex_features=getattr(first, "apex_features", False))
 
-    def failsafe_counts(self, row: int = 0) -> dict[str, int]:
-        """Failsafe cycles of ``row`` by reason."""
-        return dict(zip(FAILSAFE_REASONS, (int(x) for x in self.failsafe[row]), strict=True))
+    def failsafe_counts(self, vehicle: int = 0) -> dict[str, int]:
+        """Failsafe cycles of ``vehicle`` by reason."""
+        return dict(zip(FAILSAFE_REASONS, (int(x) for x in self.failsafe[vehicle]), strict=True))
 
-    def excess_delay_ns(self, row: int, rx_ns: int, stamp_ns: int, fresh: bool) -> int:
+    def excess_delay_ns(self, vehicle: int, rx_ns: int, stamp_ns: int, fresh: bool) -> int:
         """How much later than the fastest datagram of the last ``OFFSET_WINDOW_NS`` this one travelled.
 
         ``rx_ns - stamp_ns`` is the transport delay plus the (unknown) offset between the two clocks;
@@ -210,7 +213,7 @@ class ControlRows:
         if not stamp_ns or not rx_ns:
             return 0
         sample = rx_ns - stamp_ns
-        win = self._delays[row]
+        win = self._delays[vehicle]
         if fresh:
             while win and win[-1][1] >= sample:  # monotonic deque: the sliding minimum at win[0]
                 win.pop()
@@ -219,20 +222,20 @@ class ControlRows:
                 win.popleft()
         return max(0, sample - win[0][1]) if win else 0
 
-    def decide(self, rows, now_ns, seq, rx_ns, stamp_ns, values: np.ndarray, new_rejects) -> Decisions:
-        """One cycle of distinct ``rows`` (k,) at ``now_ns`` (k,) (receiver clock, ns) on their newest states:
-        ``seq`` (k,) sequence numbers (-1: no state yet), ``rx_ns`` / ``stamp_ns`` (k,) arrival and sender
-        times, ns, ``values`` (k, 19) the states (``StateMsg.values()`` order), ``new_rejects`` (k,)
-        datagrams rejected as malformed since the row's last cycle."""
-        rows = np.asarray(rows, np.int64)
-        k = rows.size
+    def decide(self, vehicles, now_ns, seq, rx_ns, stamp_ns, values: np.ndarray, new_rejects) -> Decisions:
+        """One cycle of distinct ``vehicles`` (k,) (indices) at ``now_ns`` (k,) (receiver clock, ns) on their
+        newest states: ``seq`` (k,) sequence numbers (-1: no state yet), ``rx_ns`` / ``stamp_ns`` (k,) arrival
+        and sender times, ns, ``values`` (k, 19) the states (``lcp.STATE_SLICES`` layout), ``new_rejects`` (k,)
+        datagrams rejected as malformed since the vehicle's last cycle."""
+        vehicles = np.asarray(vehicles, np.int64)
+        k = vehicles.size
         seq = np.asarray(seq, np.int64)
         has = seq >= 0
-        fresh = has & (seq != self.seq_seen[rows])
-        self.seq_seen[rows] = seq
+        fresh = has & (seq != self.seq_seen[vehicles])
+        self.seq_seen[vehicles] = seq
         age = np.full(k, np.nan)
         for j in np.flatnonzero(has):
-            excess = self.excess_delay_ns(int(rows[j]), int(rx_ns[j]), int(stamp_ns[j]), bool(fresh[j]))
+            excess = self.excess_delay_ns(int(vehicles[j]), int(rx_ns[j]), int(stamp_ns[j]), bool(fresh[j]))
             age[j] = (int(now_ns[j]) - int(rx_ns[j]) + excess) * 1e-9
         reasons: list[str | None] = [None] * k
         why: list[str | None] = [None] * k
@@ -247,19 +250,19 @@ class ControlRows:
         live = np.array([r is None for r in reasons], dtype=bool)
         if live.any():
             vals = np.asarray(values, np.float64)[live]
-            for j, w in zip(np.flatnonzero(live), implausible_rows(vals, self.task, self.cfg), strict=True):
+            for j, w in zip(np.flatnonzero(live), implausible_states(vals, self.task, self.cfg), strict=True):
                 if w is not None:
                     reasons[j], why[j] = "implausible", w
             live = np.array([r is None for r in reasons], dtype=bool)
         if live.any():
-            lr = rows[live]
+            flying = vehicles[live]
             vals = np.asarray(values, np.float64)[live]
-            self.last_quat[lr] = vals[:, 3:7]
-            obs = self.observation(state_observations(vals), rows=lr)
-            if self.row_policies is None:
+            self.last_quat[flying] = vals[:, STATE_SLICES["quat"]]
+            obs = self.observation(state_observations(vals), rows=flying)
+            if self.vehicle_policies is None:
                 act = self.policy(obs)
             else:
-                act = np.concatenate([self.row_policies[r](obs[i:i + 1]) for i, r in enumerate(lr)])
+                act = np.concatenate([self.vehicle_policies[v](obs[i:i + 1]) for i, v in enumerate(flying)])
             actions[live] = act
             for j in np.flatnonzero(live & ~np.isfinite(actions).all(axis=1)):
                 reasons[j] = "non_finite_action"
@@ -267,24 +270,24 @@ class ControlRows:
         mode = np.where(ok, MODE_CTBR, MODE_HOVER)
         thrust = np.full(k, self.hover_thrust)
         rates = np.zeros((k, 3))
-        quat = self.last_quat[rows].copy()
+        quat = self.last_quat[vehicles].copy()
         if ok.any():
             ctbr = action_to_ctbr(torch.from_numpy(actions[ok]), self.task).double().numpy()
             thrust[ok], rates[ok], quat[ok] = ctbr[:, 0], ctbr[:, 1:4], (1.0, 0.0, 0.0, 0.0)
         for j in np.flatnonzero(~ok):
-            self.failsafe[rows[j], FAILSAFE_REASONS.index(reasons[j])] += 1
-        for j in np.flatnonzero(~ok != self.in_failsafe[rows]):
+            self.failsafe[vehicles[j], FAILSAFE_REASONS.index(reasons[j])] += 1
+        for j in np.flatnonzero(~ok != self.in_failsafe[vehicles]):
             if reasons[j] is not None:
                 log.warning("failsafe: %s%s (state age %s s); sending level hover", reasons[j],
                             f" ({why[j]})" if why[j] else "", "n/a" if np.isnan(age[j]) else f"{age[j]:.3f}")
             else:
                 log.info("failsafe cleared: fresh state (age %.3f s)", age[j])
-        self.in_failsafe[rows] = ~ok
+        self.in_failsafe[vehicles] = ~ok
         return Decisions(reasons, age, actions, mode, thrust, rates, quat)
 
 
-_ROW0 = np.zeros(1, dtype=np.int64)
-_NO_STATE = np.zeros((1, 19))
+_VEHICLE0 = np.zeros(1, dtype=np.int64)
+_NO_STATE = np.zeros((1, STATE_DIM))
 
 
 class Runtime:
@@ -304,7 +307,7 @@ class Runtime:
         self.telemetry = TelemetryWriter(telemetry) if telemetry is not None else None
         self.period = 1.0 / self.cfg.rate_hz
         self.hover_thrust = task.sim.quad.mass * task.sim.quad.gravity
-        self.core = ControlRows(policy, task, self.cfg, 1)
+        self.core = ControlBank(policy, task, self.cfg, 1)
         self.observation = self.core.observation
         self.cycles = 0
         self.overruns = 0
@@ -342,9 +345,9 @@ class Runtime:
         new_rejects = rejected - self._rejected_seen
         self._rejected_seen = rejected
         if dg is None:
-            d = self.core.decide(_ROW0, [now_ns], [-1], [0], [0], _NO_STATE, [new_rejects])
+            d = self.core.decide(_VEHICLE0, [now_ns], [-1], [0], [0], _NO_STATE, [new_rejects])
         else:
-            d = self.core.decide(_ROW0, [now_ns], [dg.seq], [dg.rx_ns], [dg.stamp_ns], np.array([dg.msg.values()]),
+            d = self.core.decide(_VEHICLE0, [now_ns], [dg.seq], [dg.rx_ns], [dg.stamp_ns], np.array([dg.msg.values()]),
                                  [new_rejects])
         cmd = d.command(0)
         self.sink.send(cmd)

@@ -50,7 +50,7 @@ def bench_soak(policy_path: Path, seconds: float = 1800.0, window_s: float = 60.
     """Soak the runtime against the twin for ``seconds`` (see the module docstring); ``realtime``:
     SCHED_FIFO priority of the runtime process (set the twin's, this process, with ``set_realtime``)."""
     from jugglerl.deploy.security import LinkSecurity, read_key_file, write_key_file
-    from jugglerl.deploy.twin import Twin, TwinConfig
+    from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
     if not 0 < seconds < float("inf") or not window_s > 0 or not sample_s > 0:
         raise ValueError(f"soak: seconds ({seconds}), window_s ({window_s}) and sample_s ({sample_s}) must be "
@@ -64,8 +64,8 @@ def bench_soak(policy_path: Path, seconds: float = 1800.0, window_s: float = 60.
                "--telemetry", str(tel), "--key", str(key), "--realtime", str(realtime)]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 env=dict(os.environ, OMP_NUM_THREADS="1"))
-        twin = Twin(TwinConfig(seconds=seconds, continuous=True), f"lcp://127.0.0.1:{sport}",
-                    f"lcp://127.0.0.1:{cport}", LinkSecurity(read_key_file(key)))
+        twin = SimVehicle(SimVehicleConfig(seconds=seconds, continuous=True), f"lcp://127.0.0.1:{sport}",
+                          f"lcp://127.0.0.1:{cport}", LinkSecurity(read_key_file(key)))
         samples: list[tuple[float, float]] = []
         halt = threading.Event()
 

@@ -1,12 +1,16 @@
-"""A real-time software twin of the vehicle: the batched simulator (one env) behind LCP.
+"""The real-time twin loop, and the simulated vehicle it paces: the batched simulator (one env) behind LCP.
 
-Its sockets are opened through :mod:`jugglerl.deploy.endpoints` with a ``LinkSecurity``, so its
-command port takes commands only from allowed addresses, tagged under the pre-shared key.
+:func:`run_paced` is the one real-time loop of every twin (this module's :class:`SimVehicle`, ``jugglerl
+deploy twin``, and ``twin.realtime.RealtimeTwin``, ``deploy twin --twin``): before the first command the
+world is frozen (the twin publishes its initial state every sub-step), so the runtime can start first or
+second; then sub-step k runs at deadline ``t0 + k * wall_dt`` on the monotonic clock (no drift), and
+between deadlines the command socket is drained, so each sub-step flies the newest command.
 
-Every physics sub-step (5 ms, wall-clock paced on the monotonic clock) the twin takes the newest
-LCP COMMAND, steps the physics by one sub-step with it and sends the true state as LCP STATE (or,
-for the transport comparison, as baseline JSON over TCP). Before the first command arrives the
-world is frozen (ball held at its release point), so the runtime can start first or second. A
+:class:`SimVehicle`: its sockets are opened through :mod:`jugglerl.deploy.endpoints` with a
+``LinkSecurity``, so its command port takes commands only from allowed addresses, tagged under the
+pre-shared key (or signed, for ``mavlink://``). Every physics sub-step (5 ms) it takes the newest
+command, steps the physics by one sub-step with it and sends the true state as LCP STATE (or, for the
+transport comparison, as baseline JSON over TCP); the frozen world holds the ball at its release point. A
 ``MODE_HOVER`` command is flown as the flight controller would: body rates from the attitude error
 (``hover_gain`` * Log(q^-1 q_target)) at the commanded thrust. Hits and successful hits are counted
 with the task's own event logic; the run ends at ``seconds``, or at the task's own termination
@@ -19,12 +23,13 @@ from __future__ import annotations
 import math
 import select
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
-from jugglerl.deploy.endpoints import open_command_source, open_state_sink
+from jugglerl.deploy.endpoints import Source, open_command_source, open_state_sink
 from jugglerl.deploy.lcp import MODE_HOVER, StateMsg
 from jugglerl.deploy.security import LinkSecurity
 from jugglerl.estimation.drone_filter import quat_conj, quat_log, quat_mul
@@ -35,8 +40,49 @@ from jugglerl.task.terminations import first_cause, termination_causes
 
 
 @dataclass(frozen=True)
-class TwinConfig:
-    """The twin's task, timing and length."""
+class PacedRun:
+    """How a :func:`run_paced` run went."""
+
+    t0: float
+    """Monotonic time of the first command (the run's start), s."""
+    late_steps: int
+    """Sub-steps that ended more than one ``wall_dt`` after their deadline."""
+
+
+def run_paced(rx: Source, wall_dt: float, steps: int, start_timeout: float, frozen: Callable[[], None],
+              step: Callable[[int], bool]) -> PacedRun:
+    """The real-time twin loop (module docstring) on command source ``rx``.
+
+    Frozen world: until ``rx`` holds a command, call ``frozen()`` (publish the held state), then wait up to
+    ``wall_dt`` s for commands; ValueError if none came within ``start_timeout`` s. Then for sub-step
+    k = 1..``steps``: ``step(k)`` steps the world with ``rx.latest`` (and publishes it) and returns True to
+    end the run; the loop then drains ``rx`` until the deadline ``t0 + k * wall_dt``.
+    """
+    give_up = time.monotonic() + start_timeout
+    while rx.latest is None:  # frozen world: publish the held state until commanded
+        frozen()
+        select.select([rx], [], [], wall_dt)
+        rx.drain()
+        if time.monotonic() > give_up:
+            raise ValueError(f"twin: no command within {start_timeout} s")
+    t0 = time.monotonic()
+    late = 0
+    for k in range(1, steps + 1):
+        if step(k):
+            break
+        deadline = t0 + k * wall_dt
+        if time.monotonic() > deadline + wall_dt:
+            late += 1
+        while (timeout := deadline - time.monotonic()) > 0:
+            if select.select([rx], [], [], timeout)[0]:
+                rx.drain()
+        rx.drain()
+    return PacedRun(t0, late)
+
+
+@dataclass(frozen=True)
+class SimVehicleConfig:
+    """The simulated vehicle's task, timing and length (``jugglerl deploy twin`` without ``--twin``)."""
 
     preset: str = "real"
     """Task preset (physics, windows)."""
@@ -54,13 +100,15 @@ class TwinConfig:
 
     def __post_init__(self) -> None:
         if not 0 < self.seconds < math.inf:
-            raise ValueError(f"TwinConfig.seconds must be a finite number > 0 (got {self.seconds})")
+            raise ValueError(f"SimVehicleConfig.seconds must be a finite number > 0 (got {self.seconds})")
         if self.release_height is not None and not 0 < self.release_height < math.inf:
-            raise ValueError(f"TwinConfig.release_height must be a finite height > 0 m (got {self.release_height})")
+            raise ValueError("SimVehicleConfig.release_height must be a finite height > 0 m "
+                             f"(got {self.release_height})")
         if not 0 < self.hover_gain < math.inf:
-            raise ValueError(f"TwinConfig.hover_gain must be a finite number > 0 (got {self.hover_gain})")
+            raise ValueError(f"SimVehicleConfig.hover_gain must be a finite number > 0 (got {self.hover_gain})")
         if not 0 < self.start_timeout < math.inf:
-            raise ValueError(f"TwinConfig.start_timeout must be a finite number > 0 s (got {self.start_timeout})")
+            raise ValueError("SimVehicleConfig.start_timeout must be a finite number > 0 s "
+                             f"(got {self.start_timeout})")
 
 
 def _task_for_substeps(preset: str) -> TaskConfig:
@@ -69,11 +117,12 @@ def _task_for_substeps(preset: str) -> TaskConfig:
     return replace(task, sim=replace(task.sim, control_dt=task.sim.dt))
 
 
-class Twin:
+class SimVehicle:
     """Simulated vehicle: sends state to ``state_url`` (``lcp://`` or, for the transport comparison,
-    ``json+tcp://``) and binds ``command_url`` (``lcp://``) for commands, both under ``security``."""
+    ``json+tcp://``) and binds ``command_url`` (a command source: ``lcp://``, ``mavlink://``) for commands,
+    both under ``security``."""
 
-    def __init__(self, cfg: TwinConfig, state_url: str, command_url: str,
+    def __init__(self, cfg: SimVehicleConfig, state_url: str, command_url: str,
                  security: LinkSecurity | None = None) -> None:
         self.cfg = cfg
         self.task = _task_for_substeps(cfg.preset)
@@ -91,7 +140,7 @@ class Twin:
         self.tracker = HitTracker.initial(1, torch.device("cpu"))
         self.episode_ends: dict[str, int] = {}
         self.t0: float | None = None
-        """Monotonic time of the first command (the run's start), s."""
+        """Monotonic time of the first command (the run's start), s; set by ``run``."""
         self.counts = {"contacts": 0, "hits": 0, "successful_hits": 0, "wrong_hits": 0, "hover_steps": 0,
                        "steps": 0, "late_steps": 0}
         self.end_reason = "time_out"
@@ -119,44 +168,35 @@ class Twin:
         not ended on."""
         return first_cause(termination_causes(self.base_task, self.state))
 
+    def _step(self, k: int) -> bool:
+        """Sub-step ``k`` with the newest command; True when the run ends."""
+        prev = self.state
+        self.state, contacts = self._physics(prev, self._command_tensor())
+        self.tracker, ev = update_events(self.tracker, contacts, prev.ball_pos, prev.ball_vel,
+                                         self.state.ball_vel, self.task)
+        self.counts["contacts"] += int(ev.contact[0])
+        self.counts["hits"] += int(ev.hit[0])
+        self.counts["successful_hits"] += int(ev.success[0])
+        self.counts["wrong_hits"] += int(ev.wrong_hit[0])
+        self.counts["steps"] = k
+        self.tx.send(self._state_msg())
+        reason = self._ended()
+        if reason is not None and self.cfg.continuous:
+            self.episode_ends[reason] = self.episode_ends.get(reason, 0) + 1
+            self.state = reset(self.task.sim, *self._release)
+            self.tracker = HitTracker.initial(1, torch.device("cpu"))
+        elif reason is not None:
+            self.end_reason = reason
+            return True
+        return False
+
     def run(self) -> dict:
-        """Run the twin (see module docstring); returns the counts and why it ended."""
+        """Run the vehicle (see module docstring); returns the counts and why it ended."""
         dt = self.task.sim.dt
-        give_up = time.monotonic() + self.cfg.start_timeout
-        while self.rx.latest is None:  # frozen world: publish the initial state until commanded
-            self.tx.send(self._state_msg())
-            select.select([self.rx], [], [], dt)
-            self.rx.drain()
-            if time.monotonic() > give_up:
-                raise ValueError(f"twin: no command within {self.cfg.start_timeout} s")
-        steps = int(round(self.cfg.seconds / dt))
-        t0 = self.t0 = time.monotonic()
-        for k in range(1, steps + 1):
-            prev = self.state
-            self.state, contacts = self._physics(prev, self._command_tensor())
-            self.tracker, ev = update_events(self.tracker, contacts, prev.ball_pos, prev.ball_vel,
-                                             self.state.ball_vel, self.task)
-            self.counts["contacts"] += int(ev.contact[0])
-            self.counts["hits"] += int(ev.hit[0])
-            self.counts["successful_hits"] += int(ev.success[0])
-            self.counts["wrong_hits"] += int(ev.wrong_hit[0])
-            self.counts["steps"] = k
-            self.tx.send(self._state_msg())
-            reason = self._ended()
-            if reason is not None and self.cfg.continuous:
-                self.episode_ends[reason] = self.episode_ends.get(reason, 0) + 1
-                self.state = reset(self.task.sim, *self._release)
-                self.tracker = HitTracker.initial(1, torch.device("cpu"))
-            elif reason is not None:
-                self.end_reason = reason
-                break
-            deadline = t0 + k * dt
-            if time.monotonic() > deadline + dt:
-                self.counts["late_steps"] += 1
-            while (timeout := deadline - time.monotonic()) > 0:
-                if select.select([self.rx], [], [], timeout)[0]:
-                    self.rx.drain()
-            self.rx.drain()
+        paced = run_paced(self.rx, dt, int(round(self.cfg.seconds / dt)), self.cfg.start_timeout,
+                          lambda: self.tx.send(self._state_msg()), self._step)
+        self.t0 = paced.t0
+        self.counts["late_steps"] = paced.late_steps
         return {**self.counts, "seconds": self.counts["steps"] * dt, "end": self.end_reason,
                 "episode_ends": dict(self.episode_ends), "commands_rejected": self.rx.filter.rejected_total}
 

@@ -1,12 +1,12 @@
 """Lockstep twin runs: N trials in simulated time, batched, through the deployment runtime's own code.
 
-The trials are the rows of one batch: one :class:`twin.plant.Plant` (physics), one
-:class:`twin.sensing.SensorSuite` (sensors and the deployment's filters, ``DroneFilterBank`` /
+The trials are the vehicles of one batch (vehicle i = trial i): one :class:`twin.plant.Plant` (physics),
+one :class:`twin.sensing.SensorSuite` (sensors and the deployment's filters, ``DroneFilterBank`` /
 ``BallTrackerBank``), one :class:`twin.sensing.ChannelBank` (state transport) and one
-``deploy.runtime.ControlRows`` (failsafe checks, observation builder, policy, action mapping: per row
+``deploy.runtime.ControlBank`` (failsafe checks, observation builder, policy, action mapping: per vehicle
 the code ``jugglerl deploy run``'s ``Runtime.cycle`` runs for its one vehicle). A shared ONNX policy
-is called once per sub-step on the rows that tick; per-trial policies (stateful controllers such as
-MBPP) are called row by row. Timing per trial:
+is called once per sub-step on the trials that tick; per-trial policies (stateful controllers such as
+MBPP) are called trial by trial. Timing per trial:
 
 * physics and IMU every 5 ms sub-step; mocap at 120 Hz; the estimator publishes every sub-step;
 * the runtime ticks every 20 ms at a random clock phase, on the newest state that has arrived;
@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from jugglerl.deploy.lcp import MODE_CTBR
-from jugglerl.deploy.runtime import ControlRows, RuntimeConfig, check_action_mapping
+from jugglerl.deploy.runtime import ControlBank, RuntimeConfig, check_action_mapping
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import TwinConfig
 from jugglerl.twin.plant import Plant, hover_rates
@@ -132,8 +132,8 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
             check_action_mapping(pol, task)
         if hasattr(pol, "reset"):
             pol.reset()
-    core = ControlRows(policies[0], task, RuntimeConfig(stale_after=cfg.stale_after_s), n,
-                       row_policies=None if shared else policies)
+    core = ControlBank(policies[0], task, RuntimeConfig(stale_after=cfg.stale_after_s), n,
+                       vehicle_policies=None if shared else policies)
     hover = task.sim.quad.mass * task.sim.quad.gravity
     command = np.tile(np.array([hover, 0.0, 0.0, 0.0]), (n, 1))
     # what each flight controller flies: the last command that reached it (mode, thrust, rates, target)

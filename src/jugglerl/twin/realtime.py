@@ -4,26 +4,26 @@
 (:class:`twin.plant.Plant`, the racket/airframe/battery effects) stepped every 5 ms sub-step on the
 monotonic clock with the newest LCP command (flown by ``twin.plant.flight_controller_command``), the
 sensors and deployment estimators of :class:`twin.sensing.SensorSuite` producing the state, sent at
-200 Hz over LCP/UDP (or the baseline JSON/TCP) to ``jugglerl deploy run``. Commands arrive as LCP
-COMMAND datagrams or, with ``mavlink``, as MAVLink SET_ATTITUDE_TARGET (``twin.mavlink_fc``: the twin
-acting as the flight controller). The transport latency is
-the real one of the loopback socket, so ``TransportEffects`` is not used here. Before the first
+200 Hz over LCP/UDP (or the baseline JSON/TCP) to ``jugglerl deploy run``. Commands arrive from any
+command source of ``deploy.endpoints``: LCP COMMAND datagrams or, with ``mavlink://``, MAVLink
+SET_ATTITUDE_TARGET (``deploy.mavlink_source``: the twin acting as the flight controller). The
+transport latency is the real one of the loopback socket, so ``TransportEffects`` is not used here.
+The pacing is ``deploy.twin.run_paced``, the loop of the plain simulated vehicle too: before the first
 command the world is frozen (ball held, drone hovering) while the filters initialise on the static
 scene; the trial then runs until failure, an empty battery, the trial cap or ``seconds``.
 """
 
 from __future__ import annotations
 
-import select
-import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
-from jugglerl.deploy.endpoints import COMMAND_SOURCES, open_command_source, open_state_sink, parse_endpoint
+from jugglerl.deploy.endpoints import open_command_source, open_state_sink
 from jugglerl.deploy.lcp import CommandMsg
 from jugglerl.deploy.security import LinkSecurity
+from jugglerl.deploy.twin import run_paced
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import TwinConfig
 from jugglerl.twin.plant import Plant, flight_controller_command
@@ -54,12 +54,13 @@ class RealtimeConfig:
             raise ValueError(f"RealtimeConfig.time_scale must be in (0, 1] (got {self.time_scale})")
 
 
-_ROW0 = np.zeros(1, dtype=np.int64)
+_VEHICLE0 = np.zeros(1, dtype=np.int64)
 
 
 class RealtimeTwin:
-    """Binds ``command_url`` (``lcp://``, or ``mavlink://``: SET_ATTITUDE_TARGET, the twin as the flight
-    controller), sends estimated state to ``state_url`` (``lcp://`` or ``json+tcp://``), under ``security``."""
+    """Binds ``command_url`` (a command source: ``lcp://``, or ``mavlink://``: SET_ATTITUDE_TARGET, the twin as
+    the flight controller), sends estimated state to ``state_url`` (``lcp://`` or ``json+tcp://``), under
+    ``security``."""
 
     def __init__(self, twin: TwinConfig, cfg: RealtimeConfig, state_url: str, command_url: str,
                  security: LinkSecurity | None = None) -> None:
@@ -71,13 +72,7 @@ class RealtimeTwin:
         self.plant = Plant(twin, task, 1, cfg.seed, cfg.seed)
         self.dt = self.plant.dt
         self.sensors = SensorSuite(twin.sensing, 1, [cfg.seed], self.dt, task.sim.quad.gravity, t_start=0.0)
-        cmd = parse_endpoint(command_url, (*COMMAND_SOURCES, "mavlink"))
-        if cmd.scheme == "mavlink":  # the twin as the flight controller: `deploy run --command mavlink://`
-            from jugglerl.twin.mavlink_fc import MavlinkCommandReceiver
-
-            self.rx = MavlinkCommandReceiver(cmd.host, cmd.port, security=security)
-        else:
-            self.rx = open_command_source(command_url, security)
+        self.rx = open_command_source(command_url, security)
         try:
             self.tx = open_state_sink(state_url, security, timeout=cfg.start_timeout)
         except Exception:
@@ -85,10 +80,14 @@ class RealtimeTwin:
             raise
         self.late_steps = 0
         self.apex_z: list[float] = []
+        self._t_sense = 0.0
+        """Sensor clock, s (the physics clock ``plant.t`` starts at the first command)."""
 
-    def _publish(self, t0: float, prev, state) -> None:
-        pub = self.sensors.step(t0, prev, state, _ROW0)
-        if pub.rows.size:  # the estimators are ready
+    def _publish(self, prev, state) -> None:
+        """Sense the sub-step from ``prev`` to ``state``, send the estimate once the estimators are ready."""
+        pub = self.sensors.step(self._t_sense, prev, state, _VEHICLE0)
+        self._t_sense += self.dt
+        if pub.vehicles.size:  # the estimators are ready
             self.tx.send(pub.msg(0))
 
     def _command(self) -> torch.Tensor:
@@ -96,38 +95,25 @@ class RealtimeTwin:
         q = self.plant.state.quat[0].double().numpy()
         return torch.tensor([flight_controller_command(cmd, q, self.twin.hover_gain, self.task.rate_max)])
 
+    def _step(self, k: int) -> bool:
+        """Sub-step ``k`` with the newest command; True when the trial ended."""
+        p = self.plant
+        prev = p.state
+        ended = bool(p.step(self._command())[0])
+        ev = p.last_events
+        if bool(ev.scored_apex[0]):
+            self.apex_z.append(float(ev.apex_z[0]))
+        if ended:
+            return True
+        self._publish(prev, p.state)
+        return False
+
     def run(self) -> dict:
         """Run one trial (see module docstring); returns its counts and why it ended."""
-        dt, p = self.dt, self.plant
-        wall_dt = dt / self.cfg.time_scale
-        give_up = time.monotonic() + self.cfg.start_timeout
-        t_sense = 0.0  # sensor clock; the physics clock p.t starts at the first command
-        while self.rx.latest is None:  # frozen world, filters initialising
-            self._publish(t_sense, p.state, p.state)
-            t_sense += dt
-            select.select([self.rx], [], [], wall_dt)
-            self.rx.drain()
-            if time.monotonic() > give_up:
-                raise ValueError(f"twin: no command within {self.cfg.start_timeout} s")
-        steps = int(round(self.cfg.seconds / dt))
-        t0 = time.monotonic()
-        for k in range(1, steps + 1):
-            prev = p.state
-            ended = bool(p.step(self._command())[0])
-            ev = p.last_events
-            if bool(ev.scored_apex[0]):
-                self.apex_z.append(float(ev.apex_z[0]))
-            if ended:
-                break
-            self._publish(t_sense, prev, p.state)
-            t_sense += dt
-            deadline = t0 + k * wall_dt
-            if time.monotonic() > deadline + wall_dt:
-                self.late_steps += 1
-            while (timeout := deadline - time.monotonic()) > 0:
-                if select.select([self.rx], [], [], timeout)[0]:
-                    self.rx.drain()
-            self.rx.drain()
+        p = self.plant
+        paced = run_paced(self.rx, self.dt / self.cfg.time_scale, int(round(self.cfg.seconds / self.dt)),
+                          self.cfg.start_timeout, lambda: self._publish(p.state, p.state), self._step)
+        self.late_steps = paced.late_steps
         end = p.end[0] or "time_out"
         return {"successful_hits": int(p.successful_hits[0]), "hits": int(p.hits[0]), "contacts": int(p.contacts[0]),
                 "seconds": p.t, "end": end, "late_steps": self.late_steps,

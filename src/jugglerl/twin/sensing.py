@@ -1,14 +1,14 @@
 """The twin's sensors, the deployment estimators they feed, and the state transport to the runtime.
 
-Everything is batched over the trials (row i = trial i): per physics sub-step (the IMU rate, 200 Hz)
+Everything is batched over the trials (vehicle i = trial i): per physics sub-step (the IMU rate, 200 Hz)
 :class:`SensorSuite`
 
 * samples the mocap (``mocap_rate``, per-trial clock phase) at the sample times that fall inside the
   sub-step, interpolating the true state linearly between the sub-step's ends (quaternions by
   normalised lerp), adds noise, drops samples with the dropout probabilities, and feeds the drone pose
   and the ball marker to the deployment's filters (``estimation.drone_filter.DroneFilterBank`` and
-  ``estimation.ball_tracker.BallTrackerBank``: per row the code ``deploy.state_estimator`` runs for one
-  vehicle);
+  ``estimation.ball_tracker.BallTrackerBank``: per vehicle the code ``deploy.state_estimator`` runs for
+  one vehicle);
 * samples the IMU at the sub-step end (specific force R^T (dv/dt - g) of the sub-step, body rates,
   noise and constant biases) and feeds it;
 * publishes the estimate stamped with the sub-step end (:class:`Published`: the drone filter's state and
@@ -17,13 +17,13 @@ Everything is batched over the trials (row i = trial i): per physics sub-step (t
 
 With sensing off the published state is the true state (the ideal simulator).
 
-Random draws come from per-trial streams (:class:`RowStreams`), so a trial's noise does not depend on
+Random draws come from per-trial streams (:class:`VehicleStreams`), so a trial's noise does not depend on
 which other trials share the batch.
 
 :class:`ChannelBank` delivers published states to each trial's runtime with a latency drawn per message
 from the transport's quantile table: LCP delivers each datagram independently (the receiver keeps the
 newest sequence number); the baseline TCP stream delivers in order, so a late message holds back the
-ones behind it. ``deliver(rows, now)`` leaves in ``latest_*`` what a runtime draining its socket at
+ones behind it. ``deliver(vehicles, now)`` leaves in ``latest_*`` what a runtime draining its socket at
 ``now`` holds.
 """
 
@@ -35,24 +35,24 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from jugglerl.deploy.lcp import StateMsg
+from jugglerl.deploy.lcp import STATE_DIM, STATE_SLICES, StateMsg
 from jugglerl.estimation.ball_tracker import BallTrackerBank, BallTrackerConfig, fly_ball, with_noise
 from jugglerl.estimation.drone_filter import DroneFilterBank, DroneFilterConfig, quat_exp, quat_matrix, quat_mul
 from jugglerl.physics.state import SimState
 from jugglerl.twin.config import SensingEffects, TransportEffects, sample_latencies
 
-STATE_WIDTH = 19
-"""Columns of a published state: pos, quat, vel, omega, ball_pos, ball_vel (the ``StateMsg`` order)."""
+_POS, _QUAT, _VEL = STATE_SLICES["pos"], STATE_SLICES["quat"], STATE_SLICES["vel"]
+_OMEGA, _BALL_POS, _BALL_VEL = STATE_SLICES["omega"], STATE_SLICES["ball_pos"], STATE_SLICES["ball_vel"]
 
 
-def state_rows(s: SimState) -> np.ndarray:
-    """(N, 19) float64 true states in the ``StateMsg`` order."""
-    return torch.cat((s.pos, s.quat, s.vel, s.omega, s.ball_pos, s.ball_vel), dim=-1).double().numpy()
+def state_values(s: SimState) -> np.ndarray:
+    """(N, 19) float64 true states in the ``lcp.STATE_SLICES`` layout."""
+    return torch.cat([getattr(s, name) for name in STATE_SLICES], dim=-1).double().numpy()
 
 
-class RowStreams:
-    """Per-row random streams (``numpy`` generators seeded ``[seed_i, salt]``), drawn in blocks of
-    ``block`` rows of ``width`` values; ``take(rows)`` -> (k, width), the next draw of each row."""
+class VehicleStreams:
+    """Per-vehicle random streams (``numpy`` generators seeded ``[seed_i, salt]``), drawn in blocks of
+    ``block`` draws of ``width`` values; ``take(vehicles)`` -> (k, width), the next draw of each vehicle."""
 
     def __init__(self, seeds: list[int], salt: int, width: int, normal: bool, block: int = 256) -> None:
         self.rngs = [np.random.default_rng([int(s), salt]) for s in seeds]
@@ -64,19 +64,19 @@ class RowStreams:
         shape = (self.block, self.width)
         return rng.standard_normal(shape) if self.normal else rng.random(shape)
 
-    def take(self, rows: np.ndarray) -> np.ndarray:
-        out = self.buf[rows, self.pos[rows]]
-        self.pos[rows] += 1
-        for i in rows[self.pos[rows] >= self.block]:
+    def take(self, vehicles: np.ndarray) -> np.ndarray:
+        out = self.buf[vehicles, self.pos[vehicles]]
+        self.pos[vehicles] += 1
+        for i in vehicles[self.pos[vehicles] >= self.block]:
             self.buf[i], self.pos[i] = self._draw(self.rngs[i]), 0
         return out
 
 
 @dataclass
 class Published:
-    """States published by the ``rows`` (k,) that have an estimate, stamped ``t`` (s)."""
+    """States published by the ``vehicles`` (k,) that have an estimate, stamped ``t`` (s)."""
 
-    rows: np.ndarray
+    vehicles: np.ndarray
     """(k,) trial indices."""
     values: np.ndarray
     """(k, 19) drone estimate and the ball tracker's filtered state (at ``ball_t``)."""
@@ -87,7 +87,7 @@ class Published:
     suite: SensorSuite
 
     def msg(self, j: int) -> StateMsg:
-        """Row ``j`` as the state message read at its stamp (the ball flown to ``t``)."""
+        """Vehicle ``j`` (of the k) as the state message read at its stamp (the ball flown to ``t``)."""
         v = self.suite.read(self.values[j:j + 1], self.ball_t[j:j + 1], np.array([self.t]))[0]
         return StateMsg.from_values(tuple(float(x) for x in v))
 
@@ -103,7 +103,7 @@ class SensorSuite:
         self.ba = np.asarray(cfg.accel_bias, float)
         self.bg = np.asarray(cfg.gyro_bias, float)
         self.ball_cfg = with_noise(BallTrackerConfig(), max(cfg.ball_marker_sigma, 1e-5))
-        self._rows: tuple[SimState, np.ndarray] | None = None  # the last state's rows (the next step's prev)
+        self._last: tuple[SimState, np.ndarray] | None = None  # the last state and its values (the next prev)
         if not cfg.enabled:
             return
         dcfg = DroneFilterConfig(mocap_pos_sigma=max(cfg.mocap_pos_sigma, 1e-5),
@@ -115,61 +115,62 @@ class SensorSuite:
         self.period = 1.0 / cfg.mocap_rate
         phase = [np.random.default_rng([int(s), 0x5E45]).uniform(0.0, self.period) for s in seeds]
         self.next_mocap = t_start + np.array(phase, dtype=float)
-        self.imu_noise = RowStreams(seeds, 0x1A0, 6, normal=True)
-        self.mocap_noise = RowStreams(seeds, 0x3C0, 9, normal=True)  # pose position, attitude, ball marker
-        self.mocap_drop = RowStreams(seeds, 0xD20, 2, normal=False)  # pose, ball marker
+        self.imu_noise = VehicleStreams(seeds, 0x1A0, 6, normal=True)
+        self.mocap_noise = VehicleStreams(seeds, 0x3C0, 9, normal=True)  # pose position, attitude, ball marker
+        self.mocap_drop = VehicleStreams(seeds, 0xD20, 2, normal=False)  # pose, ball marker
 
     def read(self, values: np.ndarray, ball_t: np.ndarray, t: np.ndarray) -> np.ndarray:
         """(k, 19) published states read at times ``t`` (k,): the ball flown from ``ball_t`` to ``t``."""
         if not self.cfg.enabled:
             return values
         out = values.copy()
-        out[:, 13:16], out[:, 16:19] = fly_ball(self.ball_cfg.filter, ball_t, values[:, 13:16], values[:, 16:19], t)
+        out[:, _BALL_POS], out[:, _BALL_VEL] = fly_ball(self.ball_cfg.filter, ball_t, values[:, _BALL_POS],
+                                                        values[:, _BALL_VEL], t)
         return out
 
     def step(self, t0: float, prev: SimState, state: SimState, active: np.ndarray) -> Published:
         """Sense the sub-step [t0, t0 + dt] of the ``active`` (k,) trials; returns what they publish."""
         active = np.asarray(active, dtype=np.int64)
         t1 = t0 + self.dt
-        a = self._rows[1] if self._rows is not None and self._rows[0] is prev else state_rows(prev)
-        b = a if state is prev else state_rows(state)
-        self._rows = (state, b)
+        a = self._last[1] if self._last is not None and self._last[0] is prev else state_values(prev)
+        b = a if state is prev else state_values(state)
+        self._last = (state, b)
         if not self.cfg.enabled:
             return Published(active, b[active], np.full(active.size, t1), t1, self)
         c = self.cfg
         tm = self.next_mocap[active]
         due = tm <= t1
         while due.any():  # mocap samples inside this sub-step (at most one at 120 Hz / 200 Hz)
-            rows, ts = active[due], tm[due]
+            sampled, ts = active[due], tm[due]
             w = ((ts - t0) / self.dt)[:, None]
-            row = a[rows] + w * (b[rows] - a[rows])
-            z, u = self.mocap_noise.take(rows), self.mocap_drop.take(rows)
+            true = a[sampled] + w * (b[sampled] - a[sampled])
+            z, u = self.mocap_noise.take(sampled), self.mocap_drop.take(sampled)
             pose = u[:, 0] >= c.mocap_dropout
             if pose.any():
-                q = row[pose, 3:7] / np.linalg.norm(row[pose, 3:7], axis=-1, keepdims=True)
+                q = true[pose, _QUAT] / np.linalg.norm(true[pose, _QUAT], axis=-1, keepdims=True)
                 q = quat_mul(q, quat_exp(c.mocap_att_sigma * z[pose, 3:6]))
-                self.drone.mocap(rows[pose], ts[pose] + c.mocap_latency_s,
-                                 row[pose, 0:3] + c.mocap_pos_sigma * z[pose, 0:3], q)
+                self.drone.mocap(sampled[pose], ts[pose] + c.mocap_latency_s,
+                                 true[pose, _POS] + c.mocap_pos_sigma * z[pose, 0:3], q)
             marker = u[:, 1] >= c.ball_dropout
             if marker.any():
-                self.ball.marker(rows[marker], ts[marker] + c.mocap_latency_s,
-                                 row[marker, 13:16] + c.ball_marker_sigma * z[marker, 6:9])
-            self.next_mocap[rows] = ts + self.period
+                self.ball.marker(sampled[marker], ts[marker] + c.mocap_latency_s,
+                                 true[marker, _BALL_POS] + c.ball_marker_sigma * z[marker, 6:9])
+            self.next_mocap[sampled] = ts + self.period
             tm = self.next_mocap[active]
             due = tm <= t1
         ba_ = b[active]
-        rot = quat_matrix(ba_[:, 3:7])
-        acc = (ba_[:, 7:10] - a[active, 7:10]) / self.dt
+        rot = quat_matrix(ba_[:, _QUAT])
+        acc = (ba_[:, _VEL] - a[active, _VEL]) / self.dt
         z = self.imu_noise.take(active)
         f = (np.swapaxes(rot, -1, -2) @ (acc - self.g)[..., None])[..., 0] + self.ba + c.accel_sigma * z[:, 0:3]
-        gyro = ba_[:, 10:13] + self.bg + c.gyro_sigma * z[:, 3:6]
+        gyro = ba_[:, _OMEGA] + self.bg + c.gyro_sigma * z[:, 3:6]
         self.drone.imu(active, t1, f, gyro)
         ready = self.drone.initialised[active] & ~np.isnan(self.ball.t[active])
-        rows = active[ready]
+        pub = active[ready]
         d, kf = self.drone, self.ball.kf
-        values = np.concatenate([d.p[rows], d.q[rows], d.v[rows], d.omega[rows], kf.pos.numpy()[rows],
-                                 kf.vel.numpy()[rows]], axis=-1)
-        return Published(rows, values, self.ball.t[rows], t1, self)
+        values = np.concatenate([d.p[pub], d.q[pub], d.v[pub], d.omega[pub], kf.pos.numpy()[pub],
+                                 kf.vel.numpy()[pub]], axis=-1)  # the STATE_SLICES order
+        return Published(pub, values, self.ball.t[pub], t1, self)
 
 
 class ChannelBank:
@@ -186,7 +187,7 @@ class ChannelBank:
         self.cfg, self.n = cfg, n
         self.q = cfg.quantiles()
         self.in_order = cfg.kind == "baseline"
-        self.latency = RowStreams(seeds, 0xC4A7, 1, normal=False)
+        self.latency = VehicleStreams(seeds, 0xC4A7, 1, normal=False)
         max_lat = max(lat for _, lat in self.q) if cfg.enabled else 0.0
         self.slots = int(math.ceil((max_lat + drain_s) / dt)) + 4
         """Ring of undelivered messages per trial (one is held at most the table's maximum latency plus the
@@ -195,7 +196,7 @@ class ChannelBank:
         self.arrival = np.full((n, k), np.inf)
         self.seq = np.zeros((n, k), dtype=np.int64)
         self.stamp = np.zeros((n, k))
-        self.values = np.zeros((n, k, STATE_WIDTH))
+        self.values = np.zeros((n, k, STATE_DIM))
         self.ball_t = np.zeros((n, k))
         self.in_flight = np.zeros((n, k), dtype=bool)
         self.sent = np.zeros(n, dtype=np.int64)
@@ -203,44 +204,47 @@ class ChannelBank:
         self.latest_seq = np.full(n, -1, dtype=np.int64)
         self.latest_rx_ns = np.zeros(n, dtype=np.int64)
         self.latest_stamp_ns = np.zeros(n, dtype=np.int64)
-        self.latest_values = np.zeros((n, STATE_WIDTH))
+        self.latest_values = np.zeros((n, STATE_DIM))
         self.latest_ball_t = np.zeros(n)
         self.accepted = np.zeros(n, dtype=np.int64)
         self.rejected_stale = np.zeros(n, dtype=np.int64)
 
     def send(self, pub: Published) -> None:
         """Publish ``pub``'s states (stamped ``pub.t``, s)."""
-        rows = pub.rows
-        if rows.size == 0:
+        vehicles = pub.vehicles
+        if vehicles.size == 0:
             return
-        lat = sample_latencies(self.q, self.latency.take(rows)[:, 0]) if self.cfg.enabled else np.zeros(rows.size)
+        if self.cfg.enabled:
+            lat = sample_latencies(self.q, self.latency.take(vehicles)[:, 0])
+        else:
+            lat = np.zeros(vehicles.size)
         arrival = pub.t + lat
         if self.in_order:
-            arrival = np.maximum(arrival, self._last_arrival[rows])
-            self._last_arrival[rows] = arrival
-        self.sent[rows] += 1
-        seq = self.sent[rows]
+            arrival = np.maximum(arrival, self._last_arrival[vehicles])
+            self._last_arrival[vehicles] = arrival
+        self.sent[vehicles] += 1
+        seq = self.sent[vehicles]
         slot = seq % self.slots
-        if self.in_flight[rows, slot].any():
+        if self.in_flight[vehicles, slot].any():
             raise RuntimeError("ChannelBank: an undelivered message outlived its ring slot (deliver more often)")
-        self.arrival[rows, slot], self.seq[rows, slot], self.stamp[rows, slot] = arrival, seq, pub.t
-        self.values[rows, slot], self.ball_t[rows, slot] = pub.values, pub.ball_t
-        self.in_flight[rows, slot] = True
+        self.arrival[vehicles, slot], self.seq[vehicles, slot], self.stamp[vehicles, slot] = arrival, seq, pub.t
+        self.values[vehicles, slot], self.ball_t[vehicles, slot] = pub.values, pub.ball_t
+        self.in_flight[vehicles, slot] = True
 
-    def deliver(self, rows: np.ndarray, now: np.ndarray) -> None:
-        """Receive, for each of ``rows`` (k,), everything that arrived by its ``now`` (k,) s; the newest
+    def deliver(self, vehicles: np.ndarray, now: np.ndarray) -> None:
+        """Receive, for each of ``vehicles`` (k,), everything that arrived by its ``now`` (k,) s; the newest
         sequence number wins."""
-        arrived = self.in_flight[rows] & (self.arrival[rows] <= now[:, None])
+        arrived = self.in_flight[vehicles] & (self.arrival[vehicles] <= now[:, None])
         if not arrived.any():
             return
-        seq = self.seq[rows]
-        newer = arrived & (seq > self.latest_seq[rows][:, None])
-        self.accepted[rows] += newer.sum(axis=1)
-        self.rejected_stale[rows] += (arrived & ~newer).sum(axis=1)
-        self.in_flight[rows] &= ~arrived
+        seq = self.seq[vehicles]
+        newer = arrived & (seq > self.latest_seq[vehicles][:, None])
+        self.accepted[vehicles] += newer.sum(axis=1)
+        self.rejected_stale[vehicles] += (arrived & ~newer).sum(axis=1)
+        self.in_flight[vehicles] &= ~arrived
         got = newer.any(axis=1)
         if got.any():
-            r = rows[got]
+            r = vehicles[got]
             slot = np.where(newer[got], seq[got], -1).argmax(axis=1)
             self.latest_seq[r] = self.seq[r, slot]
             self.latest_rx_ns[r] = np.round(self.arrival[r, slot] * 1e9).astype(np.int64)

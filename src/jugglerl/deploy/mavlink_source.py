@@ -1,31 +1,25 @@
-"""The twin as the flight controller on MAVLink: receives SET_ATTITUDE_TARGET, as PX4 offboard would.
+"""MAVLink command source: receives SET_ATTITUDE_TARGET, as PX4 offboard would (the twin as the flight controller).
 
 ``jugglerl deploy run --command mavlink://HOST:PORT`` sends body rates + normalised thrust
-(``deploy.mavlink_sink``); :class:`MavlinkCommandReceiver` binds that port, parses the datagrams with
-pymavlink, turns each SET_ATTITUDE_TARGET back into a ``CommandMsg`` in jugglerl's frames and keeps
-the newest one, with the receive interface the real-time twin uses (``fileno``, ``drain``, ``latest``,
-``filter``). Frames: NED/FRD -> z-up/FLU is a rotation of pi about x, so body rates (p, q, r) become
-(p, -q, -r) and a quaternion (w, x, y, z) becomes (w, x, -y, -z). Thrust = MAVLink thrust x
-``max_thrust`` (the sink's normalisation). Type mask 128 (attitude ignored) is flown as CTBR; 7 (rates
-ignored) as the attitude hold of the failsafe hover. Other messages (HEARTBEAT) are counted and ignored.
+(``deploy.mavlink_sink``); :class:`MavlinkCommandReceiver` binds that port (``mavlink://BIND:PORT``,
+a command source of the ``deploy.endpoints`` registry), parses the datagrams with pymavlink, turns
+each SET_ATTITUDE_TARGET back into a ``CommandMsg`` in jugglerl's frames and keeps the newest one,
+with the receive interface of every command source (``fileno``, ``drain``, ``latest``, ``filter``).
+Frames: NED/FRD -> z-up/FLU is a rotation of pi about x, so body rates (p, q, r) become (p, -q, -r)
+and a quaternion (w, x, y, z) becomes (w, x, -y, -z). Thrust = MAVLink thrust x ``max_thrust`` (the
+sink's normalisation). Type mask 128 (attitude ignored) is flown as CTBR; 7 (rates ignored) as the
+attitude hold of the failsafe hover. Other messages (HEARTBEAT) are counted and ignored.
 """
 
 from __future__ import annotations
 
 import socket
-from dataclasses import dataclass
+import time
+from collections.abc import Callable
 
-from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, CommandMsg
+from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, MSG_COMMAND, CommandMsg, Datagram
 from jugglerl.deploy.mavlink_sink import TYPE_MASK_ATTITUDE, TYPE_MASK_CTBR, MavlinkSinkConfig
 from jugglerl.deploy.security import LinkSecurity, allowed_sources, bind_address
-
-
-@dataclass
-class ReceivedCommand:
-    """The newest command (the ``latest`` of a receiver): ``msg`` and a running ``seq``."""
-
-    seq: int
-    msg: CommandMsg
 
 
 class _Counts:
@@ -39,7 +33,11 @@ class _Counts:
 
 
 class MavlinkCommandReceiver:
-    """SET_ATTITUDE_TARGET on UDP ``host:port`` -> newest ``CommandMsg`` (see module docstring)."""
+    """SET_ATTITUDE_TARGET on UDP ``host:port`` -> newest ``CommandMsg`` (see module docstring).
+
+    ``latest``: an ``lcp.Datagram`` of type ``MSG_COMMAND`` with a running ``seq`` (1, 2, ...), no sender
+    stamp (0) and its arrival time ``rx_ns`` (monotonic), or None before the first command.
+    """
 
     def __init__(self, host: str, port: int, max_thrust: float = MavlinkSinkConfig().max_thrust,
                  security: LinkSecurity | None = None) -> None:
@@ -56,9 +54,13 @@ class MavlinkCommandReceiver:
             self._parser.signing.secret_key = security.key
             self._parser.signing.allow_unsigned_callback = lambda _mav, _msg_id: False
         self.max_thrust = max_thrust
-        self.latest: ReceivedCommand | None = None
+        self.latest: Datagram | None = None
         self.filter = _Counts()
         self.heartbeats = 0
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -73,8 +75,9 @@ class MavlinkCommandReceiver:
             return CommandMsg(thrust, (0.0, 0.0, 0.0), (w, x, -y, -z), MODE_HOVER)
         return None
 
-    def drain(self) -> int:
-        """Read every waiting datagram; returns how many commands were accepted."""
+    def drain(self, on_message: Callable[[Datagram, int], None] | None = None) -> int:
+        """Read every waiting datagram; returns how many commands were accepted. ``on_message(dg, rx_wall_ns)``
+        is called for each accepted one (receive time on CLOCK_REALTIME)."""
         n = 0
         while True:
             try:
@@ -102,9 +105,11 @@ class MavlinkCommandReceiver:
                         self.filter.rejected["unsupported_type_mask"] += 1
                         continue
                     seq = 1 if self.latest is None else self.latest.seq + 1
-                    self.latest = ReceivedCommand(seq, cmd)
+                    self.latest = Datagram(MSG_COMMAND, seq, 0, cmd, time.monotonic_ns())
                     self.filter.accepted += 1
                     n += 1
+                    if on_message is not None:
+                        on_message(self.latest, time.time_ns())
 
     def close(self) -> None:
         self.sock.close()
