@@ -179,7 +179,7 @@ class Plant:
             new = self._end_all(new, live, "trial_cap")
         if bool(new.any()):
             self.done |= new
-            state = state.where(new, self.initial)  # ended rows restart from rest (never NaN); not counted
+            state = state.where(new, self.initial)  # ended trials restart from rest (never NaN); not counted
         self.state = state
         self.last_contacts, self.last_events = contacts, ev
         return new
