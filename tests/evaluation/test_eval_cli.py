@@ -23,7 +23,8 @@ def test_eval_json_has_the_documented_keys(tmp_path):
     assert d["episodes"] == 4 and d["seconds"] == 3.0
     assert 0.0 <= d["survival_rate"] <= 1.0
     assert d["min_successful_hits"] <= d["mean_successful_hits"] <= d["max_successful_hits"]
-    assert abs(d["cycle_limited_max_hits"] - 3.0 / 0.5711372) < 1e-3
+    assert abs(d["cycle_limited_max_hits"] - (3.0 / 0.5566757 + 0.5)) < 1e-3  # rise 0.38 m, first hit half a cycle
+    assert d["fraction_of_cycle_limit"] == d["mean_successful_hits"] / d["cycle_limited_max_hits"]
 
 
 def test_overrides_switch_randomisation_off():

@@ -3,8 +3,11 @@ from __future__ import annotations
 import math
 
 import pytest
+import torch
 
+from jugglerl.physics.state import ContactEvents
 from jugglerl.task.config import PRESETS, DomainRandomization, TaskConfig
+from jugglerl.task.events import HitTracker, update_events
 
 
 def test_presets_and_unknown_name():
@@ -19,10 +22,92 @@ def test_presets_and_unknown_name():
 
 def test_cycle_limited_max():
     real = TaskConfig.preset("real")
-    rise = 1.6 - 1.2
+    rise = 1.6 - (1.2 + 0.02)  # apex window bottom (ball centre) - (contact window top (racket surface) + radius)
+    assert abs(real.min_rise - rise) < 1e-12
     t = 2 * math.sqrt(2 * rise / 9.81)
     assert abs(real.min_cycle_time - t) < 1e-9
-    assert abs(real.cycle_limited_max_hits(60) - 60 / t) < 1e-9  # ~105 hits
+    assert abs(real.cycle_limited_max_hits(60) - (60 / t + 0.5)) < 1e-9  # ~108.3 hits
+    assert round(real.cycle_limited_max_hits(60), 1) == 108.3
+    assert round(TaskConfig.preset("paper-sim").cycle_limited_max_hits(60), 1) == 52.5
+
+
+def _counted_successes(task: TaskConfig, seconds: float, first_hit: torch.Tensor, rise: torch.Tensor) -> torch.Tensor:
+    """(steps, n) successful hits the event counter has scored after each control step of ``seconds`` for n
+    constructed drag-free juggles: the ball centre bounces at the highest legal contact (contact point at the
+    top of the contact window, centre one radius above it) up to an apex ``rise`` (n,) m higher, first bounce
+    at ``first_hit`` (n,) s (inside the first control step); the ball state is sampled at every control step."""
+    n, dt, subs = first_hit.shape[0], task.control_dt, task.sim.substeps
+    g = task.sim.quad.gravity
+    z_contact = task.contact_window[1]
+    zc, v0 = z_contact + task.sim.ball.radius, torch.sqrt(2.0 * g * rise)
+    cycle = 2.0 * v0 / g
+
+    def ball(t: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        bounces = torch.floor((t - first_hit) / cycle)
+        tau = (t - first_hit) - bounces * cycle
+        z, vz = zc + v0 * tau - 0.5 * g * tau**2, v0 - g * tau
+        zeros = torch.zeros(n, dtype=torch.float64)
+        return torch.stack((zeros, zeros, z), -1), torch.stack((zeros, zeros, vz), -1), bounces
+
+    tracker = HitTracker.initial(n, torch.device("cpu"))
+    successes = torch.zeros(n, dtype=torch.long)
+    counted = []
+    world = torch.zeros(n, subs, 3, dtype=torch.float64)
+    world[:, :, 2] = z_contact
+    zeros = torch.zeros(n, subs, dtype=torch.float64)
+    pos, vel, bounces = ball(0.0)
+    for k in range(1, int(round(seconds / dt)) + 1):
+        t0, t1 = (k - 1) * dt, k * dt
+        pos1, vel1, bounces1 = ball(t1)
+        when = first_hit + bounces1 * cycle  # the bounce inside this step, where bounces1 > bounces
+        sub = ((when - t0) / (dt / subs)).long().clamp(0, subs - 1)
+        contact = torch.zeros(n, subs, dtype=torch.bool)
+        contact[torch.arange(n), sub] = bounces1 > bounces
+        events = ContactEvents(contact, torch.zeros(n, subs, 2, dtype=torch.float64), zeros, zeros, zeros, world)
+        tracker, ev = update_events(tracker, events, pos, vel, vel1, task)
+        successes = successes + ev.success
+        counted.append(successes)
+        pos, vel, bounces = pos1, vel1, bounces1
+    return torch.stack(counted)
+
+
+@pytest.mark.parametrize("preset", ["real", "paper-sim"])
+def test_event_counter_cannot_beat_the_cycle_limited_max(preset: str):
+    """Constructed juggles through the project's event counter: at the shortest legal cycle they score at most
+    ``cycle_limited_max_hits`` in T seconds (so fraction_of_cycle_limit <= 1) and less than one hit fewer (the
+    bound is tight); a higher apex or a later first hit scores no more. For `real` they beat the bound of the
+    contact window measured at the ball centre (rise 0.40 m: 105.1 per 60 s) and T / C."""
+    task = TaskConfig.preset(preset)
+    rise = task.min_rise + 1e-6  # the apex 1 um above the window's bottom (no rounding at its edge)
+    first_hit = torch.tensor([1e-4, 0.005, 0.0101, 0.0199, 1e-4], dtype=torch.float64)  # inside the first step
+    rises = torch.tensor([rise] * 4 + [rise + 0.05], dtype=torch.float64)
+    counted = _counted_successes(task, 60.0, first_hit, rises)
+    for seconds in (10.0, 20.0, 33.3, 60.0):
+        got = counted[int(round(seconds / task.control_dt)) - 1]
+        bound = task.cycle_limited_max_hits(seconds)
+        assert int(got.max()) <= bound, (preset, seconds, got.tolist(), bound)
+        assert int(got[0]) > bound - 1.0 - 1e-3, (preset, seconds, got.tolist(), bound)
+        assert bool((got[1:4] <= got[0]).all()) and int(got[4]) <= int(got[0])
+    if preset == "real":
+        assert int(got[0]) == 108  # 60 s
+        assert int(got[0]) > 60.0 / (2.0 * math.sqrt(2.0 * 0.4 / 9.81)) + 1  # 105.1: the rise from the contact point
+        assert int(got[0]) > 60.0 / task.min_cycle_time  # 107.8: T / C (the first hit needs only half a cycle)
+
+
+def test_drag_lengthens_the_cycle():
+    """The bound is drag-free: with the ball's quadratic drag a full cycle (fall from the apex to the contact
+    and rise back) is longer, for the task's ball and a 5 g one (closed forms of the drag-affected flight)."""
+    from jugglerl.params import drag_k
+
+    task = TaskConfig.preset("real")
+    g, h, ball = task.sim.quad.gravity, task.min_rise, task.sim.ball
+    for mass in (ball.mass, 0.005):
+        k = drag_k(mass, ball.radius, ball.drag_coefficient, ball.air_density)
+        c = math.sqrt(g * k)
+        up = math.atan(math.sqrt(math.expm1(2.0 * k * h))) / c
+        down = math.acosh(math.exp(k * h)) / c
+        assert up + down > task.min_cycle_time
+        assert up > 0.99 * task.min_cycle_time / 2  # the first rise: under 1 % shorter than drag-free
 
 
 def test_bad_config_values():

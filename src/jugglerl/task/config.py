@@ -214,8 +214,10 @@ class TaskConfig:
             value = getattr(self.rewards, name)
             if not 0.0 < value < math.inf:
                 raise ValueError(f"RewardWeights.{name} must be a finite number > 0 (got {value})")
-        if self.apex_window[0] <= self.contact_window[1]:
-            raise ValueError("TaskConfig.apex_window must lie above contact_window")
+        if self.apex_window[0] <= self.contact_window[1] + self.sim.ball.radius:
+            raise ValueError("TaskConfig.apex_window must lie above contact_window by more than the ball radius "
+                             f"({self.sim.ball.radius:g} m: the contact window holds the contact point, the apex "
+                             "window the ball centre)")
         for name in ("thrust_max_acc", "rate_max"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"TaskConfig.{name} must be > 0 (got {getattr(self, name)})")
@@ -274,15 +276,26 @@ class TaskConfig:
         return 0.8 * math.sqrt(2.0 * self.sim.quad.gravity * drop)
 
     @property
+    def min_rise(self) -> float:
+        """Shortest legal rise of the ball centre from a hit to its apex, m: from the highest legal contact
+        (the contact window's top is the contact point on the racket surface, so the ball centre is at most
+        one ball radius above it) to the lowest legal apex (the apex window's bottom, a ball-centre height)."""
+        return self.apex_window[0] - (self.contact_window[1] + self.sim.ball.radius)
+
+    @property
     def min_cycle_time(self) -> float:
-        """Shortest legal hit-to-hit time: free flight from the top of the contact window up to the
-        bottom of the apex window and back (drag-free), s."""
-        rise = self.apex_window[0] - self.contact_window[1]
-        return 2.0 * math.sqrt(2.0 * rise / self.sim.quad.gravity)
+        """Shortest legal time between two successful apexes: free flight of the ball centre from the
+        bottom of the apex window down to the highest legal contact and back up (drag-free), s."""
+        return 2.0 * math.sqrt(2.0 * self.min_rise / self.sim.quad.gravity)
 
     def cycle_limited_max_hits(self, seconds: float) -> float:
-        """Upper bound on successful hits in ``seconds`` set by the windows."""
-        return seconds / self.min_cycle_time
+        """Most successful hits the event counter can score in ``seconds`` (the windows' bound).
+
+        Every successful apex but the first needs a full cycle (:attr:`min_cycle_time`) after the one before;
+        the first needs at least the rise from a hit at t = 0, half a cycle. So at most
+        1 + (seconds - C / 2) / C = seconds / C + 1/2 of them fit (C = ``min_cycle_time``).
+        """
+        return seconds / self.min_cycle_time + 0.5
 
     def with_overrides(self, **changes: object) -> TaskConfig:
         return replace(self, **changes)
