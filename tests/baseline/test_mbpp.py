@@ -4,7 +4,6 @@ import pytest
 import torch
 
 from jugglerl.baseline import MBPPConfig, MBPPController
-from jugglerl.baseline.tracking import command_to_action
 from jugglerl.evaluation.evaluate import evaluate
 from jugglerl.registry import make_task
 from jugglerl.task.env import JuggleEnv
@@ -29,15 +28,6 @@ def test_mean_apex_height_follows_the_target_and_counts_the_misses_by_side():
     for r in (lo, hi):
         assert 2.6 < r.mean_apex_z_m < 3.4
         assert 0.0 <= r.apex_below_window + r.apex_above_window <= 1.0
-
-
-def test_command_to_action_inverts_the_env_mapping():
-    task = make_task("paper-sim")
-    env = JuggleEnv(task, 3)
-    a = torch.tensor([[0.3, -0.2, 0.5, 0.1], [-0.9, 0.0, 0.0, 0.0], [1.0, 1.0, -1.0, 0.5]])
-    cmd = env.action_to_command(a)
-    back = command_to_action(cmd[:, 0], cmd[:, 1:], task.sim.quad.mass, task.thrust_max_acc, task.rate_max)
-    assert torch.allclose(back, a, atol=1e-6)
 
 
 def test_reset_clears_only_masked_rows_and_actions_are_bounded():

@@ -13,7 +13,8 @@ from jugglerl.physics import reset, step
 from jugglerl.physics.consts import consts
 from jugglerl.physics.fused import step_components
 from jugglerl.physics.quadrotor import hover_rotor_speed
-from jugglerl.physics.sim import _rows, _state_rows, _step_rows
+from jugglerl.physics.sim import state_to_rows, to_rows
+from jugglerl.physics.substeps import step_vectors
 
 from .helpers import F64, ctbr_from_action, drop_state, hover_command, run
 
@@ -77,12 +78,12 @@ def test_component_implementation_matches_rows_with_perturbed_airframe() -> None
                                                                                                 dtype=F64)),
                        thrust_scale=0.9 + 0.15 * torch.rand(n, generator=gen, dtype=F64))
     c = consts(P, state.device, F64)
-    rows_a, per_env = _state_rows(state)
+    rows_a, per_env = state_to_rows(state)
     rows_b = rows_a
     contacts = 0
     for _ in range(30):
-        cmd = _rows(ctbr_from_action(0.4 * (2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1), P))
-        rows_a, ev_a, ct_a = _step_rows(P, c, rows_a, per_env, cmd, True)
+        cmd = to_rows(ctbr_from_action(0.4 * (2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1), P))
+        rows_a, ev_a, ct_a = step_vectors(P, c, rows_a, per_env, cmd, True)
         rows_b, ev_b, ct_b = step_components(P, c, rows_b, per_env, cmd)
         assert torch.equal(ct_a, ct_b)
         contacts += int(ct_a.sum())

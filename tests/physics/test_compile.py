@@ -12,7 +12,8 @@ from jugglerl.params import RacketParams, SimParams
 from jugglerl.physics import make_step
 from jugglerl.physics.consts import consts
 from jugglerl.physics.fused import step_components
-from jugglerl.physics.sim import _rows, _state_rows, _step_rows
+from jugglerl.physics.sim import state_to_rows, to_rows
+from jugglerl.physics.substeps import step_vectors
 
 from .helpers import F64, ctbr_from_action, drop_state
 
@@ -36,12 +37,12 @@ def test_component_implementation_matches_rows_eagerly(params: SimParams) -> Non
     """What torch.compile runs, executed eagerly, equals the eager rows step (float64)."""
     state, commands = _scenario(params, 128, F64)
     c = consts(params, state.device, F64)
-    rows_a, per_env = _state_rows(state)
+    rows_a, per_env = state_to_rows(state)
     rows_b = rows_a
     contacts = 0
     for cmd in commands:
-        cmd_rows = _rows(cmd)
-        rows_a, ev_a, ct_a = _step_rows(params, c, rows_a, per_env, cmd_rows, True)
+        cmd_rows = to_rows(cmd)
+        rows_a, ev_a, ct_a = step_vectors(params, c, rows_a, per_env, cmd_rows, True)
         rows_b, ev_b, ct_b = step_components(params, c, rows_b, per_env, cmd_rows)
         assert torch.equal(ct_a, ct_b)
         assert torch.allclose(ev_a, ev_b, atol=1e-9)
@@ -57,11 +58,11 @@ def test_component_implementation_matches_rows_with_a_rotor_thrust_spread() -> N
     params = SimParams(quad=replace(SimParams().quad, rotor_thrust_scale=(1.03, 0.98, 1.0, 0.97)))
     state, commands = _scenario(params, 64, F64, seed=2)
     c = consts(params, state.device, F64)
-    rows_a, per_env = _state_rows(state)
+    rows_a, per_env = state_to_rows(state)
     rows_b = rows_a
     for cmd in commands:
-        rows_a, ev_a, ct_a = _step_rows(params, c, rows_a, per_env, _rows(cmd), True)
-        rows_b, ev_b, ct_b = step_components(params, c, rows_b, per_env, _rows(cmd))
+        rows_a, ev_a, ct_a = step_vectors(params, c, rows_a, per_env, to_rows(cmd), True)
+        rows_b, ev_b, ct_b = step_components(params, c, rows_b, per_env, to_rows(cmd))
         assert torch.equal(ct_a, ct_b)
         assert torch.allclose(ev_a, ev_b, atol=1e-9)
     for a, b in zip(rows_a, rows_b, strict=True):

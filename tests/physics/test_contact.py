@@ -11,7 +11,8 @@ from jugglerl.params import QuadParams, RacketParams, SimParams
 from jugglerl.physics import SimState, reset, step
 from jugglerl.physics.consts import consts
 from jugglerl.physics.rotations import quat_to_matrix
-from jugglerl.physics.sim import _rows, _state_rows, _step_rows
+from jugglerl.physics.sim import state_to_rows, to_rows
+from jugglerl.physics.substeps import step_vectors
 
 from .helpers import F64, drop_state, hover_command
 
@@ -317,13 +318,13 @@ def test_gathered_and_masked_contact_drivers_agree() -> None:
     state = drop_state(p, n, h)
     state = state.replace(ball_pos=state.ball_pos + torch.randn(n, 3, dtype=F64) * 0.02)
     c = consts(p, state.device, F64)
-    cmd = _rows(hover_command(p, n))
-    rows, per_env = _state_rows(state)
+    cmd = to_rows(hover_command(p, n))
+    rows, per_env = state_to_rows(state)
     rows_g, rows_m = rows, rows
     contacts = 0
     for _ in range(30):
-        rows_g, ev_g, ct_g = _step_rows(p, c, rows_g, per_env, cmd, True)
-        rows_m, ev_m, ct_m = _step_rows(p, c, rows_m, per_env, cmd, False)
+        rows_g, ev_g, ct_g = step_vectors(p, c, rows_g, per_env, cmd, True)
+        rows_m, ev_m, ct_m = step_vectors(p, c, rows_m, per_env, cmd, False)
         assert torch.equal(ct_g, ct_m)
         assert torch.allclose(ev_g, ev_m, atol=1e-12)
         contacts += int(ct_g.sum())

@@ -13,10 +13,13 @@ from jugglerl.params import QuadParams
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.interface import (
     ACTION_DIM,
+    ACTION_MAPPING_FORMULA,
     OBS_NAMES,
     OBS_SLICES,
     POLICY_OBS_DIM,
+    action_mapping,
     action_to_ctbr,
+    ctbr_to_action,
     hover_action,
     max_collective_thrust,
     obs_part,
@@ -46,6 +49,35 @@ def test_hover_action_maps_to_the_weight_and_actions_are_clipped() -> None:
     assert torch.allclose(ctbr[0], torch.tensor([quad.mass * quad.gravity, 0.0, 0.0, 0.0]), atol=1e-5)
     big = action_to_ctbr(torch.tensor([[5.0, -5.0, 2.0, 0.0]]), cfg)
     assert torch.allclose(big[0, 1:], torch.tensor([-cfg.rate_max, cfg.rate_max, 0.0]))
+
+
+def test_ctbr_to_action_inverts_the_env_mapping() -> None:
+    from jugglerl.registry import make_task
+    from jugglerl.task.env import JuggleEnv
+
+    task = make_task("paper-sim")
+    env = JuggleEnv(task, 3)
+    a = torch.tensor([[0.3, -0.2, 0.5, 0.1], [-0.9, 0.0, 0.0, 0.0], [1.0, 1.0, -1.0, 0.5]])
+    cmd = env.action_to_command(a)
+    back = ctbr_to_action(cmd[:, 0], cmd[:, 1:], task)
+    assert torch.allclose(back, a, atol=1e-6)
+    assert torch.equal(ctbr_to_action(torch.tensor([1e3]), torch.tensor([[-50.0, 0.0, 50.0]]), task),
+                       torch.tensor([[1.0, -1.0, 0.0, 1.0]]))  # clipped
+
+
+def test_action_mapping_states_the_constants_of_action_to_ctbr() -> None:
+    cfg = TaskConfig.preset("real")
+    m = action_mapping(cfg)
+    assert m == {"formula": ACTION_MAPPING_FORMULA, "thrust_max_acc": 15.0, "mass": cfg.sim.quad.mass,
+                 "rate_max": cfg.rate_max}
+    a = torch.tensor([[0.2, 0.5, -0.25, 1.0]])
+    want = torch.tensor([[1.2 / 2 * m["thrust_max_acc"] * m["mass"], 0.5 * m["rate_max"], -0.25 * m["rate_max"],
+                          m["rate_max"]]])
+    assert torch.allclose(action_to_ctbr(a, cfg), want)
+    stored = {"thrust_max_acc": 12.0, "rate_max": 2.0, "sim": {"quad": {"mass": 0.5}}}
+    assert action_mapping(cfg, stored) == {"formula": ACTION_MAPPING_FORMULA, "thrust_max_acc": 12.0, "mass": 0.5,
+                                           "rate_max": 2.0}
+    assert action_mapping(cfg, {"sim": {}})["mass"] == cfg.sim.quad.mass
 
 
 def test_mavlink_max_thrust_is_derived_from_the_airframe() -> None:

@@ -40,11 +40,11 @@ from jugglerl.baseline.impact import (
     time_to_height,
 )
 from jugglerl.baseline.min_jerk import FeasibilityLimits, MinJerkTrajectory, feasible, min_jerk
-from jugglerl.baseline.tracking import TrackingConfig, command_to_action, track
+from jugglerl.baseline.tracking import TrackingConfig, track
 from jugglerl.estimation.ball_filter import BallFilterConfig, BallKalmanFilter
 from jugglerl.params import BallParams
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.interface import obs_part
+from jugglerl.task.interface import ctbr_to_action, obs_part
 
 _PLAN_FIELDS = ("p0", "v0", "a0", "alpha", "beta", "gamma", "duration")
 
@@ -244,8 +244,7 @@ class MBPPController:
         self.plan_t = self.plan_t + dt
         self.plan_active &= self.plan_t < self.plan.duration + self.plan_hold
         self.since_bounce = self.since_bounce + dt
-        action = command_to_action(self.thrust_acc * self.mass, rates, self.mass, self.task.thrust_max_acc,
-                                   self.task.rate_max)
+        action = ctbr_to_action(self.thrust_acc * self.mass, rates, self.task)
         return action.to(obs.dtype)
 
     # ----------------------------------------------------------------------------------------------

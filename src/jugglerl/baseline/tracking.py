@@ -12,8 +12,8 @@ From a planned :class:`~jugglerl.baseline.min_jerk.MinJerkTrajectory` at time t 
   (compensates the rate loop and rotor lag), feed-forward rate z_d x dz_d/dt with
   dz_d/dt = (j - (j . z_d) z_d) / ||F'|| from the primitive's jerk j, plus attitude feedback
   k_att (b_z x z_d); yaw rate -k_yaw psi holds yaw at 0;
-* the world rate is rotated into the body frame and the CTBR command mapped to actions in [-1, 1]
-  by :func:`command_to_action`, the inverse of ``JuggleEnv.action_to_command``.
+* the world rate is rotated into the body frame; the caller maps the CTBR command to actions in
+  [-1, 1] with :func:`jugglerl.task.interface.ctbr_to_action`, the inverse of the task's action mapping.
 """
 
 from __future__ import annotations
@@ -50,17 +50,6 @@ class TrackingConfig:
         for name in ("kp", "kv", "k_att", "k_yaw", "lead_thrust", "lead_att", "lead_now"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TrackingConfig.{name} must be >= 0 (got {getattr(self, name)})")
-
-
-def command_to_action(thrust: torch.Tensor, rates: torch.Tensor, mass: float, thrust_max_acc: float,
-                      rate_max: float) -> torch.Tensor:
-    """(N,) thrust in N and (N, 3) body rates in rad/s -> (N, 4) actions in [-1, 1].
-
-    Inverse of ``JuggleEnv.action_to_command``: thrust = (a + 1) / 2 * thrust_max_acc * mass,
-    rates = a * rate_max.
-    """
-    a_thrust = 2.0 * thrust / (thrust_max_acc * mass) - 1.0
-    return torch.cat((a_thrust.unsqueeze(-1), rates / rate_max), dim=-1).clamp(-1.0, 1.0)
 
 
 def _tilt_limited(force: torch.Tensor, max_tilt_cos: float) -> torch.Tensor:

@@ -34,7 +34,7 @@ import torch
 from jugglerl.registry import portable_path
 from jugglerl.task.bounce_memory import observation_names
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.interface import ACTION_DIM, OBSERVATION_FEATURES
+from jugglerl.task.interface import ACTION_DIM, OBSERVATION_FEATURES, action_mapping
 
 EXPORT_FORMAT = "jugglerl-onnx-1"
 OBS_WIDTHS = tuple(OBSERVATION_FEATURES)
@@ -75,18 +75,6 @@ def config_hash(policy_meta: dict) -> str:
             "task": policy_meta.get("task")}
     text = json.dumps(blob, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def action_mapping(task: TaskConfig, stored: dict | None = None) -> dict:
-    """The action -> CTBR mapping as a JSON-able dict (stored in the ONNX metadata).
-
-    Values come from the policy file's stored task config ``stored`` where it has them, else ``task``.
-    """
-    stored = stored or {}
-    mass = (stored.get("sim") or {}).get("quad", {}).get("mass", task.sim.quad.mass)
-    return {"formula": "thrust_N = (a0 + 1) / 2 * thrust_max_acc * mass; rates_rad_s = a[1:4] * rate_max",
-            "thrust_max_acc": float(stored.get("thrust_max_acc", task.thrust_max_acc)), "mass": float(mass),
-            "rate_max": float(stored.get("rate_max", task.rate_max))}
 
 
 def export_onnx(checkpoint: str | Path, out: Path, preset: str = "real", cfg: ExportConfig | None = None) -> dict:

@@ -25,8 +25,8 @@ def step_components(
     per_env: tuple[torch.Tensor | None, ...],
     command: torch.Tensor,
 ) -> tuple[tuple[torch.Tensor, ...], torch.Tensor, torch.Tensor]:
-    """Drop-in for ``sim._step_rows`` (masked contacts): same arguments ((K, N) rows tensors and the
-    rows constants ``c``) and returns, computed on components."""
+    """Drop-in for :func:`~jugglerl.physics.substeps.step_vectors` on rows tensors with masked contacts: the
+    same arguments ((K, N) rows tensors and the rows constants ``c``) and returns, computed on components."""
     vectors = tuple(Comps.of_rows(x) for x in rows)
     out, ev, contact = step_vectors(params, c.components, vectors, per_env, Comps.of_rows(command), False)
     return tuple(x.stack() for x in out), ev, contact

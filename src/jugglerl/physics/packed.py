@@ -28,8 +28,9 @@ import torch
 
 from jugglerl.params import SimParams
 from jugglerl.physics.consts import consts
-from jugglerl.physics.sim import _events, _rows, _step_rows, compile_step_graph
+from jugglerl.physics.sim import compile_step_graph, to_rows, unpack_events
 from jugglerl.physics.state import ContactEvents, SimState
+from jugglerl.physics.substeps import step_vectors
 
 STATE_ROWS: tuple[tuple[str, int], ...] = (
     ("pos", 3), ("quat", 4), ("vel", 3), ("omega", 3), ("rotor_speed", 4),
@@ -54,7 +55,7 @@ class PackedState:
     @staticmethod
     def of(state: SimState) -> PackedState:
         """Pack ``state`` (one copy of its 29 rows)."""
-        rows = torch.cat([_rows(getattr(state, name)) for name, _ in STATE_ROWS])
+        rows = torch.cat([to_rows(getattr(state, name)) for name, _ in STATE_ROWS])
         return PackedState(rows, (state.e_sweet, state.e_outer, state.ball_mass, state.motor_time_constant,
                                   state.thrust_scale))
 
@@ -72,7 +73,7 @@ PackedStepFn = Callable[[PackedState, torch.Tensor], tuple[PackedState, torch.Te
 
 def events_of(events: torch.Tensor) -> ContactEvents:
     """(S, 9, N) packed events -> :class:`ContactEvents` ((N, S, ...) views, the contact flag a new bool tensor)."""
-    return _events(events, (events[:, 0] > 0.5).T)
+    return unpack_events(events, (events[:, 0] > 0.5).T)
 
 
 _COMPILED: dict[tuple, Callable] = {}
@@ -115,7 +116,7 @@ def make_packed_step(params: SimParams, compiled: bool = False) -> PackedStepFn:
 
     ``compiled``: one Inductor graph per (params, N, device, dtype, torch threads, which per-env
     fields are set), compiled on first use like ``make_step``'s. Eager: the eager step's rows function
-    (``sim._step_rows``, gathered contacts on CPU).
+    (:func:`jugglerl.physics.substeps.step_vectors` on rows tensors, gathered contacts on CPU).
     """
     if compiled:
         local: dict[tuple, Callable] = {}
@@ -136,8 +137,8 @@ def make_packed_step(params: SimParams, compiled: bool = False) -> PackedStepFn:
         c = consts(params, packed.rows.device, packed.rows.dtype)
         gather = packed.rows.device.type == "cpu"
         with torch.inference_mode(not packed.rows.requires_grad and not command.requires_grad):
-            out, ev, _ = _step_rows(params, c, tuple(packed.rows.split(_SIZES)), packed.per_env,
-                                    command.to(packed.rows.dtype), gather)
+            out, ev, _ = step_vectors(params, c, tuple(packed.rows.split(_SIZES)), packed.per_env,
+                                      command.to(packed.rows.dtype), gather)
             rows = torch.cat(out)
         if torch.is_inference(rows) and not torch.is_inference_mode_enabled():
             rows, ev = rows.clone(), ev.clone()

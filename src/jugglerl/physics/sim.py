@@ -19,7 +19,7 @@ from collections.abc import Callable
 import torch
 
 from jugglerl.params import SimParams
-from jugglerl.physics.consts import Consts, consts
+from jugglerl.physics.consts import consts
 from jugglerl.physics.fused import step_components
 from jugglerl.physics.quadrotor import hover_rotor_speed
 from jugglerl.physics.racket import EVENT_ROWS
@@ -97,35 +97,17 @@ def reset(
     )
 
 
-def _rows(x: torch.Tensor) -> torch.Tensor:
-    """(N, K) -> (K, N) contiguous; free when ``x`` is already a transposed view (as step returns)."""
+def to_rows(x: torch.Tensor) -> torch.Tensor:
+    """(N, K) -> (K, N) contiguous (rows layout); free when ``x`` is already a transposed view (as step returns)."""
     t = x.T
     return t if t.is_contiguous() else torch.stack(x.unbind(1))
 
 
-def _step_rows(
-    params: SimParams,
-    c: Consts,
-    rows: tuple[torch.Tensor, ...],
-    per_env: tuple[torch.Tensor, ...],
-    command: torch.Tensor,
-    gather_contacts: bool,
-    events_out: torch.Tensor | None = None,
-) -> tuple[tuple[torch.Tensor, ...], torch.Tensor, torch.Tensor]:
-    """Tensor-only step in rows layout (the eager step): :func:`substeps.step_vectors` on rows tensors.
-
-    rows: (pos, quat, vel, omega, rotor_speed, ball_pos, ball_vel, rate_integral, rate_filtered) as
-    contiguous (K, N) tensors; per_env: (e_sweet, e_outer, ball_mass, motor_time_constant,
-    thrust_scale), (N,) each (the last two may be None); command: (4, N) CTBR rows.
-    ``gather_contacts`` selects the eager-CPU contact driver (data-dependent shapes) instead of the
-    masked one; the gathered driver writes the events into ``events_out`` when given. Returns (new rows,
-    events (S, 9, N), contact (N, S) bool).
-    """
-    return step_vectors(params, c, rows, per_env, command, gather_contacts, events_out)
-
-
-def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
-    rows = tuple(_rows(x) for x in (state.pos, state.quat, state.vel, state.omega, state.rotor_speed,
+def state_to_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]:
+    """``state`` in the rows layout of :func:`jugglerl.physics.substeps.step_vectors`: (rows, per_env) with rows
+    (pos, quat, vel, omega, rotor_speed, ball_pos, ball_vel, rate_integral, rate_filtered) as contiguous (K, N)
+    tensors and per_env (e_sweet, e_outer, ball_mass, motor_time_constant, thrust_scale), (N,) each or None."""
+    rows = tuple(to_rows(x) for x in (state.pos, state.quat, state.vel, state.omega, state.rotor_speed,
                                    state.ball_pos, state.ball_vel, state.rate_integral, state.rate_filtered))
     return rows, (state.e_sweet, state.e_outer, state.ball_mass, state.motor_time_constant, state.thrust_scale)
 
@@ -133,10 +115,10 @@ def _state_rows(state: SimState) -> tuple[tuple[torch.Tensor, ...], tuple[torch.
 def _wrap(
     rows: tuple[torch.Tensor, ...], per_env: tuple[torch.Tensor, ...], ev: torch.Tensor, contact: torch.Tensor
 ) -> tuple[SimState, ContactEvents]:
-    return SimState(*(x.T for x in rows), *per_env), _events(ev, contact)
+    return SimState(*(x.T for x in rows), *per_env), unpack_events(ev, contact)
 
 
-def _events(ev: torch.Tensor, contact: torch.Tensor) -> ContactEvents:
+def unpack_events(ev: torch.Tensor, contact: torch.Tensor) -> ContactEvents:
     """(S, 9, N) packed events and the (N, S) bool contact flag -> ContactEvents (views of ``ev``)."""
     return ContactEvents(contact, ev[:, 1:3].permute(2, 0, 1), ev[:, 3].T, ev[:, 4].T, ev[:, 5].T,
                          ev[:, 6:9].permute(2, 0, 1))
@@ -157,11 +139,11 @@ def step(state: SimState, command: torch.Tensor, params: SimParams) -> tuple[Sim
     """
     _check_command(state, command)
     c = consts(params, state.device, state.dtype)
-    rows, per_env = _state_rows(state)
-    cmd = _rows(command.to(state.dtype))
+    rows, per_env = state_to_rows(state)
+    cmd = to_rows(command.to(state.dtype))
     gather = state.device.type == "cpu"
     if torch.is_inference_mode_enabled() or any(t is not None and t.requires_grad for t in (*rows, *per_env, cmd)):
-        out_rows, ev, contact = _step_rows(params, c, rows, per_env, cmd, gather)
+        out_rows, ev, contact = step_vectors(params, c, rows, per_env, cmd, gather)
         return _wrap(out_rows, per_env, ev, contact)
     # The ~300 small ops of a step run ~15 % faster in inference mode (no autograd dispatch). Inference
     # tensors cannot be updated in place or saved for backward outside it, so the results are copied
@@ -170,7 +152,7 @@ def step(state: SimState, command: torch.Tensor, params: SimParams) -> tuple[Sim
     # The gathered contacts write their events into an ordinary tensor made here (no copy of them after).
     ev_out = rows[0].new_zeros(params.substeps, EVENT_ROWS, state.num_envs) if gather else None
     with torch.inference_mode():
-        out_rows, ev, _ = _step_rows(params, c, rows, per_env, cmd, gather, ev_out)
+        out_rows, ev, _ = step_vectors(params, c, rows, per_env, cmd, gather, ev_out)
     packed = torch.cat(out_rows)
     sizes = [x.shape[0] for x in out_rows]
     if not gather:
@@ -253,8 +235,8 @@ def make_step(params: SimParams, compiled: bool = False) -> StepFn:
         fn = local.get(key)
         if fn is None:
             fn = local[key] = _compiled_graph(params, state)
-        rows, per_env = _state_rows(state)
-        out_rows, ev = fn(rows, per_env, _rows(command.to(state.dtype)))
+        rows, per_env = state_to_rows(state)
+        out_rows, ev = fn(rows, per_env, to_rows(command.to(state.dtype)))
         contact = (ev[:, 0] > 0.5).T  # outside the graph: Inductor writes bool outputs with scalar loops
         return _wrap(out_rows, per_env, ev, contact)
 

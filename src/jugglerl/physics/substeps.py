@@ -3,7 +3,7 @@
 Per sub-step: rate PID -> mixer -> rotor lag -> rigid body -> attitude -> ball -> contact, each a
 function of :mod:`rate_controller`, :mod:`quadrotor`, :mod:`rotations`, :mod:`ball` and
 :mod:`racket` that takes vectors in either layout of :mod:`jugglerl.physics.vec`. The eager step
-(``sim._step_rows``) calls :func:`step_vectors` with (K, N) rows tensors, the compiled step
+(``sim.step``, ``packed``'s eager step) calls :func:`step_vectors` with (K, N) rows tensors, the compiled step
 (``fused.step_components``) with Comps of (N,) tensors; the equations exist once.
 """
 

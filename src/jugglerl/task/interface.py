@@ -96,11 +96,6 @@ def observation_names(bounce_features: bool, apex_features: bool = False) -> lis
             *(APEX_FEATURE_NAMES if apex_features else ())]
 
 
-def obs_names(cfg: TaskConfig) -> tuple[str, ...]:
-    """Names of ``cfg``'s policy observation columns, in order."""
-    return tuple(observation_names(cfg.bounce_features, cfg.apex_features))
-
-
 def obs_part(obs: torch.Tensor, name: str) -> torch.Tensor:
     """Block ``name`` of OBS_SLICES from (N, POLICY_OBS_DIM) observations; ``"rot"`` comes as (N, 3, 3)."""
     if name not in OBS_SLICES:
@@ -114,21 +109,45 @@ def max_collective_thrust(quad: QuadParams) -> float:
     return 4.0 * quad.f_max
 
 
+ACTION_MAPPING_FORMULA = "thrust_N = (a0 + 1) / 2 * thrust_max_acc * mass; rates_rad_s = a[1:4] * rate_max"
+"""The action -> CTBR mapping of :func:`action_to_ctbr`, in words (stored with exported policies)."""
+
+
 def action_to_ctbr(action: torch.Tensor, cfg: TaskConfig) -> torch.Tensor:
     """(N, 4) actions in [-1, 1] -> (N, 4) CTBR [collective thrust N, body rates rad/s].
 
     The one action mapping (training, evaluation and the deployment runtime use it): thrust =
     (a0 + 1) / 2 * ``cfg.thrust_max_acc`` * mass, body rates = a1..a3 * ``cfg.rate_max``. Actions
-    outside [-1, 1] are clipped.
+    outside [-1, 1] are clipped. :func:`ctbr_to_action` inverts it.
     """
     a = action.clamp(-1.0, 1.0)
     thrust = (a[:, :1] + 1.0) * (0.5 * cfg.thrust_max_acc * cfg.sim.quad.mass)
     return torch.cat((thrust, a[:, 1:] * cfg.rate_max), dim=-1)
 
 
-def action_mapping(cfg: TaskConfig) -> dict[str, float]:
-    """The constants of :func:`action_to_ctbr` (stored with exported policies and checked on load)."""
-    return {"thrust_max_acc": cfg.thrust_max_acc, "mass": cfg.sim.quad.mass, "rate_max": cfg.rate_max}
+def ctbr_to_action(thrust: torch.Tensor, rates: torch.Tensor, cfg: TaskConfig) -> torch.Tensor:
+    """(N,) collective thrust in N and (N, 3) body rates in rad/s -> (N, 4) actions in [-1, 1].
+
+    The inverse of :func:`action_to_ctbr` (model-based controllers plan CTBR commands): a0 =
+    2 thrust / (``cfg.thrust_max_acc`` * mass) - 1, a1..a3 = rates / ``cfg.rate_max``, clipped to [-1, 1].
+    """
+    a_thrust = 2.0 * thrust / (cfg.thrust_max_acc * cfg.sim.quad.mass) - 1.0
+    return torch.cat((a_thrust.unsqueeze(-1), rates / cfg.rate_max), dim=-1).clamp(-1.0, 1.0)
+
+
+def action_mapping(cfg: TaskConfig, stored: dict | None = None) -> dict:
+    """The constants of :func:`action_to_ctbr` and its formula as a JSON-able dict (stored with exported
+    policies; the deployment runtime checks them on load): formula, thrust_max_acc (m/s^2), mass (kg),
+    rate_max (rad/s).
+
+    Values come from a policy file's stored task config ``stored`` (a TaskConfig as a dict) where it has
+    them, else from ``cfg``.
+    """
+    stored = stored or {}
+    mass = (stored.get("sim") or {}).get("quad", {}).get("mass", cfg.sim.quad.mass)
+    return {"formula": ACTION_MAPPING_FORMULA,
+            "thrust_max_acc": float(stored.get("thrust_max_acc", cfg.thrust_max_acc)), "mass": float(mass),
+            "rate_max": float(stored.get("rate_max", cfg.rate_max))}
 
 
 def hover_action(cfg: TaskConfig, device: str | torch.device = "cpu") -> torch.Tensor:
