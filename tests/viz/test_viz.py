@@ -14,7 +14,7 @@ from jugglerl.task.env import JuggleEnv
 from jugglerl.training.checkpoints import FORMAT, Policy
 from jugglerl.viz.curves import mean_curve, plot_curves, read_curve
 from jugglerl.viz.plots import plot_trajectory
-from jugglerl.viz.trajectory import Trajectory, _successful_hits, rollout
+from jugglerl.viz.trajectory import Trajectory, rollout, successful_hit_marks
 from jugglerl.viz.video import SceneRenderer, quat_to_matrix, write_video
 
 REAL = TaskConfig.preset("real")
@@ -57,7 +57,7 @@ def test_rollout_time_limit_and_bad_seconds():
 def test_successful_hit_marks_the_contact_before_the_successful_apex():
     hit = np.array([0, 1, 0, 0, 1, 0, 0, 1, 0], bool)
     success = np.array([0, 0, 0, 1, 0, 0, 0, 0, 0], bool)
-    assert _successful_hits(hit, success).nonzero()[0].tolist() == [1]
+    assert successful_hit_marks(hit, success).nonzero()[0].tolist() == [1]
 
 
 def test_plot_and_video_files(tmp_path):

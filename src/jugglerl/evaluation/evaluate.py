@@ -5,7 +5,8 @@ episodes of 60 s), and reports successful hits per episode (mean/std/min/max), s
 that reach the time limit), mean apex error (|apex - window centre| over apexes that follow a hit),
 mean contact radius of counted hits, termination causes, the cycle-limited maximum, and the longest
 run of consecutive successful hits per episode (a counted hit whose apex misses the window ends a
-run; the mean over episodes is ``mean_longest_streak``).
+run; the mean over episodes is ``mean_longest_streak``). An optional :class:`EpisodeRecorder` sees every
+step of the same loop (``jugglerl.viz.trajectory.rollout_batch`` records trajectories with one).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
+from typing import Protocol
 
 import torch
 
@@ -20,7 +22,7 @@ from jugglerl.controllers import Controller, reset_controller, task_for_controll
 from jugglerl.devices import ENV_BYTES, check_memory
 from jugglerl.progress import progress as show_progress
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.env import JuggleEnv
+from jugglerl.task.env import JuggleEnv, StepResult
 from jugglerl.task.interface import obs_part
 from jugglerl.task.terminations import TERMINATION_CAUSES
 
@@ -72,6 +74,20 @@ def _nan_div(a: float, b: float) -> float:
     return a / b if b > 0 else float("nan")
 
 
+class EpisodeRecorder(Protocol):
+    """Sees every step of :func:`evaluate`'s loop (e.g. to record trajectories); must not change the env."""
+
+    def start(self, env: JuggleEnv) -> None:
+        """Called once, after the env is built and before the first step."""
+        ...
+
+    def record(self, step: int, action: torch.Tensor, result: StepResult, ended: torch.Tensor) -> None:
+        """Called after control step ``step`` (1, 2, ...): the (N, 4) ``action`` applied, the step's
+        ``result``, and ``ended`` (N,) bool, the envs whose evaluated episode ended in this step (each env
+        ends one episode; a finished env runs on, auto-reset, until every env has ended)."""
+        ...
+
+
 @torch.no_grad()
 def evaluate(
     controller: Controller,
@@ -81,8 +97,13 @@ def evaluate(
     seed: int = 0,
     device: str | torch.device = "cpu",
     progress: bool = False,
+    recorder: EpisodeRecorder | None = None,
 ) -> EvalResult:
-    """Run ``episodes`` episodes of ``seconds`` each with ``controller`` (deterministic actions)."""
+    """Run ``episodes`` episodes of ``seconds`` each with ``controller`` (deterministic actions).
+
+    The controller's (N, 4) actions are applied as float32 tensors on the env's device. ``recorder`` sees
+    every step (:class:`EpisodeRecorder`); ``progress``: report the steps on stderr.
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes (--episodes) must be an integer >= 1 (got {episodes})")
     if not 0 < seconds < math.inf:
@@ -93,6 +114,8 @@ def evaluate(
         raise ValueError(f"seconds must be >= {task.control_dt} (got {seconds})")
     task = replace(task_for_controller(controller, task), episode_length=steps)
     env = JuggleEnv(task, episodes, device=device, seed=seed)
+    if recorder is not None:
+        recorder.start(env)
     obs, _ = env.observations()
     rel0 = obs_part(obs, "rel_pos")  # ball - drone at release
     finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
@@ -103,8 +126,12 @@ def evaluate(
     alo, ahi = task.apex_window
     apex_sums = torch.zeros(4, dtype=torch.float64, device=env.device)  # count, height sum, below, above
     t0 = time.time()
-    for _ in show_progress(range(steps), enabled=progress, desc="eval", unit="step", leave=False):
-        r = env.step(controller.act(obs))
+    bar = show_progress(total=steps, desc="eval" if recorder is None else "recording", unit="step",
+                        enabled=progress, leave=False)
+    for k in range(1, steps + 1):
+        bar.update(1)
+        action = torch.as_tensor(controller.act(obs), dtype=torch.float32, device=env.device).reshape(episodes, 4)
+        r = env.step(action)
         obs = r.obs
         ev = r.events
         streak = torch.where(ev.success, streak + 1, torch.where(ev.scored_apex, 0.0, streak))
@@ -115,16 +142,19 @@ def evaluate(
         apex_sums += torch.stack((scored.sum(), torch.where(scored, z, 0.0).sum(), (scored & (z < alo)).sum(),
                                   (scored & (z > ahi)).sum())).double()
         new = r.done & ~finished
+        if recorder is not None:
+            recorder.record(k, action, r, new)
         if bool(new.any()):
-            for k, v in r.episode.items():
-                stats.setdefault(k, torch.zeros(episodes, device=env.device))
-                stats[k] = torch.where(new, v, stats[k])
+            for key, v in r.episode.items():
+                stats.setdefault(key, torch.zeros(episodes, device=env.device))
+                stats[key] = torch.where(new, v, stats[key])
             for c, m in r.causes.items():
                 causes[c] += int((m & new).sum())
             finished |= new
             reset_controller(controller, r.done)
         if bool(finished.all()):
             break
+    bar.close()
     hits = stats["successful_hits"].double()
     limit = task.cycle_limited_max_hits(seconds)
     mean_hits = float(hits.mean())

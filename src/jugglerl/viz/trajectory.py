@@ -4,7 +4,8 @@
 with one env and ``episode_length = seconds / control_dt`` and stops at the first ``done``. Sample
 0 is the initial state (t = 0); sample k is the state after control step k (the final sample is the
 last state of the episode, before the env's auto-reset). ``rollout_batch`` records a batch of
-episodes in the loop of ``jugglerl eval`` (episode i there is episode i of the metric).
+episodes in the loop of ``jugglerl eval`` (:func:`jugglerl.evaluation.evaluate.evaluate` with a
+:class:`TrajectoryRecorder`; episode i there is episode i of the metric).
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from jugglerl.controllers import Controller, reset_controller, task_for_controller
-from jugglerl.progress import progress as show_progress
+from jugglerl.controllers import Controller, reset_controller
+from jugglerl.physics.state import SimState
 from jugglerl.task.config import TaskConfig
-from jugglerl.task.env import JuggleEnv
+from jugglerl.task.env import JuggleEnv, StepResult
 
 
 @dataclass
@@ -128,92 +129,111 @@ def rollout(controller: Controller, task_cfg: TaskConfig, seconds: float = 20.0,
 
 _STATE_FIELDS = (("drone_pos", "pos"), ("drone_quat", "quat"), ("drone_vel", "vel"), ("ball_pos", "ball_pos"),
                  ("ball_vel", "ball_vel"))
+_COLUMNS = (*(f for f, _ in _STATE_FIELDS), "action", "reward", "contact", "hit", "apex", "success", "contact_z",
+            "apex_z", "contact_radius")
 
 
-@torch.no_grad()
-def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, seconds: float = 20.0,
-                  seed: int = 0, device: str | torch.device = "cpu", progress: bool = False) -> list[Trajectory]:
-    """Run ``episodes`` envs in one batch, each until its first ``done`` (at most ``seconds``), and
-    record every one.
+class TrajectoryRecorder:
+    """An :class:`~jugglerl.evaluation.evaluate.EpisodeRecorder` that records every env's first episode.
 
-    The loop is the one of :func:`jugglerl.evaluation.evaluate.evaluate` (same env, seed, step order
-    and controller resets), so episode ``i`` here is episode ``i`` of ``jugglerl eval`` with the same
-    preset, seed, episode count and length: its successful hits are the same. The controller must be
-    built for ``episodes`` envs. Memory: about 200 bytes per episode and step. ``progress``: report
-    the steps on stderr (:func:`jugglerl.progress.progress`).
+    Sample 0 is the env's initial state; each step adds the state after the physics step (before the
+    auto-reset), the action, reward and events; an env's recording ends at the step its episode ended
+    (or the last step). :meth:`trajectories` returns them.
     """
-    if not 0 < seconds <= 3600:  # also NaN and inf
-        raise ValueError(f"seconds (--seconds) must be a number in (0, 3600] (got {seconds})")
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1 (got {episodes})")
-    steps = max(1, round(seconds / task_cfg.control_dt))
-    cfg = task_for_controller(controller, task_cfg).with_overrides(episode_length=steps)
-    env = JuggleEnv(cfg, episodes, device=device, seed=seed)
-    reset_controller(controller, torch.ones(episodes, dtype=torch.bool, device=env.device))
 
-    cols: dict[str, list[torch.Tensor]] = {k: [] for k in (
-        *(f for f, _ in _STATE_FIELDS), "action", "reward", "contact", "hit", "apex", "success", "contact_z",
-        "apex_z", "contact_radius")}
+    def __init__(self) -> None:
+        self.cols: dict[str, list[torch.Tensor]] = {k: [] for k in _COLUMNS}
+        self.cfg: TaskConfig | None = None
+        self.last = torch.zeros(0, dtype=torch.long)
+        """(N,) int64: the step each env's recording ends at."""
+        self.causes: list[str] = []
+        """Per env: why its episode ended ('' if it did not)."""
 
-    def put_state(s) -> None:
+    def _put_state(self, s: SimState) -> None:
         for name, attr in _STATE_FIELDS:
-            cols[name].append(getattr(s, attr).detach().double())
+            self.cols[name].append(getattr(s, attr).detach().double())
 
-    put_state(env.state)
-    zeros = torch.zeros(episodes, device=env.device, dtype=torch.float64)
-    no = torch.zeros(episodes, device=env.device, dtype=torch.bool)
-    cols["action"].append(torch.zeros(episodes, 4, device=env.device, dtype=torch.float64))
-    cols["reward"].append(zeros)
-    for k in ("contact", "hit", "apex", "success"):
-        cols[k].append(no)
-    for k in ("contact_z", "apex_z", "contact_radius"):
-        cols[k].append(torch.full_like(zeros, float("nan")))
-    last = torch.full((episodes,), steps, dtype=torch.long, device=env.device)
-    finished = torch.zeros(episodes, dtype=torch.bool, device=env.device)
-    causes = [""] * episodes
-    obs, _ = env.observations()
-    bar = show_progress(total=steps, desc="recording", unit="step", enabled=progress, leave=False)
-    for k in range(1, steps + 1):
-        bar.update(1)
-        action = torch.as_tensor(controller.act(obs), dtype=torch.float32, device=env.device).reshape(episodes, 4)
-        r = env.step(action)
-        put_state(r.final_state)
-        ev = r.events
-        nan = torch.full_like(zeros, float("nan"))
+    def start(self, env: JuggleEnv) -> None:
+        """Record the initial state (sample 0: zero action and reward, no events)."""
+        n, dev = env.num_envs, env.device
+        self.cfg = env.cfg
+        self.last = torch.full((n,), env.cfg.episode_length, dtype=torch.long, device=dev)
+        self.causes = [""] * n
+        self._put_state(env.state)
+        zeros = torch.zeros(n, device=dev, dtype=torch.float64)
+        no = torch.zeros(n, device=dev, dtype=torch.bool)
+        self.cols["action"].append(torch.zeros(n, 4, device=dev, dtype=torch.float64))
+        self.cols["reward"].append(zeros)
+        for k in ("contact", "hit", "apex", "success"):
+            self.cols[k].append(no)
+        for k in ("contact_z", "apex_z", "contact_radius"):
+            self.cols[k].append(torch.full_like(zeros, float("nan")))
+
+    def record(self, step: int, action: torch.Tensor, result: StepResult, ended: torch.Tensor) -> None:
+        """Add control step ``step``: (N, 4) ``action``, the step's ``result``, ``ended`` (N,) bool."""
+        cols, ev = self.cols, result.events
+        self._put_state(result.final_state)
+        nan = torch.full_like(result.reward, float("nan"), dtype=torch.float64)
         cols["action"].append(action.clamp(-1, 1).double())
-        cols["reward"].append(r.reward.double())
+        cols["reward"].append(result.reward.double())
         for name in ("contact", "hit", "apex", "success"):
             cols[name].append(getattr(ev, name).bool())
         cols["contact_z"].append(torch.where(ev.contact, ev.contact_z.double(), nan))
         cols["contact_radius"].append(torch.where(ev.contact, ev.contact_radius.double(), nan))
         cols["apex_z"].append(torch.where(ev.apex, ev.apex_z.double(), nan))
-        obs = r.obs
-        new = r.done & ~finished
-        if bool(new.any()):
-            last = torch.where(new, torch.full_like(last, k), last)
-            for c, m in r.causes.items():
-                for i in torch.nonzero(m & new).flatten().tolist():
-                    causes[i] = c
-            finished |= new
-            reset_controller(controller, r.done)
-        if bool(finished.all()):
-            break
-    bar.close()
-    data = {name: torch.stack(v, dim=1).cpu().numpy() for name, v in cols.items()}  # (N, T+1, ...)
-    out = []
-    for i, end in enumerate(last.tolist()):
-        rec = {name: v[i, : end + 1].copy() for name, v in data.items()}
-        out.append(Trajectory(
-            t=np.arange(end + 1) * cfg.control_dt,
-            hit_successful=_successful_hits(rec["hit"], rec["success"]),
-            contact_window=tuple(cfg.contact_window), apex_window=tuple(cfg.apex_window),
-            dt=cfg.control_dt, preset=cfg.name, cause=causes[i],
-            meta={"seed": seed, "episode": i, "episodes": episodes}, **rec,
-        ))
-    return out
+        if bool(ended.any()):
+            self.last = torch.where(ended, torch.full_like(self.last, step), self.last)
+            for c, m in result.causes.items():
+                for i in torch.nonzero(m & ended).flatten().tolist():
+                    self.causes[i] = c
+
+    def trajectories(self, seed: int) -> list[Trajectory]:
+        """The recorded episodes, one :class:`Trajectory` per env (``meta``: the env ``seed``, the episode's
+        index and the number of episodes)."""
+        cfg = self.cfg
+        if cfg is None:
+            raise RuntimeError("TrajectoryRecorder.trajectories: nothing recorded (start was not called)")
+        data = {name: torch.stack(v, dim=1).cpu().numpy() for name, v in self.cols.items()}  # (N, T+1, ...)
+        out = []
+        for i, end in enumerate(self.last.tolist()):
+            rec = {name: v[i, : end + 1].copy() for name, v in data.items()}
+            out.append(Trajectory(
+                t=np.arange(end + 1) * cfg.control_dt,
+                hit_successful=successful_hit_marks(rec["hit"], rec["success"]),
+                contact_window=tuple(cfg.contact_window), apex_window=tuple(cfg.apex_window),
+                dt=cfg.control_dt, preset=cfg.name, cause=self.causes[i],
+                meta={"seed": seed, "episode": i, "episodes": len(self.causes)}, **rec,
+            ))
+        return out
 
 
-def _successful_hits(hit: np.ndarray, success: np.ndarray) -> np.ndarray:
+def rollout_batch(controller: Controller, task_cfg: TaskConfig, episodes: int, seconds: float = 20.0,
+                  seed: int = 0, device: str | torch.device = "cpu", progress: bool = False) -> list[Trajectory]:
+    """Run ``episodes`` envs in one batch, each until its first ``done`` (at most ``seconds``), and
+    record every one.
+
+    The loop is :func:`jugglerl.evaluation.evaluate.evaluate`'s with a :class:`TrajectoryRecorder` (same
+    env, seed, step order and controller resets; the controller is reset for every env first), so episode
+    ``i`` here is episode ``i`` of ``jugglerl eval`` with the same preset, seed, episode count and length:
+    its successful hits are the same. The controller must be built for ``episodes`` envs. Memory: about
+    200 bytes per episode and step. ``progress``: report the steps on stderr
+    (:func:`jugglerl.progress.progress`).
+    """
+    from jugglerl.evaluation.evaluate import evaluate
+
+    if not 0 < seconds <= 3600:  # also NaN and inf
+        raise ValueError(f"seconds (--seconds) must be a number in (0, 3600] (got {seconds})")
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1 (got {episodes})")
+    reset_controller(controller, torch.ones(episodes, dtype=torch.bool, device=torch.device(device)))
+    recorder = TrajectoryRecorder()
+    # at least one control step: evaluate runs round(seconds / control_dt) of them
+    evaluate(controller, task_cfg, episodes=episodes, seconds=max(seconds, task_cfg.control_dt), seed=seed,
+             device=device, progress=progress, recorder=recorder)
+    return recorder.trajectories(seed)
+
+
+def successful_hit_marks(hit: np.ndarray, success: np.ndarray) -> np.ndarray:
     """Mark, for every successful apex, the counted hit that preceded it. (T+1,) bool."""
     out = np.zeros_like(hit)
     last_hit = -1
