@@ -113,6 +113,9 @@ def test_drag_lengthens_the_cycle():
 def test_bad_config_values():
     with pytest.raises(ValueError, match="contact_window"):
         TaskConfig(contact_window=(1.2, 0.8))
+    with pytest.raises(ValueError, match="more than the ball radius"):
+        TaskConfig(apex_window=(1.21, 1.85))  # above the contact window's top, not above the ball centre there
+    assert TaskConfig(apex_window=(1.23, 1.85)).min_rise == pytest.approx(0.01)
     with pytest.raises(ValueError, match="restitution"):
         TaskConfig(dr=DomainRandomization(restitution=(0.5, 1.5)))
     with pytest.raises(ValueError, match="ball_z"):
