@@ -33,12 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jugglerl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"jugglerl.commands.{name}")
-        except ModuleNotFoundError as exc:  # a sub-command not built yet
-            if exc.name == f"jugglerl.commands.{name}":
-                continue
-            raise
+        module = importlib.import_module(f"jugglerl.commands.{name}")
         p = module.add_parser(sub)
         p.set_defaults(_run=module.run)
     return parser

@@ -8,12 +8,14 @@ import json
 import sys
 from pathlib import Path
 
-from jugglerl.commands import add_policy_args
 from jugglerl.commands.options import (
     add_device_arg,
+    add_mbpp_args,
     add_no_progress_arg,
+    add_policy_args,
     add_threads_arg,
     check_threads,
+    controller_options,
     progress_enabled,
 )
 from jugglerl.registry import CONTROLLERS, make_controller, make_task
@@ -47,13 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_device_arg(p)
     add_threads_arg(p)
     add_no_progress_arg(p)
-    p.add_argument("--mbpp-open-loop", action="store_true",
-                   help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
-    p.add_argument("--mocap-sigma", type=float, default=1e-3,
-                   help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
-    p.add_argument("--mbpp-target-apex", type=float, default=None, metavar="Z",
-                   help="MBPP: apex height of the ball to aim for, m, inside the apex window "
-                        "(default: the window's centre)")
+    add_mbpp_args(p)
     p.add_argument("--out", type=Path, default=None,
                    help="output FOLDER for results.json, table.md and the PNG (default runs/compare_<what>)")
     return p
@@ -62,7 +58,6 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.commands.eval import controller_options
     from jugglerl.devices import resolve_device
     from jugglerl.evaluation.compare import compare_sweep, restitution_release_height, sweep_table
     from jugglerl.evaluation.evaluate import evaluate

@@ -8,17 +8,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from jugglerl.commands import add_policy_args
 from jugglerl.commands.options import (
     add_device_arg,
     add_json_arg,
+    add_mbpp_args,
     add_no_progress_arg,
+    add_policy_args,
     add_threads_arg,
     check_threads,
+    controller_options,
     progress_enabled,
     write_json,
 )
-from jugglerl.registry import CONTROLLERS, ControllerOptions, make_controller, make_task
+from jugglerl.registry import CONTROLLERS, make_controller, make_task
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -53,23 +55,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def add_controller_args(p: argparse.ArgumentParser) -> None:
-    """--controller and the MBPP options (shared by eval and compare)."""
+    """--controller and the MBPP options."""
     p.add_argument("--controller", default="policy", choices=CONTROLLERS,
                    help="policy (trained, --checkpoint) or mbpp (model-based baseline); default policy")
-    p.add_argument("--mbpp-open-loop", action="store_true",
-                   help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
-    p.add_argument("--mocap-sigma", type=float, default=1e-3,
-                   help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
-    p.add_argument("--mbpp-target-apex", type=float, default=None, metavar="Z",
-                   help="MBPP: apex height of the ball to aim for, m, inside the apex window "
-                        "(default: the window's centre)")
-
-
-def controller_options(args: argparse.Namespace) -> ControllerOptions:
-    """The registry's controller options from the parsed flags (eval and compare)."""
-    return ControllerOptions(checkpoint=args.checkpoint, preset=args.preset, mbpp_open_loop=args.mbpp_open_loop,
-                             mocap_sigma=args.mocap_sigma, seed=args.seed,
-                             mbpp_target_apex=args.mbpp_target_apex)
+    add_mbpp_args(p)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -40,24 +40,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def load_twin(spec: str):
-    """A twin preset name or a YAML file -> TwinConfig."""
-    from jugglerl.twin.config import TWIN_PRESETS, load_twin_config, twin_preset
-
-    if spec in TWIN_PRESETS:
-        return twin_preset(spec)
-    if spec.endswith((".yaml", ".yml")) or Path(spec).exists():
-        return load_twin_config(spec)
-    raise ValueError(f"--twin: unknown preset {spec!r}; valid: {', '.join(sorted(TWIN_PRESETS))} or a YAML file")
-
-
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     import torch
 
+    from jugglerl.twin.behaviour import behaviour_geometry, behaviour_summary, load_twin
     from jugglerl.twin.experiments import ExperimentConfig, markdown, run_experiment
-    from jugglerl.twin.plots import behaviour_stats, plot_behaviour, plot_trials
+    from jugglerl.twin.plots import plot_behaviour, plot_trials
 
     torch.set_num_threads(1)
     twin = load_twin(args.twin)
@@ -85,18 +75,9 @@ def run(args: argparse.Namespace) -> int:
     result, trials = run_experiment(args.name, twin, cfg, progress)
     files = [plot_trials(result, out / f"{args.name}_trials.png")]
     if args.name == "behaviour":
-        from jugglerl.task.config import TaskConfig
-
-        res = trials["fixed"]
-        longest = max(res, key=lambda r: r.successful_hits)
-        apex = TaskConfig.preset(twin.task_preset).apex_window
-        r = twin.racket
-        ideal = TaskConfig.preset(twin.task_preset).sim.racket
-        sweet, outer = (r.sweet_radius, r.outer_radius) if r.enabled else (ideal.sweet_radius, ideal.outer_radius)
-        result["behaviour"] = {"trial": res.index(longest), **behaviour_stats(longest, sweet, apex),
-                               "paper_mean_ball_xy_m": 0.129}
-        result["behaviour"]["trajectory"] = longest.trajectory
-        files += plot_behaviour(longest, out, sweet, outer, apex)
+        geometry = behaviour_geometry(twin)
+        result["behaviour"], longest = behaviour_summary(trials["fixed"], geometry)
+        files += plot_behaviour(longest, out, geometry.sweet_radius, geometry.outer_radius, geometry.apex_window)
     text = json.dumps(result, indent=1)
     (out / f"{args.name}.json").write_text(text + "\n")
     write_json(args.json, result)

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from jugglerl.commands import add_policy_args
+from jugglerl.commands.options import add_policy_args
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -11,7 +11,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    from jugglerl.registry import ControllerOptions
 
 DEFAULT_THREADS = 1
 """torch CPU threads of every command that runs torch. One: on a 2-core machine two-thread kernels wait
@@ -55,6 +58,43 @@ def add_preset_arg(p: argparse.ArgumentParser, default: str | None = "real", non
     what = f"default {default}" if default is not None else f"default: {none_means}"
     p.add_argument("--preset", default=default, choices=PRESET_NAMES,
                    help=f"task preset: {', '.join(PRESET_NAMES)} ({what})")
+
+
+def add_params_arg(p: argparse.ArgumentParser) -> None:
+    """The --params FILE flag shared by every command that builds a task (train, eval, play)."""
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="YAML parameter file (e.g. from 'jugglerl sysid'); replaces the preset's physical "
+                        "parameters (see docs/sysid.md) (default: none, the preset's own)")
+
+
+def add_policy_args(p: argparse.ArgumentParser, preset: str = "real") -> None:
+    """The --checkpoint / --preset / --params flags shared by every command that runs a policy."""
+    p.add_argument("--checkpoint", default="default",
+                   help="'default' (shipped policy for --preset), a policy.pt, or a run's model_*.pt "
+                        "(default: default)")
+    add_preset_arg(p, preset)
+    add_params_arg(p)
+
+
+def add_mbpp_args(p: argparse.ArgumentParser) -> None:
+    """The MBPP baseline's options (eval and compare)."""
+    p.add_argument("--mbpp-open-loop", action="store_true",
+                   help="MBPP: plan each hit once and follow it (no replanning; the paper's variant)")
+    p.add_argument("--mocap-sigma", type=float, default=1e-3,
+                   help="MBPP: std of the simulated mocap noise on the ball position, m (default 0.001)")
+    p.add_argument("--mbpp-target-apex", type=float, default=None, metavar="Z",
+                   help="MBPP: apex height of the ball to aim for, m, inside the apex window "
+                        "(default: the window's centre)")
+
+
+def controller_options(args: argparse.Namespace) -> ControllerOptions:
+    """The registry's controller options from the flags of :func:`add_policy_args` and :func:`add_mbpp_args`
+    and --seed (eval and compare)."""
+    from jugglerl.registry import ControllerOptions
+
+    return ControllerOptions(checkpoint=args.checkpoint, preset=args.preset, mbpp_open_loop=args.mbpp_open_loop,
+                             mocap_sigma=args.mocap_sigma, seed=args.seed,
+                             mbpp_target_apex=args.mbpp_target_apex)
 
 
 def add_json_arg(p: argparse.ArgumentParser, what: str = "the result") -> None:

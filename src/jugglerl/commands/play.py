@@ -6,8 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from jugglerl.commands import add_policy_args
-from jugglerl.commands.options import add_device_arg, add_threads_arg, check_threads
+from jugglerl.commands.options import add_device_arg, add_policy_args, add_threads_arg, check_threads
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:

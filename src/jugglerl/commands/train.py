@@ -7,8 +7,13 @@ import shlex
 import sys
 from pathlib import Path
 
-from jugglerl.commands import add_params_arg
-from jugglerl.commands.options import PRESET_NAMES, add_device_arg, add_no_progress_arg, check_threads
+from jugglerl.commands.options import (
+    PRESET_NAMES,
+    add_device_arg,
+    add_no_progress_arg,
+    add_params_arg,
+    check_threads,
+)
 from jugglerl.training.config import LOGGERS, PROFILES, RECIPES
 
 
@@ -67,43 +72,20 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import resolve_device
-    from jugglerl.overrides import parse_fields
-    from jugglerl.registry import make_task
-    from jugglerl.training.config import TrainConfig
-    from jugglerl.training.config_file import ConfigItems, read_config_file
+    from jugglerl.training.resolve import TrainingRequest, resolve_training
     from jugglerl.training.runner import TrainingDiverged
     from jugglerl.training.train import train
 
     device = str(resolve_device(args.device))
-    file = read_config_file(args.config) if args.config is not None else ConfigItems((), ())
-    if any(item.startswith("name=") for item in file.task) and (args.preset or args.params):
-        raise ValueError(f"--config {args.config} fixes the whole task (it is a run's config.yaml), so --preset "
-                         "and --params would be overwritten by it; drop them, or delete the file's task section")
-    # the config file first, then the flags given on the command line, then --set
-    overrides: dict = parse_fields(TrainConfig, file.train, f"--config {args.config} train:")
-    flags = {"preset": args.preset, "seed": args.seed, "num_envs": args.envs, "threads": args.threads,
-             "logger": args.logger, "log_project": args.log_project, "recipe": args.recipe}
-    overrides.update({k: v for k, v in flags.items() if v is not None})
-    overrides.update(parse_fields(TrainConfig, args.set, "--set"))
-    profile = args.profile or overrides.pop("profile", "cpu")
-    overrides.pop("profile", None)
-    if args.task:
-        base = overrides.get("task_overrides", TrainConfig.from_profile(profile).task_overrides)
-        overrides["task_overrides"] = (*base, *args.task)
-    if isinstance(overrides.get("threads"), int):  # --threads, --set threads=N or the config file's
-        check_threads(overrides["threads"])
-    cfg = TrainConfig.from_profile(profile, **overrides)
-    # preset, then the parameter file, then the config file's task section; train() then applies
-    # cfg.task_overrides (the training defaults, then --task); the result is saved in the run's
-    # config.yaml and policy.pt
-    task = make_task(cfg.preset, args.params, overrides=file.task)
-    if args.task:
-        from jugglerl.task.overrides import unchanged_overrides
-
-        applied = list(cfg.training_task_overrides[:-len(args.task)])
-        for item in unchanged_overrides(task, applied, args.task):
-            print(f"jugglerl train: note: --task {item} changes nothing: the preset or recipe "
-                  f"{cfg.recipe!r} already has that value", file=sys.stderr)
+    request = TrainingRequest(preset=args.preset, params=args.params, config=args.config, profile=args.profile,
+                              seed=args.seed, num_envs=args.envs, threads=args.threads, logger=args.logger,
+                              log_project=args.log_project, recipe=args.recipe, train_items=tuple(args.set),
+                              task_items=tuple(args.task))
+    run_cfg = resolve_training(request, check_threads=check_threads)
+    cfg, task = run_cfg.train, run_cfg.task
+    for item in run_cfg.unchanged_task_items:
+        print(f"jugglerl train: note: --task {item} changes nothing: the preset or recipe "
+              f"{cfg.recipe!r} already has that value", file=sys.stderr)
     iterations, minutes = args.iterations, args.minutes
     if iterations is None and minutes is None:
         minutes = 10.0

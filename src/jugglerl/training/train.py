@@ -29,9 +29,9 @@ from jugglerl.devices import ENV_BYTES, check_memory
 from jugglerl.params import to_dict
 from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
-from jugglerl.task.overrides import apply_task_overrides
 from jugglerl.training.checkpoints import read_run_config, save_policy
 from jugglerl.training.config import TrainConfig, auto_update_precision_reason
+from jugglerl.training.resolve import training_task
 from jugglerl.training.runner import CsvCurve, JuggleRunner
 
 
@@ -59,9 +59,9 @@ def build_runner(cfg: TrainConfig, task: TaskConfig, device: str = "cpu", log_di
     """The env and the rsl_rl runner of a training run (``task`` already has the training overrides).
 
     Sets the torch CPU threads and the global seed (``cfg.seed + rank``); ``init_policy`` applies
-    ``cfg.init_thrust_at_hover``. ``train`` and ``jugglerl bench --train`` build runs with this.
+    ``cfg.init_thrust_at_hover``. ``train`` and ``jugglerl bench --train`` build runs with this
+    (``update_precision='auto'`` is made concrete for ``device`` by ``cfg.to_rsl_rl``).
     """
-    cfg = cfg.resolved(device)
     if torch.device(device).type == "cpu":
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + rank)
@@ -115,8 +115,9 @@ def train(
 ) -> dict:
     """Train a juggling policy; returns the last iteration's metrics (see JuggleRunner.learn_for).
 
-    ``task`` (default: the ``cfg.preset`` preset) is changed by the recipe's and ``cfg.task_overrides``
-    for training (``cfg.training_task_overrides``).
+    ``task`` is the training task, every override applied (``jugglerl.training.resolve``); default: the
+    ``cfg.preset`` preset changed by ``cfg.training_task_overrides`` (the recipe's, then ``task_overrides``).
+    ``update_precision='auto'`` is made concrete here, once, for ``device`` (a resumed run keeps its own).
     Raises FileExistsError if ``out`` holds a run and neither ``resume`` nor ``force`` is set.
     """
     out = Path(out)
@@ -129,7 +130,7 @@ def train(
     check_memory(cfg.num_envs, ENV_BYTES + _rollout_bytes(cfg), device, "num_envs (--envs)")
     # before the run folder is touched, so a bad override or a missing logger leaves nothing behind
     check_logger(cfg.logger)
-    task = apply_task_overrides(task or TaskConfig.preset(cfg.preset), list(cfg.training_task_overrides))
+    task = task if task is not None else training_task(cfg)
     world = int(os.getenv("WORLD_SIZE", "1"))
     if rank == 0:  # only rank 0 owns the run folder (other ranks write nothing)
         if out.exists() and any(out.iterdir()) and not (resume or force):
