@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import json
-import sys
-import types
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from jugglerl.report import registry
-from jugglerl.report.registry import Experiment, RunContext
+from jugglerl.report.experiment import Experiment, RunContext
 from jugglerl.report.render import markdown_table_to_html, write_report
 from jugglerl.report.runner import config_key, run_experiments
 
@@ -65,21 +63,46 @@ def test_unavailable_experiment_is_skipped(tmp_path):
     assert calls == [] and out[0].result == {"missing": "not built yet"}
 
 
-def test_plugin_module_hook(monkeypatch):
-    mod = types.ModuleType("jugglerl_test_plugin")
-    mod.report_experiments = lambda: [make([], name="twin_toy")]
-    monkeypatch.setitem(sys.modules, "jugglerl_test_plugin", mod)
-    monkeypatch.setattr(registry, "PLUGIN_MODULES", ("jugglerl_test_plugin", "jugglerl_no_such_module"))
-    names = list(registry.experiments())
+class _EntryPoint:
+    """Stands in for an installed plug-in package's entry point."""
+
+    def __init__(self, fn):
+        self.load = lambda: fn
+
+
+def test_plugin_entry_point_hook(monkeypatch):
+    groups = []
+    replacement = make([], name="bench")
+
+    def entry_points(group):
+        groups.append(group)
+        return [_EntryPoint(lambda: [make([], name="twin_toy"), replacement])]
+
+    monkeypatch.setattr(registry.metadata, "entry_points", entry_points)
+    exps = registry.experiments()
+    names = list(exps)
+    assert groups == ["jugglerl.report"]
     assert names[:3] == ["eval", "replays", "heights"] and names[-1] == "twin_toy"
-    registry._REGISTRY.pop("twin_toy")
+    assert exps["bench"] is replacement and names.index("bench") == 5  # a plug-in replaces a built-in in place
+
+
+def test_builtin_experiments_are_listed_in_report_order():
+    from jugglerl.report import builtin
+    from jugglerl.twin.experiments import EXPERIMENTS
+
+    assert builtin.TWIN_EXPERIMENTS == EXPERIMENTS
+    assert list(registry.experiments()) == ["eval", "replays", "heights", "restitution", "curves", "bench", "deploy",
+                                            "sysid", *(f"twin-{n}" for n in EXPERIMENTS)]
+    assert registry.experiments() == registry.experiments()  # the same list every call
 
 
 def test_names_are_checked():
     with pytest.raises(ValueError, match="name"):
         make([], name="bad name")
     with pytest.raises(ValueError, match="already registered"):
-        registry.register(make([], name="eval"))
+        registry.by_name([make([], name="eval"), make([], name="eval")])
+    exp = make([], name="eval")
+    assert list(registry.by_name([exp, exp])) == ["eval"]  # the same experiment twice is one entry
 
 
 def test_render_html_and_markdown(tmp_path):

@@ -10,10 +10,11 @@ import json
 import math
 import os
 import platform
+from collections.abc import Callable
 from pathlib import Path
 
 from jugglerl.report import paper
-from jugglerl.report.registry import Experiment, RunContext, register
+from jugglerl.report.experiment import Experiment, RunContext
 from jugglerl.report.runner import run_cli
 
 
@@ -72,12 +73,12 @@ def run_eval(cfg: dict, ctx: RunContext) -> dict:
     }
 
 
-register(Experiment(
+EVAL = Experiment(
     name="eval", title="The paper's metric on the shipped policies", run=run_eval,
     full={"presets": ["real", "paper-sim", "twin"], "episodes": 100, "seconds": 60.0, "seed": 0},
     quick={"presets": ["real"], "episodes": 4, "seconds": 4.0, "seed": 0},
     description="`jugglerl eval` per preset: successful hits in 60 s episodes, averaged over 100 (paper Sec. V-A).",
-    units=lambda c: len(c["presets"]), fingerprint=lambda c: _policies(c["presets"])))
+    units=lambda c: len(c["presets"]), fingerprint=lambda c: _policies(c["presets"]))
 
 
 # --- 3-D replays of the best and a failed episode ------------------------------------------------
@@ -94,13 +95,13 @@ def run_replays(cfg: dict, ctx: RunContext) -> dict:
                        "file": "viewer.html"}}
 
 
-register(Experiment(
+REPLAYS = Experiment(
     name="replays", title="3-D replays: the best and a failed episode", run=run_replays,
     full={"preset": "real", "episodes": 20, "seconds": 60.0, "seed": 0, "pick": ["best", "failed", "worst"]},
     quick={"preset": "real", "episodes": 3, "seconds": 3.0, "seed": 0, "pick": ["best", "failed", "worst"]},
     description="`jugglerl eval --html`: the episodes are recorded in the same loop as the metric and replayed "
                 "with three.js (drag to orbit, scrub the timeline).",
-    fingerprint=lambda c: _policies([c["preset"]])))
+    fingerprint=lambda c: _policies([c["preset"]]))
 
 
 # --- sweeps: release heights (paper Fig. 3) and sweet-spot restitution ---------------------------
@@ -147,12 +148,12 @@ def run_heights(cfg: dict, ctx: RunContext) -> dict:
         "paper: MBPP": lambda h: paper.SIM_MBPP_4_TO_4_5M if h >= 4.0 else paper.SIM_MBPP_BELOW_4M}, "heights.png")
 
 
-register(Experiment(
+HEIGHTS = Experiment(
     name="heights", title="RL vs MBPP across release heights (paper Fig. 3)", run=run_heights,
     full={"heights": [1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5], "episodes": 100, "seconds": 60.0, "seed": 0},
     quick={"heights": [2.0, 4.0], "episodes": 2, "seconds": 3.0, "seed": 0},
     description="`jugglerl compare heights`: the trained policy and the MBPP baseline, release height fixed per cell.",
-    units=lambda c: 2 * len(c["heights"]), fingerprint=lambda c: _policies(["paper-sim"])))
+    units=lambda c: 2 * len(c["heights"]), fingerprint=lambda c: _policies(["paper-sim"]))
 
 
 def _compare_choices() -> tuple[str, ...]:
@@ -179,7 +180,7 @@ def run_restitution(cfg: dict, ctx: RunContext) -> dict:
         "restitution.png")
 
 
-register(Experiment(
+RESTITUTION = Experiment(
     name="restitution", title="RL vs MBPP across sweet-spot restitution", run=run_restitution,
     full={"restitutions": [0.7, 0.75, 0.8, 0.85, 0.9, 0.95], "release_height": 3.5, "episodes": 100,
           "seconds": 60.0, "seed": 0},
@@ -188,7 +189,7 @@ register(Experiment(
                 "meaning, as the paper measured it), release height fixed.",
     units=lambda c: 2 * len(c["restitutions"]), fingerprint=lambda c: _policies(["paper-sim"]),
     available=lambda: None if "restitution" in _compare_choices() else
-    "`jugglerl compare restitution` is not in this version"))
+    "`jugglerl compare restitution` is not in this version")
 
 
 # --- learning curves -----------------------------------------------------------------------------
@@ -231,12 +232,12 @@ def _curve_fingerprint(cfg: dict) -> list:
     return [(str(d), (d / "curve.csv").stat().st_size, int((d / "curve.csv").stat().st_mtime)) for d in _run_dirs(cfg)]
 
 
-register(Experiment(
+CURVES = Experiment(
     name="curves", title="Learning curves", run=run_curves, fingerprint=_curve_fingerprint,
     full={"runs": ["runs/*"], "train": None},
     quick={"runs": [], "train": {"iterations": 2, "envs": 64, "seed": 0}},
     description="Every run folder's curve.csv (full report: runs/*/; --quick trains a 2-iteration run to show the "
-                "pipeline, not a result)."))
+                "pipeline, not a result).")
 
 
 # --- simulator throughput ------------------------------------------------------------------------
@@ -257,11 +258,11 @@ def run_bench(cfg: dict, ctx: RunContext) -> dict:
                         "rows": rows}]}
 
 
-register(Experiment(
+BENCH = Experiment(
     name="bench", title="Simulator throughput", run=run_bench,
     full={"envs": [1024, 4096, 16384], "mode": ["eager", "compiled"], "repeats": 5, "threads": 1},
     quick={"envs": [256], "mode": ["eager"], "repeats": 1, "threads": 1, "steps": 20},
-    description="`jugglerl bench`: env-steps/s of the batched simulator (no policy, no PPO)."))
+    description="`jugglerl bench`: env-steps/s of the batched simulator (no policy, no PPO).")
 
 
 # --- deployment timings --------------------------------------------------------------------------
@@ -290,11 +291,11 @@ def run_deploy(cfg: dict, ctx: RunContext) -> dict:
             "tables": [{"title": "Deployment", "columns": ["quantity", "ours", "paper"], "rows": rows}]}
 
 
-register(Experiment(
+DEPLOY = Experiment(
     name="deploy", title="Deployment stack timings and estimation", run=run_deploy,
     full={"iters": 20000, "seconds": 60.0}, quick={"iters": 200, "seconds": 2.0},
     description="`jugglerl deploy bench onnx|estimation` (docs/deploy.md).", units=lambda c: 2,
-    fingerprint=lambda c: _policies(["real"])))
+    fingerprint=lambda c: _policies(["real"]))
 
 
 # --- SysID recovery accuracy ---------------------------------------------------------------------
@@ -313,22 +314,19 @@ def run_sysid(cfg: dict, ctx: RunContext) -> dict:
                         "rows": rows}]}
 
 
-register(Experiment(
+SYSID = Experiment(
     name="sysid", title="SysID recovery accuracy", run=run_sysid,
     full={"seeds": 10}, quick={"seeds": 1},
-    description="`jugglerl sysid accuracy`: how well the fitting tools recover k_f, T_m, restitution zones and C_d."))
+    description="`jugglerl sysid accuracy`: how well the fitting tools recover k_f, T_m, restitution zones and C_d.")
 
 
-# --- the twin's real-world experiments (issue 13: `jugglerl experiment NAME`) ----------------------
-def _twin_experiments() -> tuple[str, ...]:
-    try:
-        from jugglerl.twin.experiments import EXPERIMENTS
-    except ModuleNotFoundError:
-        return ()
-    return tuple(EXPERIMENTS)
+# --- the twin's real-world experiments (`jugglerl experiment NAME`) -------------------------------
+TWIN_EXPERIMENTS = ("real-world", "baseline", "light-ball", "lcp", "behaviour")
+"""``jugglerl experiment`` names, one ``twin-NAME`` entry each (= ``jugglerl.twin.experiments.EXPERIMENTS``,
+not imported: the report sits below the twin; a test keeps the two equal)."""
 
 
-def _make_twin_run(name: str):
+def _make_twin_run(name: str) -> Callable[[dict, RunContext], dict]:
     def run(cfg: dict, ctx: RunContext) -> dict:
         if cfg.get("skip"):
             return {"missing": f"left out of --quick (run `jugglerl report --only twin-{name}` for it)"}
@@ -348,10 +346,16 @@ def _make_twin_run(name: str):
     return run
 
 
-for _name in _twin_experiments():
-    register(Experiment(
-        name=f"twin-{_name}", title=f"Twin experiment: {_name} (the paper's real-world trials)",
-        run=_make_twin_run(_name),
+def twin_experiment(name: str) -> Experiment:
+    """The report entry ``twin-NAME``: ``jugglerl experiment NAME`` (only real-world in --quick)."""
+    return Experiment(
+        name=f"twin-{name}", title=f"Twin experiment: {name} (the paper's real-world trials)",
+        run=_make_twin_run(name),
         full={"trials": 10, "seed": 0, "cap": None},
-        quick={"trials": 1, "seed": 0, "cap": 3.0, "skip": _name != "real-world"},
-        description=f"`jugglerl experiment {_name}` (issue 13).", fingerprint=lambda c: _policies(["real"])))
+        quick={"trials": 1, "seed": 0, "cap": 3.0, "skip": name != "real-world"},
+        description=f"`jugglerl experiment {name}` (issue 13).", fingerprint=lambda c: _policies(["real"]))
+
+
+EXPERIMENTS: tuple[Experiment, ...] = (EVAL, REPLAYS, HEIGHTS, RESTITUTION, CURVES, BENCH, DEPLOY, SYSID,
+                                       *(twin_experiment(n) for n in TWIN_EXPERIMENTS))
+"""The built-in experiments, in report order."""

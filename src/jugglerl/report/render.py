@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 
-from jugglerl.report.runner import Outcome
+from jugglerl.report.runner import ExperimentOutcome
 
 CSS = """
 body { font: 14px/1.45 system-ui, sans-serif; color: #222; max-width: 1180px; margin: 0 auto; padding: 16px 24px; }
@@ -90,13 +90,14 @@ def _data_uri(path: Path) -> str:
     return f"data:{mime};base64,{base64.b64encode(path.read_bytes()).decode()}"
 
 
-def _status(o: Outcome) -> str:
+def _status(o: ExperimentOutcome) -> str:
     meta = o.result.get("_meta", {})
     how = "cached result" if o.cached else "computed now"
     return f"{how}, {o.seconds:.1f} s, {meta.get('date', '')}, cache key {meta.get('key', '—')}"
 
 
-def write_report(outcomes: Sequence[Outcome], out: Path, quick: bool, header: dict[str, str]) -> tuple[Path, Path]:
+def write_report(outcomes: Sequence[ExperimentOutcome], out: Path, quick: bool,
+                 header: dict[str, str]) -> tuple[Path, Path]:
     """Write OUT/report.html, OUT/report.md (+ OUT/assets/ for the Markdown twin) and OUT/report.json."""
     out.mkdir(parents=True, exist_ok=True)
     assets = out / "assets"

@@ -23,12 +23,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from jugglerl.progress import progress
-from jugglerl.report.registry import Experiment, RunContext
+from jugglerl.report.experiment import Experiment, RunContext
 
 
 @dataclass
-class Outcome:
-    """One experiment's part of the report."""
+class ExperimentOutcome:
+    """One experiment's part of the report: its result, computed now or read from the cache."""
 
     experiment: Experiment
     result: dict
@@ -83,12 +83,12 @@ def run_cli(argv: Sequence[str], on_stderr_line: Callable[[str], None] | None = 
 
 
 def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: Sequence[str] = (),
-                    device: str = "cpu", threads: int = 1, show_progress: bool = True) -> list[Outcome]:
+                    device: str = "cpu", threads: int = 1, show_progress: bool = True) -> list[ExperimentOutcome]:
     """Run (or reuse) every experiment; ``rerun`` names experiments to recompute even if cached
     ('all' for every one). Progress over the whole report goes to stderr."""
     configs = [e.config(quick) for e in exps]
     total = sum(max(1, e.units(c)) for e, c in zip(exps, configs, strict=True))
-    outcomes: list[Outcome] = []
+    outcomes: list[ExperimentOutcome] = []
     bar = progress(total=total, desc="report", unit="step", enabled=show_progress, file=sys.stderr)
     try:
         for exp, cfg in zip(exps, configs, strict=True):
@@ -99,12 +99,13 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
             bar.set_postfix(at=exp.name)
             reason = exp.available()
             if reason is not None:
-                outcomes.append(Outcome(exp, {"missing": reason}, folder, False, 0.0))
+                outcomes.append(ExperimentOutcome(exp, {"missing": reason}, folder, False, 0.0))
                 bar.update(units)
                 continue
             if result_file.is_file() and exp.name not in rerun and "all" not in rerun:
                 result = json.loads(result_file.read_text())
-                outcomes.append(Outcome(exp, result, folder, True, float(result.get("_meta", {}).get("seconds", 0.0))))
+                seconds = float(result.get("_meta", {}).get("seconds", 0.0))
+                outcomes.append(ExperimentOutcome(exp, result, folder, True, seconds))
                 bar.set_postfix(at=f"{exp.name} (cached)")
                 bar.update(units)
                 continue
@@ -134,7 +135,7 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
             # error.json and not reused: the next run tries again.
             name = "error.json" if "error" in result else "result.json"
             (folder / name).write_text(json.dumps(result, indent=2, default=float) + "\n")
-            outcomes.append(Outcome(exp, result, folder, False, seconds))
+            outcomes.append(ExperimentOutcome(exp, result, folder, False, seconds))
     finally:
         bar.close()
     return outcomes
