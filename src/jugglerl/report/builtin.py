@@ -1,7 +1,8 @@
 """The project's experiments in the report. Each runs the project's own CLI command in-process (so
 the report's numbers are exactly what a user gets from the ``command`` printed beside them) and
 reads the command's JSON; full configs are the ones behind BENCHMARKS.md, quick configs take
-seconds (``jugglerl report --quick``, run in CI)."""
+seconds (``jugglerl report --quick``, run in CI). :data:`EXPERIMENTS` lists them in report order
+(``jugglerl.report.registry`` adds the plug-ins')."""
 
 from __future__ import annotations
 
