@@ -1,11 +1,9 @@
-"""The behaviour experiment's analysis (longest trial, its statistics, the racket zones) and ``load_twin``."""
+"""The behaviour experiment's analysis (longest trial, its statistics, the racket zones)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import replace
-
-import pytest
 
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.behaviour import (
@@ -13,9 +11,8 @@ from jugglerl.twin.behaviour import (
     BehaviourGeometry,
     behaviour_geometry,
     behaviour_summary,
-    load_twin,
 )
-from jugglerl.twin.config import TWIN_PRESETS, RacketEffects, dump_twin_config, twin_preset
+from jugglerl.twin.config import RacketEffects, twin_preset
 from jugglerl.twin.lockstep import TrialResult
 
 
@@ -56,15 +53,3 @@ def test_summary_of_the_longest_trial():
     empty, _ = behaviour_summary([_trial(0)], g)
     assert math.isnan(empty["sweet_spot_fraction"]) and math.isnan(empty["apex_in_window_fraction"])
 
-
-def test_load_twin_takes_a_preset_name_or_a_yaml_file(tmp_path):
-    for name in TWIN_PRESETS:
-        assert load_twin(name) == twin_preset(name)
-    cfg = replace(twin_preset("paper"), trial_cap_s=12.0)
-    path = tmp_path / "mine.yaml"
-    path.write_text(dump_twin_config(cfg))
-    assert load_twin(str(path)) == cfg
-    with pytest.raises(ValueError, match="--twin: unknown preset 'nope'; valid: ideal, paper or a YAML file"):
-        load_twin("nope")
-    with pytest.raises(FileNotFoundError):
-        load_twin(str(tmp_path / "absent.yaml"))

@@ -1,10 +1,14 @@
+from dataclasses import replace
+
 import pytest
 
 from jugglerl.twin.config import (
     BASELINE_LATENCY_QUANTILES_S,
     LCP_LATENCY_QUANTILES_S,
+    TWIN_PRESETS,
     TwinConfig,
     dump_twin_config,
+    load_twin,
     load_twin_config,
     sample_latency,
     twin_preset,
@@ -57,3 +61,16 @@ def test_battery_model():
     assert b.thrust_scale(0.0) == 1.0
     assert b.thrust_scale(b.flight_time_s) == pytest.approx(1.0 - b.thrust_sag)
     assert b.thrust_scale(b.flight_time_s / 2) == pytest.approx(1.0 - b.thrust_sag / 2)
+
+
+def test_load_twin_takes_a_preset_name_or_a_yaml_file(tmp_path):
+    for name in TWIN_PRESETS:
+        assert load_twin(name) == twin_preset(name)
+    cfg = replace(twin_preset("paper"), trial_cap_s=12.0)
+    path = tmp_path / "mine.yaml"
+    path.write_text(dump_twin_config(cfg))
+    assert load_twin(str(path)) == cfg
+    with pytest.raises(ValueError, match="--twin: unknown preset 'nope'; valid: ideal, paper or a YAML file"):
+        load_twin("nope")
+    with pytest.raises(FileNotFoundError):
+        load_twin(str(tmp_path / "absent.yaml"))

@@ -216,7 +216,7 @@ def _twin(args: argparse.Namespace) -> int:
     if args.twin is not None:
         from dataclasses import replace
 
-        from jugglerl.twin.behaviour import load_twin
+        from jugglerl.twin.config import load_twin
         from jugglerl.twin.realtime import RealtimeConfig, RealtimeTwin
 
         effects = load_twin(args.twin)

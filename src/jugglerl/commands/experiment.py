@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from jugglerl.twin.behaviour import behaviour_geometry, behaviour_summary, load_twin
+    from jugglerl.twin.behaviour import behaviour_geometry, behaviour_summary
+    from jugglerl.twin.config import load_twin
     from jugglerl.twin.experiments import ExperimentConfig, markdown, run_experiment
     from jugglerl.twin.plots import plot_behaviour, plot_trials
 

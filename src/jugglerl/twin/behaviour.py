@@ -1,18 +1,15 @@
-"""The ``behaviour`` experiment's analysis (the paper's Fig. 6-8) and the ``--twin`` spec of the twin commands.
+"""The ``behaviour`` experiment's analysis (the paper's Fig. 6-8).
 
 * :func:`behaviour_geometry`: the sweet-spot and racket radii and the apex window the statistics and
   plots of a twin measure against.
 * :func:`behaviour_summary`: the longest trial of a setting and its statistics (hits, length, mean ball
   displacement, share of hits in the sweet spot and of apexes in the window, the paper's mean beside
   them, the recorded trajectory): the ``behaviour`` entry of ``jugglerl experiment behaviour``'s JSON.
-* :func:`load_twin`: a twin preset name or a YAML twin config file -> :class:`TwinConfig`
-  (``jugglerl experiment --twin`` and ``jugglerl deploy twin --twin``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -59,14 +56,3 @@ def behaviour_summary(trials: list[TrialResult], geometry: BehaviourGeometry) ->
     summary["trajectory"] = longest.trajectory
     return summary, longest
 
-
-def load_twin(spec: str) -> TwinConfig:
-    """A twin preset name (``TWIN_PRESETS``) or a YAML twin config file -> TwinConfig. ValueError for
-    anything else, naming the valid presets."""
-    from jugglerl.twin.config import TWIN_PRESETS, load_twin_config, twin_preset
-
-    if spec in TWIN_PRESETS:
-        return twin_preset(spec)
-    if spec.endswith((".yaml", ".yml")) or Path(spec).exists():
-        return load_twin_config(spec)
-    raise ValueError(f"--twin: unknown preset {spec!r}; valid: {', '.join(sorted(TWIN_PRESETS))} or a YAML file")

@@ -290,6 +290,17 @@ def load_twin_config(path: str | Path) -> TwinConfig:
         raise ValueError(f"{path}: {exc}") from None
 
 
+
+def load_twin(spec: str) -> TwinConfig:
+    """A twin preset name (``TWIN_PRESETS``) or a YAML twin config file -> TwinConfig (the ``--twin`` of
+    ``jugglerl experiment`` and ``jugglerl deploy twin``). ValueError for anything else, naming the valid
+    presets."""
+    if spec in TWIN_PRESETS:
+        return twin_preset(spec)
+    if spec.endswith((".yaml", ".yml")) or Path(spec).exists():
+        return load_twin_config(spec)
+    raise ValueError(f"--twin: unknown preset {spec!r}; valid: {', '.join(sorted(TWIN_PRESETS))} or a YAML file")
+
 def dump_twin_config(cfg: TwinConfig) -> str:
     """The config as YAML text (readable by ``load_twin_config``)."""
     d = to_dict(cfg)
