@@ -7,7 +7,8 @@ field's unit and meaning as a comment (taken from the field docstrings in ``para
 is missing from a file takes the paper's default (the dataclass default), not a preset's value.
 
 ``jugglerl train/eval/play --params FILE`` replace the preset's physical parameters (``TaskConfig.sim``)
-by the file's. The package ships the defaults as ``jugglerl/data/params_default.yaml``.
+by the file's. The package ships the defaults as ``jugglerl/data/params_default.yaml``. The file is
+read by :func:`jugglerl.yaml_file.read_yaml_mapping` (at most 1 MiB, UTF-8, no YAML aliases).
 """
 
 from __future__ import annotations
@@ -20,15 +21,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from jugglerl import params as params_module
 from jugglerl.overrides import OverrideError, convert, field_types
 from jugglerl.params import SimParams
+from jugglerl.yaml_file import parse_yaml_mapping, read_yaml_mapping
 
 DEFAULT_PARAMS_FILE = "params_default.yaml"
-MAX_PARAMS_BYTES = 1_000_000
-"""Largest parameter file read (a full one is a few kB); YAML aliases are refused too (alias bombs)."""
 """Name of the shipped default parameter file inside ``jugglerl/data``."""
 
 
@@ -112,6 +110,9 @@ def save_params(path: str | Path, sim: SimParams, header: str | None = None) -> 
     return path
 
 
+_EXPECTED = "a mapping of sections (quad, ball, racket, controller) and fields"
+
+
 def _build(cls: type, data: Any, where: str, source: str) -> Any:
     """Typed construction of the dataclass ``cls`` from ``data``; errors name the field and the file."""
     if not isinstance(data, dict):
@@ -144,15 +145,10 @@ def _build(cls: type, data: Any, where: str, source: str) -> Any:
 
 def parse_params(text: str, source: str = "<text>") -> SimParams:
     """SimParams from YAML text (see the module docstring); ValueError names the bad field and ``source``."""
-    if len(text) > MAX_PARAMS_BYTES:
-        raise ValueError(f"params file {source}: {len(text)} characters; a parameter file is at most "
-                         f"{MAX_PARAMS_BYTES}")
-    try:
-        if any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, Loader=yaml.SafeLoader)):
-            raise ValueError(f"params file {source}: YAML aliases (*name) are not allowed")
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"params file {source}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    return _from_data(parse_yaml_mapping(text, f"params file {source}", _EXPECTED), source)
+
+
+def _from_data(data: dict | None, source: str) -> SimParams:
     if data is None:
         raise ValueError(f"params file {source} is empty; write the parameters to change (see "
                          "`jugglerl sysid params` for a full file)")
@@ -161,10 +157,4 @@ def parse_params(text: str, source: str = "<text>") -> SimParams:
 
 def load_params(path: str | Path) -> SimParams:
     """Read and validate a parameter file. FileNotFoundError if absent, ValueError if invalid."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"params file {path} not found")
-    if path.stat().st_size > MAX_PARAMS_BYTES:
-        raise ValueError(f"params file {path}: {path.stat().st_size} bytes; a parameter file is at most "
-                         f"{MAX_PARAMS_BYTES}")
-    return parse_params(path.read_text(), str(path))
+    return _from_data(read_yaml_mapping(path, "params file", _EXPECTED), str(path))

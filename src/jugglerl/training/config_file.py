@@ -13,13 +13,17 @@ command line cannot, and both are validated the same way::
 
 A run's saved ``config.yaml`` is itself a valid config file: its ``train:`` and ``task:`` sections are the
 resolved configs (the task after the parameter file and the overrides, all physics included), and its
-record-keeping keys (``command``, ``machine``, ``started`` ...) are ignored. This module imports no torch.
+record-keeping keys (``command``, ``machine``, ``started`` ...) are ignored. The file is read by
+:func:`jugglerl.yaml_file.read_yaml_mapping` (at most 1 MiB, UTF-8, no YAML aliases). This module imports
+no torch.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+
+from jugglerl.yaml_file import read_yaml_mapping
 
 SECTIONS = ("train", "task")
 """Config sections that set something."""
@@ -68,21 +72,8 @@ def _flatten(data: dict, prefix: str, path: Path) -> list[str]:
 def read_config_file(path: Path | str) -> ConfigItems:
     """Read a train config YAML file into override items. Raises FileNotFoundError / ValueError naming
     the file and the key."""
-    import yaml
-
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"config file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise ValueError(f"{path}: not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping with sections {', '.join(SECTIONS)}")
+    data = read_yaml_mapping(path, "--config file", f"a mapping with sections {', '.join(SECTIONS)}") or {}
     unknown = sorted(set(data) - set(SECTIONS) - set(RECORD_KEYS))
     if unknown:
         raise ValueError(f"{path}: unknown key(s) {', '.join(map(str, unknown))}; valid sections: "

@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 
 from jugglerl.params import from_dict, to_dict
+from jugglerl.yaml_file import read_yaml_mapping
 
 LCP_LATENCY_QUANTILES_S: tuple[tuple[float, float], ...] = (
     (0.0, 41e-6), (0.5, 82e-6), (0.99, 2.68e-3), (1.0, 7.6e-3))
@@ -277,13 +278,10 @@ def twin_config_from_dict(data: dict[str, Any]) -> TwinConfig:
 
 
 def load_twin_config(path: str | Path) -> TwinConfig:
-    """Read a twin YAML file (see module docstring)."""
+    """Read a twin YAML file (see module docstring) with :func:`jugglerl.yaml_file.read_yaml_mapping` (at
+    most 1 MiB, UTF-8, no YAML aliases); FileNotFoundError / ValueError naming the file."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"twin config file not found: {path}")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a twin config file must be a mapping of fields")
+    data = read_yaml_mapping(path, "twin config file", "a mapping of fields") or {}
     try:
         return twin_config_from_dict(data)
     except (TypeError, ValueError) as exc:
