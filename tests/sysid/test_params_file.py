@@ -95,3 +95,25 @@ def test_commands_report_a_bad_params_file(tmp_path, capsys):
     assert "k_f" in capsys.readouterr().err
     assert main(["play", "--params", str(tmp_path / "missing.yaml"), "--no-video", "--out", str(tmp_path)]) == 2
     assert "missing.yaml" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case", ["billion-laughs", "2MB", "directory", "truncated"])
+def test_hostile_params_files_are_one_line_errors(tmp_path, capsys, case):
+    """``--params``: an alias bomb fails at once in bounded memory; a 2 MB file, a directory and a truncated
+    file are one line naming the file (and the YAML error's line)."""
+    from jugglerl.cli import main
+    from tests.yaml_files import bad_yaml_files, bounded
+
+    path, message = bad_yaml_files(tmp_path / "in", "quad", "inertia")[case]
+    out = tmp_path / "run"
+
+    def argv(params):
+        return ["train", "--params", str(params), "--iterations", "1", "--no-progress", "--out", str(out)]
+
+    assert main(argv(tmp_path / "missing.yaml")) == 2  # imports what the command needs, outside the bound
+    capsys.readouterr()
+    with bounded(seconds=10, megabytes=100):
+        code = main(argv(path))
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith(f"jugglerl train: error: params file {path}") and message in err, err
+    assert "\n" not in err and not out.exists()

@@ -128,3 +128,22 @@ def test_wandb_offline_run(tmp_path, monkeypatch):
     assert any(runs[0].rglob("*.wandb")), "the offline run has no data file"
     assert list(out.glob("events.out.tfevents.*")), "the TensorBoard files are written as well"
     assert _saved(out)["train"]["logger"] == "wandb"
+
+
+@pytest.mark.parametrize("case", ["billion-laughs", "2MB", "directory", "truncated"])
+def test_hostile_config_files_are_one_line_errors(tmp_path, capsys, case):
+    """``train --config``: an alias bomb (under a task field, which the file's items would expand to
+    gigabytes of text) fails at once in bounded memory; a 2 MB file, a directory and a truncated file are
+    one line naming the file (and the YAML error's line)."""
+    from tests.yaml_files import bad_yaml_files, bounded
+
+    path, message = bad_yaml_files(tmp_path / "in", "task", "dr.ball_xy")[case]
+    out = tmp_path / "run"
+    # a missing file first: imports what the command needs, outside the bound
+    assert main(["train", *FAST, "--config", str(tmp_path / "missing.yaml"), "--out", str(out)]) == 2
+    capsys.readouterr()
+    with bounded(seconds=10, megabytes=100):
+        code = main(["train", *FAST, "--config", str(path), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith(f"jugglerl train: error: --config file {path}") and message in err, err
+    assert "\n" not in err and not out.exists()

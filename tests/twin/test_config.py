@@ -74,3 +74,25 @@ def test_load_twin_takes_a_preset_name_or_a_yaml_file(tmp_path):
         load_twin("nope")
     with pytest.raises(FileNotFoundError):
         load_twin(str(tmp_path / "absent.yaml"))
+
+
+@pytest.mark.parametrize("case", ["billion-laughs", "2MB", "directory", "truncated"])
+def test_hostile_twin_files_are_one_line_errors(tmp_path, capsys, case):
+    """``experiment --twin``: an alias bomb fails at once in bounded memory; a 2 MB file, a directory and a
+    truncated file are one line naming the file (and the YAML error's line)."""
+    from jugglerl.cli import main
+    from tests.yaml_files import bad_yaml_files, bounded
+
+    path, message = bad_yaml_files(tmp_path / "in", "transport", "latency_quantiles_s")[case]
+    out = tmp_path / "exp"
+
+    def argv(twin):
+        return ["experiment", "real-world", "--twin", str(twin), "--trials", "1", "--no-progress", "--out", str(out)]
+
+    assert main(argv(tmp_path / "missing.yaml")) == 2  # imports what the command needs, outside the bound
+    capsys.readouterr()
+    with bounded(seconds=10, megabytes=100):
+        code = main(argv(path))
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith(f"jugglerl experiment: error: twin config file {path}") and message in err, err
+    assert "\n" not in err and not out.exists()
