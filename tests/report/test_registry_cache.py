@@ -56,6 +56,72 @@ def test_failure_is_reported_and_not_cached(tmp_path):
     assert len(calls) == 2  # tried again
 
 
+@pytest.mark.parametrize("damage", ["truncated", "not-utf8", "a-list", "a-folder"])
+def test_unreadable_cache_entry_is_recomputed_with_a_note(tmp_path, capsys, damage):
+    """A result.json cut short by a kill (or otherwise unreadable) is recomputed, with one note naming it."""
+    calls: list = []
+    exp = make(calls)
+    run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    entry = tmp_path / "cache" / "toy" / config_key(exp, {"n": 1}) / "result.json"
+    text = entry.read_text()
+    if damage == "a-folder":
+        entry.unlink()
+        entry.mkdir()
+    else:
+        entry.write_bytes({"truncated": text[: len(text) // 2].encode(), "not-utf8": b"\xff\xfe{}",
+                           "a-list": b"[1, 2]"}[damage])
+    capsys.readouterr()
+    again = run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    notes = [line for line in capsys.readouterr().err.splitlines() if "note:" in line]
+    assert len(calls) == 2 and not again[0].cached and again[0].result["tables"][0]["rows"] == [[2, "p <b>"]]
+    assert len(notes) == 1 and f"cache entry {entry} is unreadable" in notes[0] and "recomputing it" in notes[0]
+    assert json.loads(entry.read_text())["seed"] == 1  # rewritten whole
+    assert run_experiments([exp], tmp_path, quick=True, show_progress=False)[0].cached and len(calls) == 2
+
+
+def test_interrupted_cache_write_leaves_no_partial_file(tmp_path, monkeypatch):
+    """A kill while result.json is written (here: the write raises after half the text) leaves neither a
+    partial result.json nor a temp file, and the next run recomputes the entry."""
+    import builtins
+    import io
+
+    calls: list = []
+    exp = make(calls)
+    folder = tmp_path / "cache" / "toy" / config_key(exp, {"n": 1})
+    real_open = builtins.open
+
+    class HalfWriter:
+        def __init__(self, f):
+            self._f = f
+
+        def write(self, text):
+            self._f.write(text[: len(text) // 2])
+            self._f.flush()
+            raise KeyboardInterrupt
+
+        def __getattr__(self, name):
+            return getattr(self._f, name)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self._f.close()
+
+    def killing_open(file, mode="r", *args, **kwargs):
+        f = real_open(file, mode, *args, **kwargs)
+        return HalfWriter(f) if "w" in mode and str(file).startswith(str(folder)) and "json" in str(file) else f
+
+    monkeypatch.setattr(builtins, "open", killing_open)
+    monkeypatch.setattr(io, "open", killing_open)  # pathlib's write_text
+    with pytest.raises(KeyboardInterrupt):
+        run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    monkeypatch.undo()
+    assert sorted(p.name for p in folder.iterdir()) == ["fig.png"]  # no result.json, no temp file
+    again = run_experiments([exp], tmp_path, quick=True, show_progress=False)
+    assert len(calls) == 2 and not again[0].cached and (folder / "result.json").is_file()
+
+
 def test_unavailable_experiment_is_skipped(tmp_path):
     calls: list = []
     exp = make(calls, available=lambda: "not built yet")

@@ -2,17 +2,21 @@
 
 Cache layout: ``OUT/cache/<experiment>/<key>/`` holds the files the experiment wrote and, written
 last, ``result.json`` (the result dict plus ``_meta``: key, config, date, seconds); a folder without
-it (an interrupted or failed run, whose error is in ``error.json``) is recomputed. ``key`` is the first 16 hex digits
-of the SHA-256 of the JSON of (name, version, jugglerl version, config, input fingerprint), so a
-rerun recomputes only experiments whose config, version or inputs changed; other keys of the same
-experiment stay, so switching between ``--quick`` and a full run reuses both.
+it (an interrupted or failed run, whose error is in ``error.json``) is recomputed, and so is one whose
+``result.json`` cannot be read (with a note naming it); both files are written atomically
+(:func:`write_atomic`). ``key`` is the first 16 hex digits of the SHA-256 of the JSON of (name,
+version, jugglerl version, config, input fingerprint), so a rerun recomputes only experiments whose
+config, version or inputs changed; other keys of the same experiment stay, so switching between
+``--quick`` and a full run reuses both.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
+import os
 import shutil
 import sys
 import time
@@ -82,6 +86,42 @@ def run_cli(argv: Sequence[str], on_stderr_line: Callable[[str], None] | None = 
     return out.getvalue()
 
 
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temp file in the same folder, fsynced, then ``os.replace``: a
+    kill at any moment leaves the old file or the whole new one, never part of it (an interrupted write
+    leaves no temp file behind either, except after a hard kill: the next run clears the folder)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    with contextlib.suppress(OSError):  # the rename itself survives a power loss (POSIX; no-op elsewhere)
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def read_cached_result(path: Path) -> dict | None:
+    """A cache entry's ``result.json`` as a dict; None, with a one-line note on stderr naming the file,
+    when it cannot be read or is not a JSON object (the entry is then recomputed)."""
+    try:
+        result = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(result, dict):
+            raise ValueError(f"a JSON {type(result).__name__}, not an object")
+    except (OSError, ValueError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        why = (str(exc).splitlines() or [type(exc).__name__])[0]
+        print(f"jugglerl report: note: cache entry {path} is unreadable ({why}); recomputing it", file=sys.stderr)
+        return None
+    return result
+
+
 def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: Sequence[str] = (),
                     device: str = "cpu", threads: int = 1, show_progress: bool = True) -> list[ExperimentOutcome]:
     """Run (or reuse) every experiment; ``rerun`` names experiments to recompute even if cached
@@ -102,8 +142,10 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
                 outcomes.append(ExperimentOutcome(exp, {"missing": reason}, folder, False, 0.0))
                 bar.update(units)
                 continue
-            if result_file.is_file() and exp.name not in rerun and "all" not in rerun:
-                result = json.loads(result_file.read_text())
+            result = None
+            if result_file.exists() and exp.name not in rerun and "all" not in rerun:
+                result = read_cached_result(result_file)
+            if result is not None:
                 seconds = float(result.get("_meta", {}).get("seconds", 0.0))
                 outcomes.append(ExperimentOutcome(exp, result, folder, True, seconds))
                 bar.set_postfix(at=f"{exp.name} (cached)")
@@ -134,7 +176,7 @@ def run_experiments(exps: Sequence[Experiment], out: Path, quick: bool, rerun: S
             # result.json is written last: its presence marks a finished entry. A failure is kept as
             # error.json and not reused: the next run tries again.
             name = "error.json" if "error" in result else "result.json"
-            (folder / name).write_text(json.dumps(result, indent=2, default=float) + "\n")
+            write_atomic(folder / name, json.dumps(result, indent=2, default=float) + "\n")
             outcomes.append(ExperimentOutcome(exp, result, folder, False, seconds))
     finally:
         bar.close()
