@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+import torch
 
 from jugglerl.cli import main
 
@@ -44,7 +45,8 @@ def test_kill_9_then_resume_continues_curve_wall_time_and_env_steps(tmp_path):
         if proc.poll() is None:
             proc.kill()
     before = _rows(curve)
-    assert main(["train", "--envs", "16", "--iterations", "3", "--out", str(out), "--set", "save_interval=2",
+    at = torch.load(out / "model_latest.pt", weights_only=True)["iter"]
+    assert main(["train", "--envs", "16", "--iterations", str(at + 3), "--out", str(out), "--set", "save_interval=2",
                  "--no-progress", "--threads", "1", "--resume"]) == 0
     rows = _rows(curve)
     its = [int(r["iteration"]) for r in rows]
@@ -54,6 +56,7 @@ def test_kill_9_then_resume_continues_curve_wall_time_and_env_steps(tmp_path):
     wall = [float(r["wall_s"]) for r in rows]
     assert all(b >= a for a, b in zip(wall, wall[1:], strict=False)), wall  # wall time continues
     assert len(rows) >= len(before) - 1 + 3 - 1
+    assert len(rows) == at + 3  # --iterations is the run's total
     # the curves command draws it as one run
     from jugglerl.viz.curves import read_curve
 

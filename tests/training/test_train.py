@@ -47,7 +47,7 @@ def test_out_refuses_overwrite_and_resume_continues(tmp_path):
         train(cfg, out, iterations=1, progress=False)
     state = torch.load(out / "model_latest.pt", weights_only=False)
     assert state["iter"] == 2
-    train(cfg, out, iterations=2, progress=False, resume=True)
+    train(cfg, out, iterations=4, progress=False, resume=True)  # --iterations is the run's total
     state = torch.load(out / "model_latest.pt", weights_only=False)
     assert state["iter"] == 4
     rows = _curve(out)
@@ -82,7 +82,7 @@ def test_nan_stops_training_and_keeps_last_checkpoint(tmp_path, monkeypatch):
 
     monkeypatch.setattr("jugglerl.task.step.reward_terms", broken)
     with pytest.raises(TrainingDiverged, match=r"iteration 2: non-finite reward term\(s\) \['smooth'\]"):
-        train(cfg, out, iterations=2, progress=False, resume=True)
+        train(cfg, out, iterations=4, progress=False, resume=True)
     assert (out / "model_latest.pt").read_bytes() == good
 
 
@@ -212,7 +212,7 @@ def test_resume_carries_the_dr_curricula_on(tmp_path, monkeypatch) -> None:
     monkeypatch.setattr(train_module, "build_runner", recording_build)
     train(cfg, tmp_path / "run", iterations=3, progress=False)
     assert envs[0].control_steps == 3 * 4
-    train(cfg, tmp_path / "run", iterations=1, progress=False, resume=True)
+    train(cfg, tmp_path / "run", iterations=4, progress=False, resume=True)
     assert envs[1].control_steps == 4 * 4  # 3 iterations restored + 1 run
 
 
@@ -251,10 +251,78 @@ def test_resume_keeps_the_update_precision_the_run_started_with(tmp_path, monkey
     out = tmp_path / "run"
     train(TrainConfig(**small, update_precision="float32"), out, iterations=1, progress=False)
     capsys.readouterr()
-    train(TrainConfig(**small), out, iterations=1, progress=False, resume=True)
+    train(TrainConfig(**small), out, iterations=2, progress=False, resume=True)
     assert "PPO update in float32 (update_precision=auto: the run being resumed used it" in capsys.readouterr().err
     assert yaml.safe_load((out / "config_resume_1.yaml").read_text())["train"]["update_precision"] == "float32"
     assert load_policy(out / "policy.pt").meta["info"]["update_precision"] == "float32"
     # a fresh run with the same config chooses for itself
     train(TrainConfig(**small), tmp_path / "fresh", iterations=1, progress=False)
     assert load_policy(tmp_path / "fresh" / "policy.pt").meta["info"]["update_precision"] == "bfloat16"
+
+
+TINY = {"num_envs": 16, "steps_per_env": 4, "num_minibatches": 2, "num_epochs": 1, "hidden_dims": (8,), "threads": 1}
+
+
+def test_iterations_is_the_runs_total_on_resume(tmp_path, capsys):
+    """``--iterations N`` with ``--resume`` continues to iteration N (not N more); a checkpoint already at
+    or past N is a one-line error that trains nothing."""
+    out = tmp_path / "run"
+    cfg = TrainConfig(**TINY, save_interval=1)
+    train(cfg, out, iterations=2, progress=False)
+    train(cfg, out, iterations=3, progress=False, resume=True)
+    assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 3
+    assert [int(r["iteration"]) for r in _curve(out)] == [1, 2, 3]
+    for total in (3, 2):
+        with pytest.raises(ValueError, match=rf"--resume: .*model_latest.pt is at iteration 3, already the run's "
+                                             rf"total --iterations {total}; give a larger --iterations"):
+            train(cfg, out, iterations=total, progress=False, resume=True)
+    assert not list(out.glob("config_resume_3.yaml"))  # nothing written for it
+    argv = ["train", "--resume", "--iterations", "3", "--out", str(out), "--envs", "16", "--no-progress",
+            "--threads", "1", *(a for k in ("steps_per_env=4", "num_minibatches=2", "num_epochs=1", "hidden_dims=8",
+                                          "update_precision=float32")
+                                for a in ("--set", k))]
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("jugglerl train: error: --resume:") and "iteration 3" in err[0], err
+    assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 3
+
+
+def test_minutes_is_the_runs_total_on_resume(tmp_path):
+    """``--minutes M`` with ``--resume`` is the run's total training time: the time the checkpoint recorded
+    counts, and a checkpoint that trained M minutes already is a one-line error."""
+    out = tmp_path / "run"
+    cfg = TrainConfig(**TINY, save_interval=1)
+    train(cfg, out, iterations=2, progress=False)
+    wall_s = torch.load(out / "model_latest.pt", weights_only=True)["wall_s"]
+    assert wall_s > 0
+    with pytest.raises(ValueError, match=r"--resume: .*model_latest.pt has trained [0-9.]+ min, already the run's "
+                                         r"total --minutes"):
+        train(cfg, out, minutes=wall_s / 120, progress=False, resume=True)
+    assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 2
+    m = train(cfg, out, minutes=(wall_s + 0.05) / 60, progress=False, resume=True)  # 0.05 s left: one iteration
+    assert m["iteration"] >= 3 and torch.load(out / "model_latest.pt", weights_only=True)["iter"] == m["iteration"]
+
+
+def test_a_run_stopped_after_its_first_iteration_can_be_resumed(tmp_path, monkeypatch):
+    """A run killed before its first ``save_interval`` still leaves a checkpoint (saved after the first
+    iteration), which ``--resume`` continues."""
+    from jugglerl.training.runner import CsvCurve
+
+    row = CsvCurve.__call__
+
+    def killed_in_iteration_2(self, metrics):
+        row(self, metrics)
+        if metrics["iteration"] == 2:
+            raise RuntimeError("killed")
+
+    out = tmp_path / "run"
+    cfg = TrainConfig(**TINY, save_interval=50)
+    monkeypatch.setattr(CsvCurve, "__call__", killed_in_iteration_2)
+    with pytest.raises(RuntimeError, match="killed"):
+        train(cfg, out, iterations=5, progress=False)
+    monkeypatch.undo()
+    assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 1 and not (out / "policy.pt").exists()
+    train(cfg, out, iterations=3, progress=False, resume=True)
+    assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 3 and (out / "policy.pt").exists()
+    assert [int(r["iteration"]) for r in _curve(out)] == [1, 2, 3]

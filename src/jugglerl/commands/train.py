@@ -34,8 +34,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--envs", type=int, default=None, help="parallel envs (default: the profile's, 4096)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--minutes", type=float, default=None,
-                   help="wall-clock budget in minutes (default 10 when --iterations is not given)")
-    g.add_argument("--iterations", type=int, default=None, help="PPO iterations (default: use --minutes)")
+                   help="the run's wall-clock training budget in minutes, in total: --resume trains until the "
+                        "time its checkpoint recorded reaches it (default 10 when --iterations is not given)")
+    g.add_argument("--iterations", type=int, default=None,
+                   help="the run's PPO iterations in total: --resume continues from the checkpoint's iteration "
+                        "up to this one (default: use --minutes)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     add_device_arg(p)
     p.add_argument("--threads", type=int, default=None,
@@ -45,7 +48,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="run FOLDER (checkpoints, policy.pt, config.yaml, curve.csv, logs) "
                         "(default runs/<preset>-s<seed>)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from model_latest.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from model_latest.pt (saved after the first iteration, every "
+                        "save_interval and at the end) up to its total --iterations or --minutes; an error if "
+                        "the checkpoint has reached it already")
     p.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     add_no_progress_arg(p)
     p.add_argument("--logger", default=None, choices=LOGGERS,

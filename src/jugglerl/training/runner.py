@@ -90,9 +90,11 @@ class JuggleRunner(OnPolicyRunner):
     ) -> dict:
         """Train for ``iterations`` PPO iterations or until ``minutes`` of wall clock have passed.
 
-        ``on_iteration`` receives a dict of metrics after every iteration; ``checkpoint_path(it)``
-        lists the paths to save (atomically) every ``save_interval`` iterations and at the end.
-        Returns the metrics of the last iteration.
+        ``iterations`` and ``minutes`` count from this call (``train`` turns a resumed run's totals
+        into what is left). ``on_iteration`` receives a dict of metrics after every iteration;
+        ``checkpoint_path(it)`` lists the paths to save (atomically) after the first iteration (so a
+        run killed before ``save_interval`` can be resumed), every ``save_interval`` iterations and at
+        the end. Returns the metrics of the last iteration.
         """
         if iterations is None and minutes is None:
             raise ValueError("give iterations or minutes")
@@ -112,6 +114,7 @@ class JuggleRunner(OnPolicyRunner):
         metrics: dict = {}
         it = start_it
         done_iters = 0
+        saved = -1  # the iteration of the last checkpoint this call wrote
         while True:
             if iterations is not None and done_iters >= iterations:
                 break
@@ -164,15 +167,16 @@ class JuggleRunner(OnPolicyRunner):
             self._progress = (metrics["wall_s"], metrics["env_steps"])
             if on_iteration is not None:
                 on_iteration(metrics)
-            remaining = (iterations - done_iters) * (t2 - t0) if iterations else budget_s - metrics["wall_s"]
+            remaining = (iterations - done_iters) * (t2 - t0) if iterations else budget_s - (time.time() - t_start)
             bar.set_postfix(steps_s=f"{metrics['env_steps_per_s'] / 1e3:.0f}k",
                             hits=f"{metrics['smoothed_successful_hits']:.1f}",
                             eta=f"{max(remaining, 0) / 60:.1f}m", refresh=False)
             bar.update(1)
-            if checkpoint_path is not None and (it + 1) % self.cfg["save_interval"] == 0:
+            if checkpoint_path is not None and (done_iters == 1 or (it + 1) % self.cfg["save_interval"] == 0):
                 self.save_atomic(checkpoint_path(it + 1))
+                saved = it + 1
         bar.close()
-        if checkpoint_path is not None and done_iters > 0:
+        if checkpoint_path is not None and done_iters > 0 and saved != self.current_learning_iteration + 1:
             self.save_atomic(checkpoint_path(self.current_learning_iteration + 1))
         self.wall_offset_s, self.env_steps_done = self._progress
         self.logger.stop_logging_writer()

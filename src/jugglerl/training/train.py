@@ -3,7 +3,8 @@
 Run folder layout (``--out runs/NAME``)::
 
     config.yaml        resolved task + training config, the command line, seed, machine
-    model_latest.pt    last checkpoint (training state: actor, critic, optimizer, iteration)
+    model_latest.pt    last checkpoint (training state: actor, critic, optimizer, iteration), written after
+                       the first iteration, every save_interval iterations and at the end
     model_<it>.pt      periodic checkpoints
     policy.pt          deployable policy (actor + normaliser + metadata), loadable by every command
     curve.csv          learning curve: iteration, env steps, wall time, successful hits, ...
@@ -83,6 +84,24 @@ def _check_budget(iterations: int | None, minutes: float | None) -> None:
         raise ValueError(f"minutes (--minutes) must be a finite number > 0 (got {minutes})")
 
 
+def _remaining_budget(iterations: int | None, minutes: float | None, runner: JuggleRunner,
+                      latest: Path) -> tuple[int | None, float | None]:
+    """What a resumed run still has to train: ``iterations`` and ``minutes`` are the run's totals, so the
+    checkpoint's iterations and recorded training time count. ValueError when it already reached them."""
+    done, trained_min = runner.current_learning_iteration, runner.wall_offset_s / 60.0
+    if iterations is not None:
+        if done >= iterations:
+            raise ValueError(f"--resume: {latest} is at iteration {done}, already the run's total --iterations "
+                             f"{iterations}; give a larger --iterations to train on")
+        iterations -= done
+    if minutes is not None:
+        if trained_min >= minutes:
+            raise ValueError(f"--resume: {latest} has trained {trained_min:.2f} min, already the run's total "
+                             f"--minutes {minutes:g}; give a larger --minutes to train on")
+        minutes -= trained_min
+    return iterations, minutes
+
+
 def _rollout_bytes(cfg: TrainConfig) -> int:
     """Rollout storage per env: steps x (actor + critic observations, action, mean, std, log-prob,
     value, reward, done, return, advantage) as float32."""
@@ -114,6 +133,10 @@ def train(
     command: str | None = None,
 ) -> dict:
     """Train a juggling policy; returns the last iteration's metrics (see JuggleRunner.learn_for).
+
+    ``iterations`` / ``minutes`` are the run's totals: with ``resume`` the run continues from its
+    checkpoint until its iteration count / recorded training time reaches them (ValueError if it already
+    has). A checkpoint is saved after the first iteration, every ``cfg.save_interval`` and at the end.
 
     ``task`` is the training task, every override applied (``jugglerl.training.resolve``); default: the
     ``cfg.preset`` preset changed by ``cfg.training_task_overrides`` (the recipe's, then ``task_overrides``).
@@ -158,6 +181,7 @@ def train(
             last = CsvCurve.truncate(out / "curve.csv", runner.current_learning_iteration)
             if last is not None and runner.wall_offset_s == 0.0:  # a checkpoint without its wall time
                 runner.wall_offset_s = float(last["wall_s"] or 0.0)
+        iterations, minutes = _remaining_budget(iterations, minutes, runner, latest)
         # every env restarts at once on resume: spread the time-outs so episode statistics (and the
         # batch) are not one synchronised wave
         env.episode_step = torch.randint(0, task.episode_length, (cfg.num_envs,), generator=env.generator,
