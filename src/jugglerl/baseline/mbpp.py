@@ -80,7 +80,7 @@ class MBPPConfig:
     hover_time: float = 0.8
     """Horizon of the receding return-to-hover primitive, s."""
     freeze_time: float = 0.4
-    """The impact plan is no longer rebuilt once its primitive (before the hold) ends within this, s."""
+    """The impact plan is not rebuilt once its primitive (before the hold) ends within this, s."""
     hold_time: float = 0.12
     """The last this-many seconds before an impact are flown at the impact's constant thrust vector, s."""
     plan_start_from_plan: bool = True

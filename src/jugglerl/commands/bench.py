@@ -6,7 +6,7 @@
 overrides) for ``--iterations`` PPO iterations per round, ``--repeats`` rounds (default 3) after
 ``--warmup-iterations`` untimed ones (which include torch.compile); printed and in ``--json``:
 env-steps/s and seconds per iteration in rollout and update, medians. ``--baseline`` also times the
-reference loop (rsl_rl's PPO update, eager simulator), alternating with the default in one process,
+plain loop (rsl_rl's PPO update, eager simulator, every speed switch off), alternating with the default in one process,
 and reports the speed-up (median of per-round ratios); see :mod:`jugglerl.training.throughput`.
 
 Parsing and printing only: the simulator benchmark (scenario, timing, medians, peak memory) is
@@ -66,7 +66,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     t.add_argument("--warmup-iterations", type=int, default=2,
                    help="--train: untimed iterations first, incl. torch.compile (default 2)")
     t.add_argument("--baseline", action="store_true",
-                   help="--train: also time the reference loop (rsl_rl PPO update, eager simulator), "
+                   help="--train: also time the plain loop (rsl_rl PPO update, eager simulator, no speed switches), "
                         "alternating, and report the speed-up")
     t.add_argument("--variant", action="append", default=[], metavar="FIELD=VALUE[;FIELD=VALUE]",
                    help="--train: also time the default with these TrainConfig overrides, e.g. "

@@ -38,8 +38,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--restitutions", type=float, nargs="+", default=list(DEFAULT_RESTITUTIONS),
                    help="restitution: sweet-spot restitutions (default 0.7 0.75 0.8 0.85 0.9 0.95)")
     p.add_argument("--release-height", type=float, default=None,
-                   help="restitution: fixed release height in m (default: 3.5 for paper-sim, where issue 11 "
-                        "measured it; the preset's nominal release height otherwise, 1.75 for real and twin)")
+                   help="restitution: fixed release height in m (default: 3.5 for paper-sim, the height of the "
+                        "recorded comparison; the preset's nominal release height otherwise, 1.75 for real and twin)")
     p.add_argument("--controllers", nargs="+", default=["policy", "mbpp"], choices=CONTROLLERS,
                    help="controllers to compare (default: policy mbpp)")
     add_policy_args(p, preset="paper-sim")

@@ -21,8 +21,8 @@ DEFAULT_RESTITUTIONS = (0.70, 0.75, 0.80, 0.85, 0.90, 0.95)
 [0.75, 0.90] in steps of 0.05 and one step outside on each side."""
 
 RESTITUTION_RELEASE_HEIGHTS = {"paper-sim": 3.5}
-"""Fixed release height (m) of ``compare restitution`` per preset: 3.5 m in ``paper-sim``, where issue
-11 measured the policy's one hit strength; other presets use their nominal release height."""
+"""Fixed release height (m) of ``compare restitution`` per preset: 3.5 m in ``paper-sim`` (the height of
+the recorded comparison, docs/compare_restitution.json); other presets use their nominal release height."""
 
 
 def restitution_release_height(preset: str) -> float:
@@ -81,11 +81,11 @@ class Comparison:
 
 
 HeightsComparison = Comparison
-"""Earlier name of :class:`Comparison` (release-height sweeps)."""
+"""Alias of :class:`Comparison` (release-height sweeps)."""
 
 
 def load_comparison(data: dict) -> Comparison:
-    """Rebuild a :class:`Comparison` from its ``to_dict()`` JSON (also reads the older 'heights' files)."""
+    """Rebuild a :class:`Comparison` from its ``to_dict()`` JSON (also files that name the swept values 'heights')."""
     from jugglerl.evaluation.evaluate import EvalResult
 
     cells = {c: [EvalResult(**r) for r in rs] for c, rs in data["cells"].items()}
@@ -140,7 +140,7 @@ def compare_heights(make_controller: Callable[[str, object, int], tuple[object, 
 def _apex_cell(r: EvalResult) -> str:
     """Mean apex height, and which side of the window the apexes miss on (when any do)."""
     z = r.mean_apex_z_m
-    if z != z:  # nan: no hit, or a result file from before this column
+    if z != z:  # nan: no hit, or a result file without this field
         return "n/a"
     below, above = r.apex_below_window, r.apex_above_window
     side = "".join((f", {100 * below:.0f}% below" if below >= 0.005 else "",
@@ -182,4 +182,4 @@ def sweep_table(cmp: Comparison) -> str:
 
 
 heights_table = sweep_table
-"""Earlier name of :func:`sweep_table`."""
+"""Alias of :func:`sweep_table`."""

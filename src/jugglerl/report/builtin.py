@@ -354,7 +354,7 @@ def twin_experiment(name: str) -> Experiment:
         run=_make_twin_run(name),
         full={"trials": 10, "seed": 0, "cap": None},
         quick={"trials": 1, "seed": 0, "cap": 3.0, "skip": name != "real-world"},
-        description=f"`jugglerl experiment {name}` (issue 13).", fingerprint=lambda c: _policies(["real"]))
+        description=f"`jugglerl experiment {name}`.", fingerprint=lambda c: _policies(["real"]))
 
 
 EXPERIMENTS: tuple[Experiment, ...] = (EVAL, REPLAYS, HEIGHTS, RESTITUTION, CURVES, BENCH, DEPLOY, SYSID,

@@ -100,7 +100,7 @@ class TrainConfig:
     recipe: str = "adaptive"
     """Named training recipe (RECIPES): task fields changed for training only. 'paper' trains on the
     preset exactly as the paper defines it; 'wide-release' widens the ball release x, y to U[-0.12,
-    0.12] m (the previous default); 'adaptive' (default) adds the bounce-memory observation and the
+    0.12] m; 'adaptive' (default) adds the bounce-memory observation and the
     apex-shaping reward (docs/training.md); 'robust' is 'adaptive' trained for the twin: rotor-lag
     and thrust randomisation, observation latency and noise (docs/training.md, "Robust recipe")."""
     task_overrides: tuple[str, ...] = ()

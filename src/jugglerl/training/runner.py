@@ -44,9 +44,9 @@ class JuggleRunner(OnPolicyRunner):
         self.reward_scale = reward_scale
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
         self.wall_offset_s = 0.0
-        """Training wall time before this process (a resumed run continues its clock), s."""
+        """Training wall time of the run's earlier processes (a resumed run continues its clock), s."""
         self.env_steps_done = 0
-        """Env steps of the iterations before this process (summed over processes)."""
+        """Env steps of the run's iterations done by earlier processes (summed over processes)."""
         self._progress = (0.0, 0)
 
     # -- distributed ---------------------------------------------------------------------------

@@ -29,7 +29,8 @@ from jugglerl.training.train import build_runner
 
 BASELINE_OVERRIDES: dict[str, object] = {"fast_update": False, "compile_update": False, "compiled_physics": False,
                                          "compiled_task": False, "compile_act": False, "update_precision": "float32"}
-"""The training loop before issue 12: rsl_rl's own ``PPO.update`` and the eager simulator."""
+"""The plain training loop: rsl_rl's own ``PPO.update``, the eager simulator and task step, float32; every
+speed switch of :class:`TrainConfig` off."""
 
 
 @dataclass(frozen=True)
@@ -122,5 +123,5 @@ def _threads(cfg: TrainConfig, device: str) -> None:
 
 
 def baseline_variant(cfg: TrainConfig) -> Variant:
-    """``cfg`` as the training loop ran before issue 12 (see BASELINE_OVERRIDES)."""
+    """``cfg`` with every speed switch off: the plain training loop (see BASELINE_OVERRIDES)."""
     return Variant("baseline", replace(cfg, **BASELINE_OVERRIDES))

@@ -64,7 +64,7 @@ class Trajectory:
     """Why the episode ended: a termination cause, 'time_out', or '' if it did not end."""
     contact_radius: np.ndarray | None = None
     """(T+1,) distance of the contact point from the racket centre where ``contact`` (else nan), m;
-    None in files written before this field existed."""
+    None in files without this field."""
     meta: dict = field(default_factory=dict)
 
     @property
