@@ -38,5 +38,5 @@ def test_hover_without_steps_and_too_short_logs_are_refused(synth_logs, true_par
     no_throttle = make_log(hover.t, {k: v for k, v in hover.columns.items() if k != "throttle"}, "x.csv")
     with pytest.raises(ValueError, match=r"x.csv lacks column\(s\) throttle needed by sysid thrust"):
         fit_thrust(no_throttle, q.mass, q.omega_max)
-    with pytest.raises(ValueError, match="mass must be > 0"):
+    with pytest.raises(ValueError, match=r"mass must be a finite number in \[0.1, 10\] kg"):
         fit_thrust(hover, -1.0, q.omega_max)

@@ -17,7 +17,7 @@ DEFAULT_SEGMENTS = {"hover": 4, "step": 4, "drop": 80, "throw": 8}
 
 TARGETS = {"k_f_rel": 0.02, "T_m_rel": 0.10, "e_sweet_abs": 0.02, "e_outer_abs": 0.02, "sweet_radius_abs_m": 0.005,
            "C_d_rel": 0.10}
-"""The issue's recovery targets per error."""
+"""The recovery targets per error."""
 
 
 def recovery_errors(params: SimParams, seed: int, noise_m: float = 0.001, rate_hz: float = 120.0) -> dict[str, float]:

@@ -17,6 +17,9 @@ from matplotlib.patches import Circle
 
 from jugglerl.sysid.restitution import RestitutionFit
 
+IMAGE_SUFFIXES = tuple(f".{k}" for k in sorted(FigureCanvasAgg.get_supported_filetypes()))
+"""File suffixes the heat map can be written with (the image formats of matplotlib's Agg canvas)."""
+
 
 def plot_restitution_heatmap(fit: RestitutionFit, outer_radius: float, path: Path | str, bandwidth: float = 0.006,
                              title: str | None = None, dpi: int = 120) -> Path:

@@ -31,6 +31,7 @@ rows at the same time are merged.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,17 @@ from jugglerl.sysid.log_format import BALL_POS, QUAD_POS, QUAD_QUAT, THROTTLE, L
 
 DEFAULT_TOPICS = {"quad": "/quad/pose", "ball": "/ball/pose", "throttle": "/throttle"}
 """Role -> ROS 2 topic read by :func:`read_rosbag` unless the caller names others."""
+
+_TOPIC = re.compile(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+MAX_TOPIC_CHARS = 255
+"""Longest topic name accepted."""
+
+
+def valid_topic(name: str) -> bool:
+    """``name`` is a fully expanded ROS 2 topic name: tokens of letters, digits and underscores that do not
+    start with a digit, separated by single slashes, no trailing slash, at most :data:`MAX_TOPIC_CHARS`."""
+    return len(name) <= MAX_TOPIC_CHARS and _TOPIC.fullmatch(name) is not None
+
 
 ULOG_TOPICS = ("vehicle_local_position", "vehicle_attitude", "vehicle_thrust_setpoint", "vehicle_rates_setpoint",
                "actuator_controls_0")

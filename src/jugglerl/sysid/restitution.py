@@ -31,6 +31,7 @@ import numpy as np
 
 from jugglerl.params import SimParams
 from jugglerl.sysid.fitting import fit_flight, flight_at, polyfit_at, quat_to_matrix, rotation_log
+from jugglerl.sysid.limits import MAX_MIN_BOUNCES
 from jugglerl.sysid.log_format import BALL_POS, QUAD_POS, QUAD_QUAT, Log
 
 MAX_GAP_S = 0.1
@@ -60,9 +61,9 @@ class RestitutionConfig:
                 raise ValueError(f"RestitutionConfig.{name} must be > 0 (got {getattr(self, name)})")
         if self.settle_s < 0:
             raise ValueError(f"RestitutionConfig.settle_s must be >= 0 (got {self.settle_s})")
-        if self.min_per_zone < 1 or self.min_bounces < 2 * self.min_per_zone:
-            raise ValueError(f"RestitutionConfig.min_bounces must be >= 2 * min_per_zone >= 2 (got "
-                             f"{self.min_bounces}, {self.min_per_zone})")
+        if self.min_per_zone < 1 or not 2 * self.min_per_zone <= self.min_bounces <= MAX_MIN_BOUNCES:
+            raise ValueError(f"RestitutionConfig.min_bounces must be in [2 * min_per_zone, {MAX_MIN_BOUNCES}] with "
+                             f"min_per_zone >= 1 (got {self.min_bounces}, {self.min_per_zone})")
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ The throttle column is the exact command, thrust / (4 f_max), as a flight log re
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -30,10 +31,30 @@ import torch
 
 from jugglerl.params import SimParams
 from jugglerl.physics import sim as physics
+from jugglerl.sysid.limits import (
+    MAX_BURST_LEN,
+    MAX_GAP_S,
+    MAX_NOISE_M,
+    MAX_QUAT_NOISE_RAD,
+    MAX_SAMPLES,
+    MAX_SEGMENT_S,
+    MAX_SEGMENTS,
+    MAX_SUBSTEPS,
+    RATE_RANGE_HZ,
+    in_range,
+)
 from jugglerl.sysid.log_format import BALL_POS, QUAD_POS, QUAD_QUAT, THROTTLE, Log, make_log
 
 KINDS = ("hover", "step", "drop", "throw")
 """Log kinds :func:`synth_log` generates."""
+DURATION_S = {"hover": 6.0, "step": 3.5, "drop": 1.0, "throw": 1.8}
+"""Default length of one segment per kind, s."""
+
+
+def segment_samples(kind: str, rate_hz: float, segment_s: float | None = None) -> int:
+    """Samples in one segment of ``kind`` at ``rate_hz`` (``segment_s`` None: the kind's default length)."""
+    duration = DURATION_S[kind] if segment_s is None else segment_s
+    return int(round(duration * rate_hz))
 
 
 @dataclass(frozen=True)
@@ -74,25 +95,49 @@ class SynthConfig:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"SynthConfig.kind must be one of {', '.join(KINDS)} (got {self.kind!r})")
-        for name in ("segments", "substeps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"SynthConfig.{name} must be >= 1 (got {getattr(self, name)})")
-        for name in ("rate_hz", "burst_len"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SynthConfig.{name} must be > 0 (got {getattr(self, name)})")
-        for name in ("noise_m", "quat_noise_rad", "gap_s"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"SynthConfig.{name} must be >= 0 (got {getattr(self, name)})")
+        for name, hi in (("segments", MAX_SEGMENTS), ("substeps", MAX_SUBSTEPS)):
+            value = getattr(self, name)
+            if not (isinstance(value, numbers.Integral) and 1 <= value <= hi):
+                raise ValueError(f"SynthConfig.{name} must be an integer in [1, {hi}] (got {value!r})")
+        if not (isinstance(self.seed, numbers.Integral) and self.seed >= 0):
+            raise ValueError(f"SynthConfig.seed must be an integer >= 0 (got {self.seed!r})")
+        in_range("SynthConfig.rate_hz", self.rate_hz, *RATE_RANGE_HZ, "Hz")
+        in_range("SynthConfig.noise_m", self.noise_m, 0.0, MAX_NOISE_M, "m")
+        in_range("SynthConfig.quat_noise_rad", self.quat_noise_rad, 0.0, MAX_QUAT_NOISE_RAD, "rad")
+        in_range("SynthConfig.burst_len", self.burst_len, 1.0, MAX_BURST_LEN, "samples")
+        in_range("SynthConfig.gap_s", self.gap_s, 0.0, MAX_GAP_S, "s")
+        in_range("SynthConfig.hide_below_m", self.hide_below_m, -100.0, 100.0, "m")
         if not 0 <= self.dropout < 0.5:
             raise ValueError(f"SynthConfig.dropout must be in [0, 0.5) (got {self.dropout})")
-        if self.segment_s is not None and self.segment_s <= 0:
-            raise ValueError(f"SynthConfig.segment_s must be > 0 (got {self.segment_s})")
+        if self.segment_s is not None:
+            in_range("SynthConfig.segment_s", self.segment_s, 0.0, MAX_SEGMENT_S, "s")
+            if self.segment_s <= 0:
+                raise ValueError(f"SynthConfig.segment_s must be > 0 (got {self.segment_s})")
+        for name, hi in (("step_delta", 1.0), ("drop_height", 10.0)):
+            lo_v, hi_v = getattr(self, name)
+            if not (math.isfinite(lo_v) and math.isfinite(hi_v) and 0 < lo_v <= hi_v <= hi):
+                raise ValueError(f"SynthConfig.{name} must be (lo, hi) with 0 < lo <= hi <= {hi:g} "
+                                 f"(got {getattr(self, name)})")
+        if self.steps < 1:
+            raise ValueError(f"SynthConfig: a segment of {self.duration:g} s at {self.rate_hz:g} Hz holds no sample")
+        if self.samples > MAX_SAMPLES:
+            raise ValueError(f"SynthConfig: {self.segments} segments x {self.steps} samples = {self.samples} "
+                             f"samples; a log holds at most {MAX_SAMPLES}")
 
     @property
     def duration(self) -> float:
         """Length of one segment, s."""
-        default = {"hover": 6.0, "step": 3.5, "drop": 1.0, "throw": 1.8}[self.kind]
-        return self.segment_s if self.segment_s is not None else default
+        return self.segment_s if self.segment_s is not None else DURATION_S[self.kind]
+
+    @property
+    def steps(self) -> int:
+        """Samples (control steps) per segment."""
+        return segment_samples(self.kind, self.rate_hz, self.segment_s)
+
+    @property
+    def samples(self) -> int:
+        """Rows of the log: segments x samples per segment."""
+        return self.segments * self.steps
 
 
 def sample_params(params: SimParams, rate_hz: float, substeps: int = 10) -> SimParams:
@@ -193,7 +238,7 @@ def synth_log(params: SimParams, cfg: SynthConfig) -> Log:
     """Simulate ``cfg.segments`` segments of ``cfg.kind`` with ``params`` and return the noisy log."""
     rng = np.random.default_rng(cfg.seed)
     sp = sample_params(params, cfg.rate_hz, cfg.substeps)
-    steps = int(round(cfg.duration * cfg.rate_hz))
+    steps = cfg.steps
     pos0, ball0, vel0 = _initial(cfg, params, rng)
     f64 = torch.float64
     state = physics.reset(sp, torch.tensor(pos0, dtype=f64), torch.tensor(ball0, dtype=f64),

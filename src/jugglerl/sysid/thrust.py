@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from jugglerl.sysid.fitting import polyfit_at, quat_to_matrix, segments
+from jugglerl.sysid.limits import MASS_RANGE_KG, OMEGA_MAX_RANGE_RAD_S, in_range
 from jugglerl.sysid.log_format import QUAD_QUAT, THROTTLE, Log
 
 MAX_GAP_S = 0.2
@@ -97,9 +98,10 @@ def _tilt_cos(log: Log) -> np.ndarray:
 
 
 def _check_mass(mass: float, omega_max: float, gravity: float) -> None:
-    for name, v in (("mass", mass), ("omega_max", omega_max), ("gravity", gravity)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"sysid thrust: {name} must be > 0 (got {v!r})")
+    in_range("sysid thrust: mass", mass, *MASS_RANGE_KG, "kg")
+    in_range("sysid thrust: omega_max", omega_max, *OMEGA_MAX_RANGE_RAD_S, "rad/s")
+    if not (math.isfinite(gravity) and gravity > 0):
+        raise ValueError(f"sysid thrust: gravity must be > 0 (got {gravity!r})")
 
 
 def fit_thrust(log: Log, mass: float, omega_max: float, gravity: float = 9.81,
