@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
         obs = torch.randn(args.check, policy.obs_dim, generator=gen)
         err = float(np.abs(OnnxPolicy(args.out)(obs.numpy()) - policy.act(obs).numpy()).max())
         print(f"onnxruntime vs torch on {args.check} random observations: max |diff| = {err:.2e}")
-        if err > 1e-5:
-            raise ValueError(f"exported policy differs from torch by {err:.2e} (> 1e-5)")
+        if not err <= 1e-5:  # NaN fails too
+            args.out.unlink(missing_ok=True)
+            raise ValueError(f"exported policy differs from torch by {err:.2e} (must be <= 1e-5); {args.out} removed")
     return 0

@@ -6,6 +6,11 @@ time, machine). ``load_policy("default", preset)`` picks the policy shipped in t
 preset; a path to ``policy.pt`` or to a training checkpoint ``model_*.pt`` inside a run folder works
 too. Failures raise ``FileNotFoundError`` / ``ValueError`` with a one-line reason.
 
+Every field is checked before the network is built (:func:`check_policy_blob`): ``obs_dim`` one of
+:data:`OBS_DIMS`, ``hidden_dims`` 1 to :data:`MAX_HIDDEN_LAYERS` integers in [1, :data:`MAX_HIDDEN_DIM`] with
+at most :data:`MAX_PARAMETERS` weights in all, an activation rsl_rl knows, the weights a mapping of names to
+tensors that are all finite (a NaN or inf weight, e.g. from a diverged run, is refused naming the tensor).
+
 Loading is safe: every ``.pt`` file is read with ``torch.load(weights_only=True)``, whose unpickler
 builds only tensors and plain data (dict, list, tuple, str, numbers, None) and refuses anything else,
 so a crafted checkpoint cannot run code; the metadata is written as JSON-compatible plain data and
@@ -35,6 +40,17 @@ MAX_CONFIG_BYTES = 1_000_000
 """Largest run config.yaml read (a real one is a few kB)."""
 SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
 """Preset -> shipped policy file in jugglerl/training/policies/."""
+MAX_HIDDEN_DIM = 4096
+"""Widest hidden layer a policy file may declare."""
+MAX_HIDDEN_LAYERS = 16
+"""Most hidden layers a policy file may declare."""
+MAX_PARAMETERS = 20_000_000
+"""Most actor weights a policy file may declare (80 MB in float32; the shipped policies have about 6,000)."""
+MAX_CHECKPOINT_BYTES = 1 << 30
+"""Largest policy or training checkpoint file read (a policy.pt is about 30 kB)."""
+ACTIVATIONS = ("elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish",
+               "identity")
+"""Activation names rsl_rl's MLP builds (``rsl_rl.utils.resolve_nn_activation``)."""
 
 
 class Policy(torch.nn.Module):
@@ -157,7 +173,11 @@ def _from_training_checkpoint(path: Path, blob: dict) -> dict:
     if not cfg_file.exists():
         raise ValueError(f"{path} is a training checkpoint but {cfg_file} (its run config) is missing")
     meta = read_run_config(cfg_file)
-    state = {k.removeprefix("actor."): v for k, v in blob["actor_state_dict"].items()}
+    actor = blob["actor_state_dict"]
+    if not isinstance(actor, dict):
+        raise ValueError(f"{path}: field actor_state_dict must be a mapping of names to tensors "
+                         f"(got {type(actor).__name__})")
+    state = {k.removeprefix("actor.") if isinstance(k, str) else k: v for k, v in actor.items()}
     return {"format": FORMAT, "actor_state_dict": state, "hidden_dims": meta["train"]["hidden_dims"],
             "activation": meta["train"]["activation"],
             "obs_dim": observation_width(bool(meta["task"].get("bounce_features")),
@@ -165,24 +185,86 @@ def _from_training_checkpoint(path: Path, blob: dict) -> dict:
             "preset": meta["task"]["name"], "info": {"command": meta.get("command"), "seed": meta.get("seed")}}
 
 
+def actor_parameters(obs_dim: int, hidden_dims: list[int]) -> int:
+    """Weights and biases of the actor MLP obs_dim -> hidden_dims -> ACTION_DIM."""
+    sizes = [obs_dim, *hidden_dims, ACTION_DIM]
+    return sum((a + 1) * b for a, b in zip(sizes, sizes[1:], strict=False))
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def check_policy_blob(blob: dict, source: str) -> None:
+    """ValueError naming ``source`` and the field unless ``blob`` declares a network this version builds, of
+    bounded size, with finite weights. Runs before any network is allocated (see the module docstring)."""
+    missing = [k for k in ("obs_dim", "hidden_dims", "activation", "actor_state_dict") if k not in blob]
+    if missing:
+        raise ValueError(f"{source}: missing field(s) {', '.join(missing)} (not a complete jugglerl policy)")
+    obs_dim, dims, activation = blob["obs_dim"], blob["hidden_dims"], blob["activation"]
+    if not _is_int(obs_dim):
+        raise ValueError(f"{source}: field obs_dim must be an integer, {' or '.join(map(str, OBS_DIMS))} "
+                         f"(got {repr(obs_dim)[:40]})")
+    if obs_dim not in OBS_DIMS:
+        raise ValueError(f"{source} expects {obs_dim}-d observations (field obs_dim); this version builds "
+                         f"{' or '.join(map(str, OBS_DIMS))}")
+    if (not isinstance(dims, (list, tuple)) or not 1 <= len(dims) <= MAX_HIDDEN_LAYERS
+            or not all(_is_int(d) and 1 <= d <= MAX_HIDDEN_DIM for d in dims)):
+        raise ValueError(f"{source}: field hidden_dims must be a list of 1 to {MAX_HIDDEN_LAYERS} layer widths, "
+                         f"integers in [1, {MAX_HIDDEN_DIM}] (got {repr(dims)[:80]})")
+    n_params = actor_parameters(obs_dim, list(dims))
+    if n_params > MAX_PARAMETERS:
+        raise ValueError(f"{source}: field hidden_dims {list(dims)} declares {n_params:,} weights; a policy has at "
+                         f"most {MAX_PARAMETERS:,}")
+    if not isinstance(activation, str) or activation.lower() not in ACTIVATIONS:
+        raise ValueError(f"{source}: field activation must be one of {', '.join(ACTIVATIONS)} "
+                         f"(got {repr(activation)[:40]})")
+    for key, kinds in (("preset", (str, type(None))), ("info", (dict,)), ("task", (dict, type(None)))):
+        if key in blob and not isinstance(blob[key], kinds):
+            raise ValueError(f"{source}: field {key} must be a {' or '.join(k.__name__ for k in kinds)} "
+                             f"(got {type(blob[key]).__name__})")
+    state = blob["actor_state_dict"]
+    if not isinstance(state, dict) or not state:
+        raise ValueError(f"{source}: field actor_state_dict must be a non-empty mapping of names to tensors "
+                         f"(got {type(state).__name__})")
+    for name, value in state.items():
+        if not isinstance(name, str) or not isinstance(value, torch.Tensor):
+            raise ValueError(f"{source}: actor_state_dict entry {repr(name)[:60]} is a {type(value).__name__}, "
+                             f"not a tensor")
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            bad = int((~torch.isfinite(value)).sum())
+            raise ValueError(f"{source}: tensor {name} holds {bad} non-finite value(s) (NaN or inf); the "
+                             f"checkpoint is corrupt or its training diverged")
+
+
 def load_policy(spec: str | Path = "default", preset: str = "real", device: str | torch.device = "cpu") -> Policy:
     """Load a policy: ``"default"`` (shipped for ``preset``), a ``policy.pt`` or a run's ``model_*.pt``."""
     path = shipped_policy_path(preset) if str(spec) == "default" else Path(spec)
-    if not path.exists():
+    try:
+        exists, is_dir = path.exists(), path.is_dir()
+        size = path.stat().st_size if exists and not is_dir else 0
+    except OSError as exc:  # e.g. a file name longer than the file system takes
+        raise ValueError(f"cannot read checkpoint {str(path)[:80]}: {exc.strerror or exc}") from None
+    if not exists:
         hint = " (the package ships no policy for it yet)" if str(spec) == "default" else ""
         raise FileNotFoundError(f"checkpoint not found: {path}{hint}")
+    if is_dir:
+        raise ValueError(f"checkpoint {path} is a folder; give its policy.pt (or a model_*.pt)")
+    if size > MAX_CHECKPOINT_BYTES:
+        raise ValueError(f"checkpoint {path}: {size:,} bytes; a policy or training checkpoint is at most "
+                         f"{MAX_CHECKPOINT_BYTES:,}")
     blob = safe_torch_load(path)
     if not isinstance(blob, dict):
         raise ValueError(f"{path} is not a jugglerl policy or checkpoint")
+    source = str(path)
     if blob.get("format") != FORMAT:
         if "actor_state_dict" in blob and "optimizer_state_dict" in blob:
             blob = _from_training_checkpoint(path, blob)
+            source = f"{path} (architecture from {path.parent / 'config.yaml'})"
         else:
-            raise ValueError(f"{path} is not a jugglerl policy (format {blob.get('format')!r})")
-    if blob["obs_dim"] not in OBS_DIMS:
-        raise ValueError(f"{path} expects {blob['obs_dim']}-d observations; this version builds "
-                         f"{' or '.join(map(str, OBS_DIMS))}")
-    policy = Policy(blob["hidden_dims"], blob["activation"], blob["obs_dim"],
+            raise ValueError(f"{path} is not a jugglerl policy (format {str(blob.get('format'))[:40]!r})")
+    check_policy_blob(blob, source)
+    policy = Policy(list(blob["hidden_dims"]), blob["activation"], blob["obs_dim"],
                     meta={"preset": blob.get("preset"), "info": blob.get("info", {}), "path": str(path),
                           "task": blob.get("task")})
     try:
