@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from jugglerl import cli
 from jugglerl.cli import main
 from jugglerl.commands import sysid as sysid_command
 from jugglerl.sysid import limits
@@ -69,13 +70,19 @@ def files(tmp_path_factory):
     (d / "ro").chmod(0o755)
 
 
+@pytest.fixture(scope="module")
+def parser():
+    return cli.build_parser()
+
+
 def _listing(root: Path) -> set[str]:
     return {str(p.relative_to(root)) for p in root.rglob("*")}
 
 
 @pytest.mark.parametrize(("tool", "flag", "value"), _cases(), ids="-".join)
-def test_bad_flag_value_is_one_line_exit_2_and_writes_nothing(tool, flag, value, files, tmp_path, capsys,
+def test_bad_flag_value_is_one_line_exit_2_and_writes_nothing(tool, flag, value, files, parser, tmp_path, capsys,
                                                               monkeypatch):
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)  # built once: parsing holds no state between calls
     monkeypatch.chdir(tmp_path)
     real_access = os.access
     read_only = files / "ro"
@@ -163,3 +170,13 @@ def test_topic_names():
         assert valid_topic(name), name
     for name in ("", "0", "-1", "1e9", "/a//b", "/a/", "/1a", "/a b", "/" + "a" * 300):
         assert not valid_topic(name), name
+
+
+def test_thrust_checks_the_parameter_file_mass_too(tmp_path, capsys):
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text("quad:\n  mass: 50.0\n")
+    log = tmp_path / "hover.csv"
+    log.write_text(HOVER)
+    assert main(["sysid", "thrust", "--log", str(log), "--params", str(heavy), "--out", str(tmp_path / "o.yaml")]) == 2
+    assert "quad.mass of --params must be a finite number in [0.1, 10] kg (got 50)" in capsys.readouterr().err
+    assert not (tmp_path / "o.yaml").exists()

@@ -292,12 +292,13 @@ def _thrust(args: argparse.Namespace) -> int:
     from jugglerl.sysid.thrust import fit_motor_time_constant, fit_thrust
 
     _check_common(args)
-    _check_number("--mass", args.mass, *MASS_RANGE_KG, "kg")
-    _check_number("--omega-max", args.omega_max, *OMEGA_MAX_RANGE_RAD_S, "rad/s")
     sim = _base(args.params)
     quad = sim.quad
     mass = quad.mass if args.mass is None else args.mass
     omega_max = quad.omega_max if args.omega_max is None else args.omega_max
+    _check_number("--mass" if args.mass is not None else "quad.mass of --params", mass, *MASS_RANGE_KG, "kg")
+    _check_number("--omega-max" if args.omega_max is not None else "quad.omega_max of --params", omega_max,
+                  *OMEGA_MAX_RANGE_RAD_S, "rad/s")
     fit = fit_thrust(_logs(args.log, args), mass, omega_max, quad.gravity)
     print(f"k_f = {fit.k_f:.4e} N/(rad/s)^2   (f_max {fit.f_max:.3f} N per rotor, hover throttle "
           f"{fit.hover_throttle:.4f}; {fit.duration_s:.1f} s of hover in {fit.segments} segments; mass {mass:g} kg, "
