@@ -79,7 +79,7 @@ def _listing(root: Path) -> set[str]:
     return {str(p.relative_to(root)) for p in root.rglob("*")}
 
 
-@pytest.mark.parametrize(("tool", "flag", "value"), _cases(), ids="-".join)
+@pytest.mark.parametrize(("tool", "flag", "value"), _cases(), ids=[f"{t} {f} {v!r}" for t, f, v in _cases()])
 def test_bad_flag_value_is_one_line_exit_2_and_writes_nothing(tool, flag, value, files, parser, tmp_path, capsys,
                                                               monkeypatch):
     monkeypatch.setattr(cli, "build_parser", lambda: parser)  # built once: parsing holds no state between calls
