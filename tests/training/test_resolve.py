@@ -119,3 +119,12 @@ def test_thread_counts_go_through_the_check_and_errors_name_their_source(tmp_pat
         resolve_training(TrainingRequest(train_items=("preset=nope",)))
     with pytest.raises(FileNotFoundError, match="config file not found"):
         resolve_training(TrainingRequest(config=tmp_path / "none.yaml"))
+
+
+@pytest.mark.parametrize("dims", [(), (0, 64), (60000, 60000), (64,) * 17])
+def test_hidden_dims_outside_the_bounds_are_refused_before_any_network_is_built(dims):
+    from jugglerl.training.config import TrainConfig
+
+    with pytest.raises(ValueError, match="TrainConfig.hidden_dims must be 1 to 16 layer sizes in"):
+        TrainConfig(hidden_dims=dims)
+    assert TrainConfig(hidden_dims=(4096,) * 16).hidden_dims == (4096,) * 16

@@ -30,6 +30,7 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
 from jugglerl.task.interface import ACTION_DIM, OBSERVATION_FEATURES, POLICY_OBS_DIM, observation_width
+from jugglerl.training.config import MAX_HIDDEN_DIM, MAX_HIDDEN_LAYERS
 
 OBS_DIMS = tuple(OBSERVATION_FEATURES)
 """Observation widths a policy file may declare: the paper's 24, 26 with the bounce features, 28 with the
@@ -40,10 +41,6 @@ MAX_CONFIG_BYTES = 1_000_000
 """Largest run config.yaml read (a real one is a few kB)."""
 SHIPPED = {"real": "real.pt", "paper-sim": "paper-sim.pt", "twin": "real.pt"}
 """Preset -> shipped policy file in jugglerl/training/policies/."""
-MAX_HIDDEN_DIM = 4096
-"""Widest hidden layer a policy file may declare."""
-MAX_HIDDEN_LAYERS = 16
-"""Most hidden layers a policy file may declare."""
 MAX_PARAMETERS = 20_000_000
 """Most actor weights a policy file may declare (80 MB in float32; the shipped policies have about 6,000)."""
 MAX_CHECKPOINT_BYTES = 1 << 30

@@ -53,6 +53,11 @@ def _auto_choice(device: str | torch.device, fast_update: bool) -> tuple[str, st
     return "float32", "this CPU has no AMX bfloat16 tiles"
 
 
+MAX_HIDDEN_DIM = 4096
+"""Widest hidden layer of the actor and critic MLPs (a training config or a policy file)."""
+MAX_HIDDEN_LAYERS = 16
+"""Most hidden layers of the actor and critic MLPs (a training config or a policy file)."""
+
 @dataclass(frozen=True)
 class TrainConfig:
     """PPO hyper-parameters and run settings."""
@@ -162,8 +167,10 @@ class TrainConfig:
             raise ValueError(f"unknown recipe {self.recipe!r}; valid recipes: {', '.join(RECIPES)}")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed' (got {self.schedule!r})")
-        if not self.hidden_dims or any(int(h) < 1 for h in self.hidden_dims):
-            raise ValueError(f"TrainConfig.hidden_dims must be one or more layer sizes >= 1 (got {self.hidden_dims})")
+        if (not self.hidden_dims or len(self.hidden_dims) > MAX_HIDDEN_LAYERS
+                or any(not 1 <= int(h) <= MAX_HIDDEN_DIM for h in self.hidden_dims)):
+            raise ValueError(f"TrainConfig.hidden_dims must be 1 to {MAX_HIDDEN_LAYERS} layer sizes in "
+                             f"[1, {MAX_HIDDEN_DIM}] (got {self.hidden_dims})")
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
