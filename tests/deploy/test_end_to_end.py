@@ -21,8 +21,6 @@ from jugglerl.deploy.security import LinkSecurity, read_key_file, write_key_file
 from jugglerl.deploy.telemetry import read_telemetry
 from jugglerl.deploy.transport import LcpUdpSender
 
-pytestmark = pytest.mark.slow
-
 
 @pytest.fixture()
 def key_file(tmp_path):
@@ -72,6 +70,7 @@ def _wait_first(sock: socket.socket, proc: subprocess.Popen, timeout: float = 30
     raise AssertionError("runtime sent nothing")
 
 
+@pytest.mark.slow
 def test_policy_juggles_the_twin_over_lcp_then_failsafe_and_sigterm(onnx_path, tmp_path, key_file):
     """Twin (simulator behind LCP) <-> `deploy run` (a real process) over loopback: the exported policy
     keeps juggling; when the twin goes silent the runtime hovers; SIGTERM stops it cleanly."""
@@ -113,6 +112,7 @@ def test_policy_juggles_the_twin_over_lcp_then_failsafe_and_sigterm(onnx_path, t
     s.close()
 
 
+@pytest.mark.slow
 def test_mavlink_sink_end_to_end_signed(onnx_path, key_file):
     from pymavlink.dialects.v20 import common as mavlink2
 

@@ -88,6 +88,7 @@ def test_missing_and_mismatched_onnx_fail_with_a_clear_message(tmp_path, wrong_w
         OnnxPolicy(junk)
 
 
+@pytest.mark.usefixtures("eager_training")
 @pytest.mark.parametrize("apex", [False, True])
 def test_bounce_feature_policy_exports_and_runs_with_the_stream_builder(tmp_path, apex: bool):
     """A policy of the 'adaptive' recipe (26-d observation; 28-d with ``apex_features``) exports with its

@@ -96,6 +96,7 @@ def test_compiled_step_matches_eager() -> None:
 
 
 @pytest.mark.skipif(not _compiler_available(), reason="torch.compile on CPU needs a C++ compiler")
+@pytest.mark.slow
 def test_compiled_steps_of_different_params_do_not_share_a_graph() -> None:
     """Two params at the same batch shape each run their own physics (regression: the graph compiled
     for the first params was reused for the second, because Dynamo caches per code object and the
@@ -112,6 +113,7 @@ def test_compiled_steps_of_different_params_do_not_share_a_graph() -> None:
 
 
 @pytest.mark.skipif(not _compiler_available(), reason="torch.compile on CPU needs a C++ compiler")
+@pytest.mark.slow
 def test_compiled_step_sees_an_airframe_set_after_a_state_without_one() -> None:
     """One compiled step at one batch shape, first without and then with per-env rotor lag and thrust
     scale: the second call runs the perturbed physics (regression: the guard filter dropped Dynamo's

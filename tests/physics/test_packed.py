@@ -55,6 +55,7 @@ def test_packed_step_rejects_wrong_shapes() -> None:
 
 
 @pytest.mark.skipif(not _compiler_available(), reason="torch.compile on CPU needs a C++ compiler")
+@pytest.mark.slow
 def test_compiled_packed_step_matches_compiled_make_step() -> None:
     p = SimParams(control_dt=0.01)  # 2 sub-steps: a smaller graph compiles faster, same code paths
     n = 64

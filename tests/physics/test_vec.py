@@ -70,6 +70,7 @@ HAS_COMPILER = any(shutil.which(c) for c in ("gcc", "g++", "cc"))
 
 
 @pytest.mark.skipif(not HAS_COMPILER, reason="torch.compile on CPU needs a C++ compiler")
+@pytest.mark.slow
 def test_components_compile_to_the_same_numbers() -> None:
     """Dynamo traces Comps (including ``tensor * comps`` through ``__torch_function__``) in one graph."""
     rows = _rows(*_inputs())

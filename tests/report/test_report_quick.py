@@ -10,6 +10,8 @@ import pytest
 from jugglerl.cli import main
 from tests.browser import browser_errors, not_blank, open_page, save_screenshot, wait_for
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):

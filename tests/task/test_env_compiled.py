@@ -12,6 +12,7 @@ from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import JuggleEnv
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("g++") is None and shutil.which("gcc") is None,
                     reason="torch.compile on CPU needs a C++ compiler")
 def test_compiled_env_matches_eager_env_on_a_fixed_seed() -> None:

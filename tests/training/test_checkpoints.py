@@ -11,7 +11,7 @@ from jugglerl.training.train import train
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+def run_dir(tmp_path_factory, eager_training_module):
     out = tmp_path_factory.mktemp("ckpt") / "run"
     train(TrainConfig(num_envs=32, save_interval=1), out, iterations=1, progress=False)
     return out

@@ -13,14 +13,13 @@ import pytest
 
 from jugglerl.cli import main
 
-pytestmark = pytest.mark.slow
-
 
 def _rows(path):
     with path.open(newline="") as f:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_kill_9_then_resume_continues_curve_wall_time_and_env_steps(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ, OMP_NUM_THREADS="1")

@@ -23,6 +23,7 @@ def _curve(run: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_smoke_run_improves_episode_length(tmp_path):
     """Within 30 short iterations PPO keeps the ball up longer than the initial hovering policy."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator

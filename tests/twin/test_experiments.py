@@ -36,6 +36,7 @@ def test_unknown_twin_is_a_one_line_error(capsys):
     assert "valid: ideal, paper" in capsys.readouterr().err
 
 
+@pytest.mark.usefixtures("eager_training")
 def test_a_bounce_feature_policy_runs_in_the_twin(tmp_path):
     """The twin builds whatever observation the loaded policy needs (here 26-d, via deploy's runtime)."""
     from jugglerl.training.config import TrainConfig

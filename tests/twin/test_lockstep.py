@@ -132,6 +132,7 @@ class _OldDrawOrder:
         monkeypatch.setattr(sensing.SensorSuite, "step", step)
 
 
+@pytest.mark.slow
 def test_batched_run_is_the_per_trial_path_with_the_same_draws(onnx_policy, monkeypatch):
     """With every effect on: given the previous implementation's random numbers, the batched lockstep
     (filter banks, channel bank, one decision call for the ticking runtimes) flies the same trials."""
@@ -143,6 +144,7 @@ def test_batched_run_is_the_per_trial_path_with_the_same_draws(onnx_policy, monk
     assert sum(r.successful_hits for r in new) >= 8
 
 
+@pytest.mark.slow
 def test_batched_run_matches_the_per_trial_path_in_the_full_twin(onnx_policy):
     """With its own noise streams (per trial, drawn in blocks) the batched run agrees with the previous
     implementation statistically: hits within noise; the transport latencies and runtime clock phases are

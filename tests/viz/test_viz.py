@@ -86,6 +86,7 @@ def synthetic(seconds: float) -> Trajectory:
                       success=(np.arange(n) % 60 == 30))
 
 
+@pytest.mark.slow
 def test_twenty_second_video_renders(tmp_path):
     # a functional check only: render speed is a benchmark's business, not a unit test's (a shared CI
     # machine makes wall-clock assertions flaky)
@@ -175,6 +176,7 @@ def test_play_command_errors(tmp_path, tiny_policy, capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
+@pytest.mark.usefixtures("eager_training")
 def test_rollout_gives_a_bounce_feature_policy_its_26d_observation(tmp_path):
     """`play` / `rollout` build the env with the observation the loaded policy was trained on."""
     from jugglerl.task.config import TaskConfig
