@@ -19,7 +19,7 @@ import sys
 from jugglerl import __version__
 
 COMMANDS = ("bench", "train", "eval", "compare", "experiment", "play", "view", "curves", "report", "export", "deploy",
-            "sysid")
+            "sysid", "sweep")
 """Sub-command modules under jugglerl.commands, in --help order."""
 
 
