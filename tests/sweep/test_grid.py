@@ -99,3 +99,23 @@ def test_shipped_ablation_grid_validates(tmp_path):
     assert lcp.train_key == base.train_key and lcp.key != base.key  # one training run, two cells
     assert "transport:\n  enabled: true\n  kind: baseline" in lcp.twin_yaml and base.twin_yaml is None
     assert len({p.key for p in plans.values()}) == 30
+
+
+def test_planned_commands_parse_with_the_cli(tmp_path):
+    """Every command a cell records is one the real CLI accepts (flags and values)."""
+    import shlex
+
+    from jugglerl.cli import build_parser
+    from jugglerl.sweep.cells import plan_cells
+
+    parser = build_parser()
+    grid = load_grid(resources.files("jugglerl") / "sweep" / "grids" / "ablations.yaml")
+    for plan in plan_cells(grid, expand(grid)[:3] + expand(grid)[-1:], tmp_path):
+        for text in plan.commands():
+            argv = shlex.split(text)
+            assert argv[0] == "jugglerl"
+            args = parser.parse_args(argv[1:])
+            assert args.command in ("train", "eval", "experiment")
+    train = parser.parse_args(shlex.split(plan.commands()[0])[1:])
+    assert train.iterations == 840 and train.seed == 8 and train.recipe == "robust"
+    assert train.set == ["update_precision=float32"] and train.task[-1] == "dr.ball_z_short_start=4800"

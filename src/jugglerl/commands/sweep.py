@@ -61,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
     (cfg.out / f"{name}.md").write_text(md)
     print(md)
     ran = len(outcome.results) - outcome.cached
-    print(f"{len(outcome.plans)} cells: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed; "
+    n = len(outcome.plans)
+    print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed; "
           f"wrote {cfg.out / (name + '.md')}")
     for r in outcome.failed:
         print(f"failed: {r['row']}, seed {r['seed']}: {r['error']}", file=sys.stderr)
