@@ -22,7 +22,7 @@ from jugglerl.commands.options import DEFAULT_THREADS, PRESET_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 
-LONG_COMMANDS = ("train", "eval", "compare", "bench", "experiment", "report")
+LONG_COMMANDS = ("train", "eval", "compare", "bench", "experiment", "report", "sweep")
 """Commands that report progress while they run (so they take --no-progress)."""
 
 
