@@ -15,8 +15,8 @@ class FakeSource:
     def latest(self):
         return self.filter.latest
 
-    def offer(self, data: bytes, rx_ns: int | None = None) -> None:
-        self.filter.offer(data, rx_ns)
+    def offer(self, data: bytes, rx_ns: int | None = None, wall_ns: int | None = None) -> None:
+        self.filter.offer(data, rx_ns, wall_ns)
 
     def drain(self) -> int:
         return 0

@@ -15,12 +15,11 @@ from hypothesis import strategies as st
 
 from jugglerl.deploy.endpoints import parse_endpoint
 from jugglerl.deploy.lcp import (
+    DEFAULT_WINDOW_NS,
     MAX_DATAGRAM,
     MODE_HOVER,
     MSG_COMMAND,
     MSG_STATE,
-    RESYNC_COUNT,
-    RESYNC_IDLE_NS,
     SEQ_MOD,
     SIZES,
     STATE_DIM,
@@ -132,29 +131,43 @@ def test_truncated_oversized_and_bit_flipped_datagrams_are_rejected(seq, data):
 @given(st.lists(st.integers(0, 60), min_size=1, max_size=40))
 def test_reordered_and_duplicated_sequences_never_replace_newer_state(seqs):
     f = NewestFilter(MSG_STATE)
+    t = 1_700_000_000 * 10**9
     newest = -1
-    for s in seqs:
-        f.offer(pack(STATE, s, stamp_ns=1_000_000 + s))
+    for s in seqs:  # a sender's datagram s is stamped t + s; they arrive reordered and duplicated
+        f.offer(pack(STATE, s, stamp_ns=t + s), rx_ns=10**9, wall_ns=t + 10**6)
         newest = max(newest, s)
         assert f.latest.seq == newest  # always the highest seen so far
-    assert f.accepted + f.rejected["stale_seq"] + f.rejected["duplicate_seq"] == len(seqs)
+    assert f.accepted + f.rejected["replay"] == len(seqs)
     assert f.accepted == len({s for i, s in enumerate(seqs) if s > max(seqs[:i], default=-1)})
 
 
-def test_sender_restart_takes_over_after_a_few_datagrams_or_after_silence():
-    f = NewestFilter(MSG_STATE)
-    t = 10**12
-    f.offer(pack(STATE, 1000, stamp_ns=t), rx_ns=t)
-    assert f.offer(pack(STATE, 3, stamp_ns=t + 10**6), rx_ns=t + 10**6) is None  # a late old packet: dropped
-    # a restarted sender (sequence from 0, newer timestamps) takes over after RESYNC_COUNT datagrams
-    got = [f.offer(pack(STATE, s, stamp_ns=t + 10**7 + s), rx_ns=t + 10**7 + s) for s in range(RESYNC_COUNT)]
-    assert got[:-1] == [None] * (RESYNC_COUNT - 1) and got[-1] is not None and f.resyncs == 1
-    # replayed old datagrams (older timestamps) never take over, however many
+def test_restarted_sender_is_taken_at_once_and_recorded_datagrams_never():
+    f = NewestFilter(MSG_STATE, window_ns=DEFAULT_WINDOW_NS)
+    t = 1_700_000_000 * 10**9  # sender and receiver wall clock (one host)
+    f.offer(pack(STATE, 1000, stamp_ns=t), rx_ns=t, wall_ns=t)
+    assert f.offer(pack(STATE, 3, stamp_ns=t - 10**6), rx_ns=t + 10**6, wall_ns=t + 10**6) is None  # older
+    assert f.rejected["replay"] == 1
+    # a restarted sender (sequence from 0, its clock past its old stamps) is taken at the first datagram
+    assert f.offer(pack(STATE, 0, stamp_ns=t + 10**7), rx_ns=t + 10**7, wall_ns=t + 10**7) is not None
+    # recorded datagrams (older sender times) never take over, however many and after any silence
     for s in range(100, 110):
-        assert f.offer(pack(STATE, s + 10**6, stamp_ns=t), rx_ns=t + 2 * 10**7) is None
-    # after the kept stream has been silent RESYNC_IDLE_NS, one datagram of a new stream is enough
-    late = t + 10**7 + RESYNC_IDLE_NS + 1
-    assert f.offer(pack(STATE, 5, stamp_ns=t), rx_ns=late) is not None
+        assert f.offer(pack(STATE, s + 10**6, stamp_ns=t + s), rx_ns=t + 10**10, wall_ns=t + 10**10) is None
+    assert f.latest.seq == 0 and f.rejected["replay"] == 11
+    # a datagram further from this host's clock than the window is refused (stale, or from the future)
+    late = t + 10**10
+    assert f.offer(pack(STATE, 1, stamp_ns=late - DEFAULT_WINDOW_NS - 1), rx_ns=late, wall_ns=late) is None
+    assert f.offer(pack(STATE, 1, stamp_ns=late + DEFAULT_WINDOW_NS + 1), rx_ns=late, wall_ns=late) is None
+    assert f.rejected["stale_stamp"] == 1 and f.rejected["future_stamp"] == 1
+    assert "window" in f.first_errors["stale_stamp"] and "synchronise" in f.first_errors["future_stamp"]
+    assert f.offer(pack(STATE, 1, stamp_ns=late - DEFAULT_WINDOW_NS), rx_ns=late, wall_ns=late) is not None
+
+
+def test_v2_peer_gets_a_clear_version_error():
+    body = struct.pack("<HBBIQ", 0x4C4A, 2, MSG_STATE, 1, time.time_ns()) + struct.pack("<19f", *STATE.values())
+    v2 = body + hashlib.blake2b(body, digest_size=16).digest()
+    with pytest.raises(LcpError, match="v2 has no replay guard") as exc:
+        unpack(v2)
+    assert exc.value.reason == "version" and len(v2) == SIZES[MSG_STATE]
 
 
 def test_v1_peer_gets_a_clear_version_error_and_wrong_keys_are_rejected():
@@ -179,8 +192,9 @@ def test_receive_loop_survives_garbage_on_a_real_socket(junk):
     try:
         for j in junk:
             tx.send_raw(j)
-        tx.send(STATE)  # seq 0, valid
-        tx.send_raw(pack(STATE, 0))  # duplicate
+        valid = pack(STATE, 0, tx.clock())
+        tx.send_raw(valid)  # seq 0, valid
+        tx.send_raw(valid)  # duplicate
         deadline = time.monotonic() + 2.0
         while rx.filter.accepted + rx.filter.rejected_total < len(junk) + 2 and time.monotonic() < deadline:
             rx.drain()

@@ -54,8 +54,11 @@ def test_a_lone_future_timestamp_still_goes_stale_on_the_receivers_clock(onnx_pa
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rt = Runtime(OnnxPolicy(onnx_path), rx, ListSink(), TASK, RuntimeConfig(stale_after=0.05))
     try:
-        tx.sendto(pack(STATE, 0, time.time_ns() + 3600 * 10**9), rx.address)  # sender clock runs ahead
+        tx.sendto(pack(STATE, 0, time.time_ns() + 3600 * 10**9), rx.address)  # an hour ahead: outside the window
         _drain_until(rx, 1)
+        assert rx.latest is None and rx.filter.rejected["future_stamp"] == 1
+        tx.sendto(pack(STATE, 1, time.time_ns() + 400 * 10**6), rx.address)  # sender clock runs 0.4 s ahead
+        _drain_until(rx, 2)
         assert rx.latest is not None
         time.sleep(0.08)
         cmd, row = rt.cycle()
@@ -95,12 +98,15 @@ def test_implausible_state_goes_to_failsafe_not_to_the_policy(onnx_path):
 def test_clock_offset_is_absorbed_but_a_late_datagram_is_stale(onnx_path):
     src = FakeSource()
     rt = Runtime(OnnxPolicy(onnx_path), src, ListSink(), TASK, RuntimeConfig(stale_after=0.05))
-    t, ahead = 10**12, 3600 * 10**9  # the sender's clock runs an hour ahead, constantly
+    t, ahead = 10**12, 400 * 10**6  # the sender's clock runs 0.4 s ahead (inside the window), constantly
+    wall = 1_700_000_000 * 10**9 - t  # receiver CLOCK_REALTIME - CLOCK_MONOTONIC
     for k in range(5):  # 5 ms transport delay each
-        src.filter.offer(pack(STATE, k, t + ahead + k * 10**7), rx_ns=t + k * 10**7 + 5 * 10**6)
+        rx = t + k * 10**7 + 5 * 10**6
+        src.filter.offer(pack(STATE, k, wall + t + ahead + k * 10**7), rx_ns=rx, wall_ns=wall + rx)
         cmd, row = rt.cycle(now_ns=t + k * 10**7 + 6 * 10**6)
         assert cmd.mode == MODE_CTBR and row["state_age_s"] < 0.002  # the offset does not count
     # a datagram that travelled 70 ms longer than the others arrives "fresh" but is old
-    src.filter.offer(pack(STATE, 5, t + ahead + 5 * 10**7), rx_ns=t + 5 * 10**7 + 75 * 10**6)
+    rx = t + 5 * 10**7 + 75 * 10**6
+    src.filter.offer(pack(STATE, 5, wall + t + ahead + 5 * 10**7), rx_ns=rx, wall_ns=wall + rx)
     cmd, row = rt.cycle(now_ns=t + 5 * 10**7 + 76 * 10**6)
     assert cmd.mode == MODE_HOVER and row["reason"] == "stale" and row["state_age_s"] > 0.07

@@ -51,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                     "Stops on SIGINT/SIGTERM or after --seconds.")
     r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
     r.add_argument("--state", required=True,
-                   help="where to receive state: lcp://BIND_HOST:PORT (LCP v2 over UDP; an explicit interface "
+                   help="where to receive state: lcp://BIND_HOST:PORT (LCP v3 over UDP; an explicit interface "
                         "address, never 0.0.0.0), or json+tcp://BIND_HOST:PORT (the baseline, comparisons only)")
     r.add_argument("--command", dest="command_url", required=True,
                    help="where to send commands: lcp://HOST:PORT (LCP) or mavlink://HOST:PORT "

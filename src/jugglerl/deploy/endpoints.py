@@ -6,7 +6,7 @@ so authentication and source filtering are applied in one place.
 ========== ================================= ======================================================
 scheme     roles                             what
 ========== ================================= ======================================================
-lcp        state source/sink, command        LCP v2 over UDP (MAC-tagged, ``deploy/lcp.py``)
+lcp        state source/sink, command        LCP v3 over UDP (MAC-tagged, ``deploy/lcp.py``)
            source/sink
 json+tcp   state source/sink                 baseline JSON lines over TCP (comparisons only; no
                                              authentication, source filtering only)
@@ -102,8 +102,10 @@ def parse_endpoint(url: str, schemes: tuple[str, ...] | list[str]) -> Endpoint:
         port = u.port
     except ValueError:
         port = None
-    if not u.hostname or port is None or u.path not in ("", "/") or u.query:
-        raise ValueError(f"endpoint {url!r}: expected {u.scheme}://HOST:PORT")
+    if u.hostname and ":" in u.hostname:
+        raise ValueError(f"endpoint {url!r}: IPv6 addresses are not supported; give an IPv4 address or name")
+    if not u.hostname or port is None or u.path not in ("", "/") or u.query or u.fragment or u.username:
+        raise ValueError(f"endpoint {url!r}: expected {u.scheme}://HOST:PORT (PORT in 0..65535)")
     return Endpoint(u.scheme, u.hostname, port, url)
 
 
@@ -144,10 +146,13 @@ def _json_sink(ep: Endpoint, sec: LinkSecurity, timeout: float = 5.0, nodelay: b
     return BaselineTcpSender(ep.host, ep.port, timeout=timeout, nodelay=nodelay)
 
 
-def _mavlink_sink(ep: Endpoint, sec: LinkSecurity, max_thrust: float | None = None, **_: object) -> CommandSink:
+def _mavlink_sink(ep: Endpoint, sec: LinkSecurity, max_thrust: float | None = None,
+                  hover_thrust: float | None = None, **_: object) -> CommandSink:
     from jugglerl.deploy.mavlink_sink import MavlinkSink, MavlinkSinkConfig
 
-    cfg = MavlinkSinkConfig() if max_thrust is None else MavlinkSinkConfig(max_thrust=max_thrust)
+    cfg = MavlinkSinkConfig(hover_thrust=hover_thrust)
+    if max_thrust is not None:
+        cfg = MavlinkSinkConfig(max_thrust=max_thrust, hover_thrust=hover_thrust)
     return MavlinkSink(ep.host, ep.port, cfg, key=sec.key)
 
 
@@ -185,7 +190,8 @@ def open_state_sink(url: str, security: LinkSecurity | None = None, **options) -
 
 
 def open_command_sink(url: str, security: LinkSecurity | None = None, **options) -> CommandSink:
-    """A command sender to ``url`` (``lcp://``, ``mavlink://``; option ``max_thrust`` for MAVLink)."""
+    """A command sender to ``url`` (``lcp://``, ``mavlink://``; options ``max_thrust`` and ``hover_thrust``, the
+    vehicle's m g that ``max_thrust`` is checked against, for MAVLink)."""
     return _open(COMMAND_SINKS, url, security, options)
 
 

@@ -1,16 +1,16 @@
 """LCP, the lightweight state protocol: versioned, authenticated fixed-layout binary datagrams over UDP.
 
-Every datagram (version 2) is ``header | payload | tag``, little-endian, no padding:
+Every datagram (version 3) is ``header | payload | tag``, little-endian, no padding:
 
 ======== ====== =====================================================================
 offset   type   field
 ======== ====== =====================================================================
 0        u16    magic ``0x4C4A`` (bytes ``JL``)
-2        u8     version (``VERSION`` = 2)
+2        u8     version (``VERSION`` = 3)
 3        u8     message type (``MSG_STATE`` = 1, ``MSG_COMMAND`` = 2)
-4        u32    sequence number (per sender, wraps at 2^32)
-8        u64    sender timestamp, ns (``time.time_ns()``); diagnostic only: staleness is judged on
-                the receiver's clock (arrival time), never on this field
+4        u32    sequence number (per sender, wraps at 2^32; loss statistics and telemetry only)
+8        u64    sender time, ns since the Unix epoch (CLOCK_REALTIME), strictly increasing per
+                sender (:class:`StampClock`): the replay guard (below)
 16       ...    payload, float32, fixed length per type
 end-16   16 B   tag: keyed BLAKE2b-128 (RFC 7693) of everything before it under the pre-shared key
 ======== ====== =====================================================================
@@ -20,7 +20,19 @@ cannot be forged or altered. Keyed BLAKE2b is a MAC by design (no HMAC construct
 Python's standard library and in libsodium (``crypto_generichash``) for C peers, and costs ~10 us
 less per datagram than HMAC-SHA256 on a cold cache (measured, docs/deploy.md). ``key=None``
 (``--no-auth``) computes the unkeyed hash, which still catches corruption (like a checksum) but
-authenticates nobody. Version 1 (CRC-32, no tag) is refused with a clear ``version`` error.
+authenticates nobody. Versions 1 (CRC-32, no tag) and 2 (no replay guard) are refused with a clear
+``version`` error.
+
+Replay guard (like MAVLink 2 signing's timestamp rule): a receiver (:class:`NewestFilter`, one per
+bound port and key: one link) accepts a datagram only if its authenticated sender time is strictly
+newer than the newest one it accepted (``replay`` otherwise) and within ``window_ns`` of the
+receiver's own CLOCK_REALTIME (``stale_stamp`` / ``future_stamp`` otherwise). The first rule refuses
+every recorded datagram while the receiver runs, whatever the silence before the replay, and lets a
+restarted sender in at once (its clock is past its old stamps); the second covers a receiver restart
+(a recording older than the window is refused) and bounds how far a sender's stamps can run ahead
+of the receiver (so a sender whose clock was ahead locks itself out for at most the window after a
+restart). Sender and receiver clocks must agree within the window (NTP/chrony on the lab network;
+one clock on loopback).
 
 STATE payload (19 x f32, 76 B; datagram 108 B), world frame, SI units: drone position (3, m),
 attitude quaternion w, x, y, z (4, body->world), linear velocity (3, m/s), body angular velocity
@@ -40,11 +52,12 @@ import hashlib
 import hmac
 import math
 import struct
+import threading
 import time
 from dataclasses import dataclass
 
 MAGIC = 0x4C4A
-VERSION = 2
+VERSION = 3
 MSG_STATE = 1
 MSG_COMMAND = 2
 MODE_CTBR = 0
@@ -77,8 +90,16 @@ MAX_DATAGRAM = max(SIZES.values())
 _V1_SIZES = {t: _HEADER.size + p.size + 4 for t, p in PAYLOADS.items()}
 
 REJECT_REASONS = ("short", "oversized", "magic", "version", "type", "length", "auth", "non_finite",
-                  "bad_quaternion", "bad_mode", "stale_seq", "duplicate_seq", "seq_jump", "source")
-"""Why a datagram was rejected (receivers count each; ``source``: from an address not allowed)."""
+                  "bad_quaternion", "bad_mode", "replay", "stale_stamp", "future_stamp", "source")
+"""Why a datagram was rejected (receivers count each; ``source``: from an address not allowed; ``replay``:
+sender time not newer than the newest accepted (a duplicate, reordered or replayed datagram);
+``stale_stamp`` / ``future_stamp``: sender time outside the freshness window of the receiver's clock)."""
+FRESHNESS_REJECTS = ("replay", "stale_stamp", "future_stamp")
+"""Rejections of authentic, well-formed datagrams that are not the newest: not counted as malformed input."""
+DEFAULT_WINDOW_NS = 500_000_000
+"""Default freshness window: largest |sender time - receiver time| accepted, ns (``--max-clock-offset-ms``)."""
+MAX_WINDOW_NS = 60_000_000_000
+"""Largest freshness window allowed (MAVLink 2 signing's new-stream limit, one minute)."""
 
 QUAT_TOLERANCE = 1e-3
 """Allowed | |q| - 1 | of a received quaternion (float32 rounding is ~1e-7)."""
@@ -145,7 +166,7 @@ class Datagram:
     seq: int
     """Sender sequence number (u32)."""
     stamp_ns: int
-    """Sender timestamp, ns (the sender's CLOCK_REALTIME; diagnostic only)."""
+    """Sender time, ns since the Unix epoch (the sender's CLOCK_REALTIME; strictly increasing per sender)."""
     msg: StateMsg | CommandMsg
     """The payload."""
     rx_ns: int = 0
@@ -191,8 +212,10 @@ def unpack(data: bytes, expect_type: int | None = None, key: bytes | None = None
     if magic != MAGIC:
         raise LcpError("magic", f"magic 0x{magic:04x}, expected 0x{MAGIC:04x}")
     if version != VERSION:
-        hint = (" (LCP v1 has no authentication: upgrade the sender to v2 and give both ends the same key file)"
-                if version == 1 else "")
+        hint = {1: f" (LCP v1 has no authentication: upgrade the sender to v{VERSION} and give both ends the same "
+                   "key file)",
+                2: f" (LCP v2 has no replay guard: upgrade the sender to v{VERSION}, whose sender times strictly "
+                   "increase)"}.get(version, "")
         raise LcpError("version", f"version {version}, this end speaks {VERSION}{hint}")
     if n < _HEADER.size + TAG_SIZE:
         raise LcpError("short", f"{n} bytes, a header and tag need {_HEADER.size + TAG_SIZE}")
@@ -225,51 +248,56 @@ def seq_newer(seq: int, last: int) -> bool:
     return 0 < d < SEQ_MOD // 2
 
 
-MAX_SEQ_JUMP = 1000
-"""Largest forward sequence step accepted at once (5 s of datagrams at 200 Hz); larger is a ``seq_jump``."""
-RESYNC_COUNT = 3
-"""Consecutive in-order datagrams of a new stream (after a jump or a sender restart) that take over."""
-RESYNC_IDLE_NS = 500_000_000
-"""...or one such datagram, when the kept one arrived this long ago (receiver clock): a sender restart."""
+class StampClock:
+    """A sender's timestamps: CLOCK_REALTIME in ns, strictly increasing (``max(now, last + 1)``), so that no
+    two datagrams of one sender carry the same or a decreasing sender time (the receivers' replay guard)."""
+
+    def __init__(self) -> None:
+        self._last = 0
+        self._lock = threading.Lock()
+
+    def __call__(self) -> int:
+        with self._lock:
+            self._last = max(time.time_ns(), self._last + 1)
+            return self._last
 
 
 class NewestFilter:
-    """Keeps the newest valid datagram by sequence number; counts every rejection by reason.
+    """Keeps the newest valid datagram of one link; counts every rejection by reason.
 
-    Out-of-order and duplicate sequence numbers never replace newer state. A forward jump of more
-    than ``MAX_SEQ_JUMP`` is not taken at once (a lone forged or corrupted sequence number cannot
-    lock the real stream out): a new stream (a sender restart, or a real jump) takes over after
-    ``RESYNC_COUNT`` consecutive in-order datagrams whose sender timestamps are newer than the kept
-    one's, or after one datagram when the kept one arrived ``RESYNC_IDLE_NS`` ago. All times that
-    decide anything are the receiver's (``rx_ns``, monotonic). ``key``: the pre-shared LCP key.
+    A datagram is taken when it is valid (:func:`unpack`: tag under ``key``, format, values) and its
+    sender time is strictly newer than the newest taken one and within ``window_ns`` of the
+    receiver's CLOCK_REALTIME (the replay guard of the module docstring). Sequence numbers decide
+    nothing: a restarted sender (sequence from 0) is taken at once, a recorded datagram never is.
+    ``rx_ns`` (monotonic, the failsafe's clock) and ``wall_ns`` (CLOCK_REALTIME, the window's clock)
+    are the arrival times, default now.
     """
 
-    def __init__(self, expect_type: int, key: bytes | None = None) -> None:
+    def __init__(self, expect_type: int, key: bytes | None = None, window_ns: int = DEFAULT_WINDOW_NS) -> None:
+        if not 0 < window_ns <= MAX_WINDOW_NS:
+            raise ValueError(f"NewestFilter.window_ns must be in (0, {MAX_WINDOW_NS}] (got {window_ns})")
         self.expect_type = expect_type
         self.key = key
+        self.window_ns = int(window_ns)
         self.latest: Datagram | None = None
         self.accepted = 0
-        self.resyncs = 0
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.first_errors: dict[str, str] = {}
         """Reason -> the message of its first rejection (for a one-time log line)."""
-        self._candidate: Datagram | None = None
-        self._candidate_run = 0
 
     @property
     def rejected_total(self) -> int:
         return sum(self.rejected.values())
 
-    def _take(self, dg: Datagram) -> Datagram:
-        self.latest = dg
-        self.accepted += 1
-        self._candidate, self._candidate_run = None, 0
-        return dg
+    def _reject(self, reason: str, detail: str) -> None:
+        self.rejected[reason] += 1
+        self.first_errors.setdefault(reason, f"LCP datagram rejected ({reason}): {detail}")
 
-    def offer(self, data: bytes, rx_ns: int | None = None) -> Datagram | None:
-        """Validate ``data`` (arrived at ``rx_ns``, default now); returns the datagram if it became the
-        newest, else None (and counts why)."""
+    def offer(self, data: bytes, rx_ns: int | None = None, wall_ns: int | None = None) -> Datagram | None:
+        """Validate ``data`` (arrived at ``rx_ns`` monotonic / ``wall_ns`` realtime, default now); returns the
+        datagram if it became the newest, else None (and counts why)."""
         rx_ns = time.monotonic_ns() if rx_ns is None else rx_ns
+        wall_ns = time.time_ns() if wall_ns is None else wall_ns
         try:
             dg = unpack(data, self.expect_type, self.key, rx_ns)
         except LcpError as exc:
@@ -277,25 +305,18 @@ class NewestFilter:
             self.first_errors.setdefault(exc.reason, str(exc))
             return None
         last = self.latest
-        if last is None:
-            return self._take(dg)
-        step = (dg.seq - last.seq) % SEQ_MOD
-        if 0 < step <= MAX_SEQ_JUMP:
-            return self._take(dg)
-        if step == 0:
-            self.rejected["duplicate_seq"] += 1
+        if last is not None and dg.stamp_ns <= last.stamp_ns:
+            self.rejected["replay"] += 1  # duplicates and reordering are normal: no log line
             return None
-        if rx_ns - last.rx_ns >= RESYNC_IDLE_NS:  # the kept stream went quiet: a sender restart
-            self.resyncs += 1
-            return self._take(dg)
-        cand = self._candidate
-        if cand is not None and 0 < (dg.seq - cand.seq) % SEQ_MOD <= MAX_SEQ_JUMP:
-            self._candidate_run += 1
-        else:
-            self._candidate_run = 1
-        self._candidate = dg
-        if self._candidate_run >= RESYNC_COUNT and dg.stamp_ns > last.stamp_ns:
-            self.resyncs += 1
-            return self._take(dg)
-        self.rejected["seq_jump" if step < SEQ_MOD // 2 else "stale_seq"] += 1
-        return None
+        offset = dg.stamp_ns - wall_ns
+        if offset < -self.window_ns:
+            self._reject("stale_stamp", f"sender time {-offset / 1e9:.3f} s behind this host's clock (window "
+                                        f"{self.window_ns / 1e9:g} s: a replay, or unsynchronised clocks)")
+            return None
+        if offset > self.window_ns:
+            self._reject("future_stamp", f"sender time {offset / 1e9:.3f} s ahead of this host's clock (window "
+                                         f"{self.window_ns / 1e9:g} s: synchronise the clocks, NTP/chrony)")
+            return None
+        self.latest = dg
+        self.accepted += 1
+        return dg

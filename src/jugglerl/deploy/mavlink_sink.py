@@ -14,7 +14,13 @@ level attitude with jugglerl yaw psi becomes the NED quaternion (cos(-psi/2), 0,
 
 Signing: given the pre-shared key (``--key``, 32 bytes), every message is MAVLink 2 signed
 (pymavlink's ``MAVLinkSigning``: SHA-256 signature, 48-bit timestamp in 10 us units since
-2015-01-01, link id ``MavlinkSinkConfig.link_id``). Give the flight controller the same key
+2015-01-01, link id ``MavlinkSinkConfig.link_id``); the timestamp follows the wall clock (it is set to
+``max(last + 1, now)`` before every message), so a receiver's replay guard accepts a restarted sink
+at once and refuses recorded messages.
+
+Numbers that reach the flight controller are bounded: ``max_thrust`` must be finite and put the
+hover thrust at a plausible fraction of it (``HOVER_FRACTION``, :func:`check_max_thrust`), thrust is
+clipped to [0, 1], body rates to +-``max_rate``, and a non-finite command is refused (ValueError). Give the flight controller the same key
 (PX4: ``SETUP_SIGNING`` / the ``MAV_x_SIGN`` parameters; ArduPilot: Mission Planner's signing page)
 and make it reject unsigned messages; then only the key holder can command the vehicle.
 """
@@ -35,6 +41,31 @@ TYPE_MASK_CTBR = 128
 """ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE: follow body rates and thrust."""
 TYPE_MASK_ATTITUDE = 1 | 2 | 4
 """Body roll/pitch/yaw rate IGNORE bits: follow the attitude quaternion and thrust."""
+HOVER_FRACTION = (0.15, 0.8)
+"""Plausible hover thrust / max thrust of a multirotor (m g / ``max_thrust``): below, the thrust scale is
+so large that every command is near zero throttle; above, the vehicle can hardly climb."""
+MAX_THRUST_LIMIT = 10_000.0
+"""Largest ``max_thrust`` accepted, N (a heavy-lift octocopter is ~1000 N)."""
+
+
+def check_max_thrust(max_thrust: float, hover_thrust: float | None = None, what: str = "max_thrust") -> float:
+    """``max_thrust`` (N) if it is a finite thrust scale in (0, ``MAX_THRUST_LIMIT``] and, given the vehicle's
+    ``hover_thrust`` (m g, N), hover_thrust / max_thrust is within ``HOVER_FRACTION``; ValueError naming
+    ``what`` otherwise."""
+    try:
+        v = float(max_thrust)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a number of newtons (got {max_thrust!r})") from None
+    if not (math.isfinite(v) and 0 < v <= MAX_THRUST_LIMIT):
+        raise ValueError(f"{what} must be a finite thrust in (0, {MAX_THRUST_LIMIT:g}] N (got {max_thrust})")
+    if hover_thrust is not None:
+        lo, hi = HOVER_FRACTION
+        frac = hover_thrust / v
+        if not lo <= frac <= hi:
+            raise ValueError(f"{what} {v:g} N puts the hover thrust ({hover_thrust:.3g} N, m g) at {frac:.3g} of "
+                             f"full throttle; a multirotor hovers at {lo:g}-{hi:g}: give a max thrust between "
+                             f"{hover_thrust / hi:.3g} and {hover_thrust / lo:.3g} N")
+    return v
 
 
 @dataclass(frozen=True)
@@ -56,13 +87,20 @@ class MavlinkSinkConfig:
     """Seconds between HEARTBEATs."""
     link_id: int = 0
     """MAVLink 2 signing link id (0-255)."""
+    hover_thrust: float | None = None
+    """The vehicle's hover thrust m g, N: if given, ``max_thrust`` is checked against it (``HOVER_FRACTION``)."""
+    max_rate: float = 35.0
+    """Body rate targets are clipped to +- this, rad/s (2000 deg/s)."""
 
     def __post_init__(self) -> None:
-        if not self.max_thrust > 0:
-            raise ValueError(f"MavlinkSinkConfig.max_thrust must be > 0 N (got {self.max_thrust})")
+        check_max_thrust(self.max_thrust, self.hover_thrust, "MavlinkSinkConfig.max_thrust")
         for name in ("source_system", "source_component", "target_system", "target_component", "link_id"):
             if not 0 <= getattr(self, name) <= 255:
                 raise ValueError(f"MavlinkSinkConfig.{name} must be in [0, 255]")
+        if not (math.isfinite(self.heartbeat_period) and 0 < self.heartbeat_period <= 10):
+            raise ValueError(f"MavlinkSinkConfig.heartbeat_period must be in (0, 10] s (got {self.heartbeat_period})")
+        if not (math.isfinite(self.max_rate) and 0 < self.max_rate <= 100):
+            raise ValueError(f"MavlinkSinkConfig.max_rate must be in (0, 100] rad/s (got {self.max_rate})")
 
 
 def level_quat_ned(quat_wxyz: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
@@ -88,11 +126,11 @@ class MavlinkSink:
     def __init__(self, host: str, port: int, cfg: MavlinkSinkConfig | None = None, key: bytes | None = None) -> None:
         from pymavlink.dialects.v20 import common as mavlink2
 
-        from jugglerl.deploy.security import KEY_BYTES, resolve_host
+        from jugglerl.deploy.security import KEY_BYTES
+        from jugglerl.deploy.transport import connect_udp
 
         self.cfg = cfg or MavlinkSinkConfig()
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect((resolve_host(host, "MAVLink sink"), port))
+        self.sock = connect_udp(host, port, "MAVLink sink")
         self._mav = mavlink2.MAVLink(None, srcSystem=self.cfg.source_system, srcComponent=self.cfg.source_component)
         self.signed = key is not None
         if key is not None:
@@ -109,10 +147,16 @@ class MavlinkSink:
         self.sent = 0
 
     def _send(self, msg) -> None:
+        if self.signed:  # the signing timestamp follows the wall clock (a receiver's replay guard)
+            sig = self._mav.signing
+            sig.timestamp = max(sig.timestamp + 1, signing_timestamp())
         with contextlib.suppress(ConnectionRefusedError):  # nobody listening yet (ICMP); keep streaming
             self.sock.send(msg.pack(self._mav))
 
     def send(self, cmd: CommandMsg) -> None:
+        """Send ``cmd`` (see the module docstring); ValueError, and nothing sent, if it holds NaN or inf."""
+        if not all(math.isfinite(v) for v in cmd.values()):
+            raise ValueError(f"MAVLink sink: refusing to send a non-finite command {cmd}")
         now = time.monotonic()
         m = self._mavlink
         if now - self._last_heartbeat >= self.cfg.heartbeat_period:
@@ -127,7 +171,7 @@ class MavlinkSink:
                                                         TYPE_MASK_ATTITUDE, level_quat_ned(cmd.quat), 0.0, 0.0, 0.0,
                                                         thrust)
         else:
-            p, q, r = cmd.rates
+            p, q, r = (min(max(w, -c.max_rate), c.max_rate) for w in cmd.rates)
             msg = m.MAVLink_set_attitude_target_message(boot_ms, c.target_system, c.target_component,
                                                         TYPE_MASK_CTBR, (1.0, 0.0, 0.0, 0.0), p, -q, -r, thrust)
         self._send(msg)

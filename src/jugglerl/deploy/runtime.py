@@ -19,8 +19,9 @@ last cycle was malformed (``malformed``), the state is physically implausible (`
 outside the task's workspace by more than ``workspace_margin``, or faster than ``max_speed`` /
 ``max_rate`` / ``max_ball_speed``), or the policy output is non-finite (``non_finite_action``).
 Fresh valid state ends the failsafe on the next cycle. Transitions are logged (``logging``).
-The sender's timestamp is only logged: telemetry ``link_delay_s`` = receive time - sender time,
-which includes the two clocks' offset when sender and receiver are different hosts.
+Replayed, duplicated and reordered datagrams never reach this loop (the receivers' replay guard,
+``lcp.NewestFilter``). Telemetry ``link_delay_s`` = receive time - sender time, which includes the two
+clocks' offset when sender and receiver are different hosts.
 """
 
 from __future__ import annotations
@@ -38,7 +39,15 @@ import numpy as np
 import torch
 
 from jugglerl.deploy.export import OnnxPolicy
-from jugglerl.deploy.lcp import MODE_CTBR, MODE_HOVER, STATE_DIM, STATE_SLICES, CommandMsg, StateMsg
+from jugglerl.deploy.lcp import (
+    FRESHNESS_REJECTS,
+    MODE_CTBR,
+    MODE_HOVER,
+    STATE_DIM,
+    STATE_SLICES,
+    CommandMsg,
+    StateMsg,
+)
 from jugglerl.deploy.telemetry import TelemetryWriter
 from jugglerl.task.bounce_memory import StreamObservation
 from jugglerl.task.config import TaskConfig
@@ -49,6 +58,9 @@ log = logging.getLogger("jugglerl.deploy")
 
 OFFSET_WINDOW_NS = 5_000_000_000
 """Sliding window of the clock-offset estimate (minimum of arrival - sender time), ns."""
+_NOT_MALFORMED = (*FRESHNESS_REJECTS, "stale_seq")
+"""Rejections that are not malformed input: authentic datagrams that are not the newest (LCP's replay guard,
+the baseline's older sequence numbers)."""
 FAILSAFE_REASONS = ("no_state", "stale", "malformed", "implausible", "non_finite_action")
 """Why a cycle sent the hover command."""
 
@@ -341,7 +353,7 @@ class Runtime:
             self._errors_logged = set(errors)
         dg = self.source.latest
         counts = self.source.filter.rejected
-        rejected = sum(v for k, v in counts.items() if k not in ("stale_seq", "duplicate_seq"))
+        rejected = sum(v for k, v in counts.items() if k not in _NOT_MALFORMED)
         new_rejects = rejected - self._rejected_seen
         self._rejected_seen = rejected
         if dg is None:

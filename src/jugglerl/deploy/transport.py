@@ -22,7 +22,7 @@ import select
 import socket
 import time
 
-from jugglerl.deploy.lcp import MAX_DATAGRAM, MSG_STATE, SEQ_MOD, Datagram, NewestFilter, StateMsg, pack
+from jugglerl.deploy.lcp import MAX_DATAGRAM, MSG_STATE, SEQ_MOD, Datagram, NewestFilter, StampClock, StateMsg, pack
 from jugglerl.deploy.security import LinkSecurity, allowed_sources, bind_address, resolve_host
 
 MAX_DRAIN = 256
@@ -31,19 +31,51 @@ MAX_LINE = 8192
 """Longest baseline JSON line kept, bytes."""
 
 
+def bind_udp(ip: str, port: int, what: str) -> socket.socket:
+    """A non-blocking UDP socket bound to ``ip:port`` (no ``SO_REUSEADDR``: no other socket can share the
+    port and read its datagrams); ValueError naming ``what`` if the port cannot be bound (in use, not
+    permitted, out of range)."""
+    if not 0 <= port <= 65535:
+        raise ValueError(f"{what}: port {port} is not in 0..65535")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((ip, port))
+    except OSError as exc:
+        sock.close()
+        raise ValueError(f"{what}: cannot bind {ip}:{port}: {exc.strerror or exc}") from None
+    sock.setblocking(False)
+    return sock
+
+
+def connect_udp(host: str, port: int, what: str) -> socket.socket:
+    """A UDP socket connected to ``host:port`` (a sender); ValueError naming ``what`` on a bad address."""
+    if not 1 <= port <= 65535:
+        raise ValueError(f"{what}: port {port} is not in 1..65535 (a sender needs the receiver's port)")
+    ip = resolve_host(host, what)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.connect((ip, port))
+    except OSError as exc:
+        sock.close()
+        raise ValueError(f"{what}: cannot send to {ip}:{port}: {exc.strerror or exc}") from None
+    return sock
+
+
 class LcpUdpSender:
-    """Sends LCP messages to ``host:port`` over UDP with its own sequence counter, tagged under ``key``."""
+    """Sends LCP messages to ``host:port`` over UDP with its own sequence counter, tagged under ``key``, each
+    stamped with a strictly increasing sender time (``lcp.StampClock``; the receivers' replay guard)."""
 
     def __init__(self, host: str, port: int, key: bytes | None = None) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect((resolve_host(host, "LCP sender"), port))
+        self.sock = connect_udp(host, port, "LCP sender")
         self.key = key
         self.seq = 0
         self.refused = 0
+        self.clock = StampClock()
 
     def send(self, msg, stamp_ns: int | None = None) -> None:
-        """Send ``msg`` (StateMsg or CommandMsg); a receiver that is not up yet is counted in ``refused``."""
-        self.send_raw(pack(msg, self.seq, stamp_ns, self.key))
+        """Send ``msg`` (StateMsg or CommandMsg) stamped ``stamp_ns`` (default: the next ``clock`` time); a
+        receiver that is not up yet is counted in ``refused``."""
+        self.send_raw(pack(msg, self.seq, self.clock() if stamp_ns is None else stamp_ns, self.key))
         self.seq = (self.seq + 1) % SEQ_MOD
 
     def send_raw(self, data: bytes) -> None:
@@ -60,7 +92,8 @@ class LcpUdpReceiver:
     """Bound non-blocking UDP socket; keeps the newest valid message of ``msg_type``.
 
     ``port`` 0 picks a free port (see ``address``). Datagrams from addresses ``security`` does not
-    allow, with a bad tag, or otherwise invalid are counted in ``filter.rejected`` and never raise.
+    allow, with a bad tag, replayed (``lcp.NewestFilter``'s replay guard, window
+    ``security.max_clock_offset``) or otherwise invalid are counted in ``filter.rejected`` and never raise.
     """
 
     def __init__(self, host: str, port: int, msg_type: int = MSG_STATE,
@@ -68,11 +101,8 @@ class LcpUdpReceiver:
         security = security or LinkSecurity()
         ip = bind_address(host, "LCP receiver")
         self.allow = allowed_sources(ip, security, "LCP receiver")
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind((ip, port))
-        self.sock.setblocking(False)
-        self.filter = NewestFilter(msg_type, key=security.key)
+        self.sock = bind_udp(ip, port, "LCP receiver")
+        self.filter = NewestFilter(msg_type, key=security.key, window_ns=security.window_ns)
         self.last_rx_ns = 0
         self._buf = bytearray(MAX_DATAGRAM + 1)  # one extra byte detects oversized datagrams
 
@@ -104,7 +134,7 @@ class LcpUdpReceiver:
                 self.filter.first_errors.setdefault("source", f"from {addr[0]}, which is not an allowed source "
                                                     f"({', '.join(sorted(self.allow))}; --allow)")
                 continue
-            dg = self.filter.offer(bytes(self._buf[:n]))
+            dg = self.filter.offer(bytes(self._buf[:n]), wall_ns=rx_ns)
             if dg is not None:
                 new += 1
                 self.last_rx_ns = rx_ns
@@ -215,7 +245,13 @@ class BaselineTcpReceiver:
         self.allow = allowed_sources(ip, security or LinkSecurity(), "baseline receiver")
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.server.bind((ip, port))
+        try:
+            if not 0 <= port <= 65535:
+                raise OSError(0, f"port {port} is not in 0..65535")
+            self.server.bind((ip, port))
+        except OSError as exc:
+            self.server.close()
+            raise ValueError(f"baseline receiver: cannot bind {ip}:{port}: {exc.strerror or exc}") from None
         self.server.listen(1)
         self.conn: socket.socket | None = None
         self._pending = b""
