@@ -6,7 +6,8 @@ from jugglerl.deploy.lcp import MSG_STATE, NewestFilter
 
 
 class FakeSource:
-    """Stands in for LcpUdpReceiver: offer() datagrams by hand."""
+    """Stands in for LcpUdpReceiver: offer() datagrams by hand (one clock: the arrival time ``rx_ns`` is also
+    the receiver's wall-clock time unless ``wall_ns`` is given)."""
 
     def __init__(self) -> None:
         self.filter = NewestFilter(MSG_STATE)
@@ -16,7 +17,7 @@ class FakeSource:
         return self.filter.latest
 
     def offer(self, data: bytes, rx_ns: int | None = None, wall_ns: int | None = None) -> None:
-        self.filter.offer(data, rx_ns, wall_ns)
+        self.filter.offer(data, rx_ns, rx_ns if wall_ns is None else wall_ns)
 
     def drain(self) -> int:
         return 0

@@ -207,3 +207,101 @@ def test_runtime_says_once_why_datagrams_are_rejected(onnx_path, caplog):
     finally:
         s.close()
         rt.close()
+
+
+def _tap() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.setblocking(False)
+    return s
+
+
+def _recorded(tap: socket.socket) -> list[bytes]:
+    time.sleep(0.05)
+    out = []
+    while True:
+        try:
+            out.append(tap.recv(4096))
+        except BlockingIOError:
+            return out
+
+
+@pytest.mark.parametrize("scheme", ["lcp", "mavlink"])
+def test_twin_command_port_refuses_replayed_commands_and_takes_a_restarted_runtime(scheme):
+    """An attacker records the runtime's commands and replays them to the twin after the runtime stops, and
+    while a restarted runtime (LCP: sequence from 0; MAVLink: a new signing session) streams: every replay is
+    refused, the restarted runtime is taken at once."""
+    from jugglerl.deploy.endpoints import open_command_sink
+    from jugglerl.deploy.security import LinkSecurity
+    from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
+
+    probe = _tap()
+    twin = SimVehicle(SimVehicleConfig(seconds=1.0), f"lcp://127.0.0.1:{probe.getsockname()[1]}",
+                      f"{scheme}://127.0.0.1:0", LinkSecurity(KEY))
+    tap, attacker = _tap(), _sock_from("127.0.0.1")
+    sec = LinkSecurity(KEY)
+    try:
+        first = open_command_sink(f"{scheme}://127.0.0.1:{tap.getsockname()[1]}", sec)  # recorded by the attacker
+        for i in range(20):
+            first.send(CommandMsg(10.0 + i, (0.1, 0.0, 0.0)))
+        first.close()
+        recording = _recorded(tap)
+        assert len(recording) >= 20
+        live = open_command_sink(f"{scheme}://127.0.0.1:{twin.rx.address[1]}", sec)
+        live.send(CommandMsg(5.0, (0.0, 0.0, 0.2)))
+        _drain_for(twin.rx, 0.05)
+        assert twin.rx.latest.msg.thrust == pytest.approx(5.0)
+        for data in recording:  # replayed after the recorded runtime stopped
+            attacker.sendto(data, twin.rx.address)
+        _drain_for(twin.rx, 0.1)
+        assert twin.rx.latest.msg.thrust == pytest.approx(5.0)
+        live.close()
+        restarted = open_command_sink(f"{scheme}://127.0.0.1:{twin.rx.address[1]}", sec)
+        for i, data in enumerate(recording):  # interleaved with a restarted runtime
+            attacker.sendto(data, twin.rx.address)
+            restarted.send(CommandMsg(6.0 + i, (0.0, 0.0, 0.3)))
+            _drain_for(twin.rx, 0.002)
+            assert twin.rx.latest.msg.rates[2] == pytest.approx(0.3, abs=1e-6)
+        restarted.close()
+        assert twin.rx.filter.rejected["replay"] >= 2 * len(recording) - 2  # a HEARTBEAT may pass once per stream
+        assert twin.rx.filter.accepted >= len(recording) + 1
+    finally:
+        for s in (probe, tap, attacker):
+            s.close()
+        twin.close()
+
+
+def test_mavlink_command_port_checks_the_signature_before_the_timestamp_and_refuses_old_streams():
+    """A restarted flight controller (the twin's MAVLink port) refuses a recording older than the freshness
+    window, and a message with a forged signature and a far-future timestamp cannot lock the real stream out
+    (pymavlink's own check records the timestamp before it verifies the signature)."""
+    from jugglerl.deploy.mavlink_sink import MavlinkSink
+    from jugglerl.deploy.mavlink_source import MavlinkCommandReceiver
+    from jugglerl.deploy.security import LinkSecurity
+
+    tap, attacker = _tap(), _sock_from("127.0.0.1")
+    old = MavlinkSink("127.0.0.1", tap.getsockname()[1], key=KEY)
+    for _ in range(5):
+        old.send(CommandMsg(9.0, (0.0, 0.0, 0.0)))
+    old.close()
+    recording = _recorded(tap)
+    time.sleep(0.06)
+    rx = MavlinkCommandReceiver("127.0.0.1", 0, security=LinkSecurity(KEY, max_clock_offset=0.05))
+    try:
+        for data in recording:
+            attacker.sendto(data, rx.address)
+        _drain_for(rx, 0.05)
+        assert rx.latest is None and rx.filter.rejected["stale_stamp"] == len(recording)
+        forged = bytearray(recording[-1])
+        forged[-12:-6] = (2**47).to_bytes(6, "little")  # far-future timestamp, signature no longer valid
+        attacker.sendto(bytes(forged), rx.address)
+        live = MavlinkSink("127.0.0.1", rx.address[1], key=KEY)
+        live.send(CommandMsg(7.0, (0.0, 0.0, 0.0)))
+        _drain_for(rx, 0.05)
+        assert rx.filter.rejected["auth"] == 1
+        assert rx.latest is not None and rx.latest.msg.thrust == pytest.approx(7.0, rel=1e-5)
+        live.close()
+    finally:
+        tap.close()
+        attacker.close()
+        rx.close()
