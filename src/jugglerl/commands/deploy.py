@@ -6,7 +6,12 @@ import argparse
 import json
 from pathlib import Path
 
-from jugglerl.commands.options import add_json_arg, add_preset_arg, write_json
+from jugglerl.commands.options import JSON_STDOUT, add_json_arg, add_preset_arg, write_json
+
+DAY_S = 86400.0
+"""Longest ``--seconds`` of the twin and the benchmarks (a soak is 1800 s)."""
+WEEK_S = 7 * DAY_S
+"""Longest ``deploy run --seconds``."""
 
 
 def _add_security(p: argparse.ArgumentParser) -> None:
@@ -18,15 +23,21 @@ def _add_security(p: argparse.ArgumentParser) -> None:
                    help="run without a key (unauthenticated: anyone who can reach the ports can inject; loopback "
                         "experiments only)")
     p.add_argument("--allow", action="append", default=[], metavar="ADDR",
-                   help="source address allowed to send to this process's receivers (repeatable; default: only "
-                        "127.0.0.1 for a loopback bind, required otherwise)")
+                   help="source address (unicast IPv4) allowed to send to this process's receivers (repeatable; "
+                        "default: only 127.0.0.1 for a loopback bind, required otherwise)")
+    p.add_argument("--max-clock-offset-ms", type=float, default=500.0, metavar="MS",
+                   help="replay guard: refuse LCP datagrams and signed MAVLink messages whose sender time is more "
+                        "than this far from this host's clock (sender and receiver clocks must agree this well: "
+                        "NTP/chrony; in (0, 60000]; default 500)")
 
 
 def _security(args: argparse.Namespace):
     import logging
 
-    from jugglerl.deploy.security import LinkSecurity, read_key_file, resolve_host
+    from jugglerl.deploy.checks import check_input_file, check_number
+    from jugglerl.deploy.security import LinkSecurity, check_source_address, read_key_file, resolve_host
 
+    offset = check_number(args.max_clock_offset_ms, "--max-clock-offset-ms", 0.0, 60000.0, unit="ms")
     if args.key is not None and args.no_auth:
         raise ValueError("--key and --no-auth exclude each other")
     if args.key is None and not args.no_auth:
@@ -35,8 +46,47 @@ def _security(args: argparse.Namespace):
     if args.no_auth:
         logging.getLogger("jugglerl.deploy").warning("--no-auth: LCP is unauthenticated; anyone who can send to "
                                                      "the allowed addresses can command the vehicle")
-    allow = tuple(resolve_host(a, "--allow") for a in args.allow)
-    return LinkSecurity(read_key_file(args.key) if args.key is not None else None, allow)
+    allow = tuple(check_source_address(resolve_host(a, "--allow"), "--allow") for a in args.allow)
+    key = None
+    if args.key is not None:
+        try:
+            key = read_key_file(check_input_file(args.key, "--key"))
+        except ValueError as exc:
+            raise ValueError(f"--key: {exc}") from None
+    return LinkSecurity(key, allow, max_clock_offset=offset / 1000.0)
+
+
+def _endpoint(url: str, registry: dict, flag: str, receiver: bool):
+    """The parsed ``url`` of ``flag``; a sender needs a port (a receiver's port 0: any free port, printed)."""
+    from jugglerl.deploy.endpoints import parse_endpoint
+
+    try:
+        ep = parse_endpoint(url, tuple(registry))
+    except ValueError as exc:
+        raise ValueError(f"{flag}: {exc}") from None
+    if not receiver and ep.port == 0:
+        raise ValueError(f"{flag} {url}: port 0; give the receiver's port")
+    return ep
+
+
+def _open(flag: str, opener, url: str, *a, **kw):
+    """``opener(url, ...)``; its ValueError / OSError (port in use, bad address) as one line naming ``flag``."""
+    try:
+        return opener(url, *a, **kw)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{flag} {url}: {exc}") from None
+
+
+def _check_json(args: argparse.Namespace) -> None:
+    from jugglerl.deploy.checks import check_output_file
+
+    if args.json is not None and str(args.json) != JSON_STDOUT:
+        check_output_file(args.json, "--json")
+
+
+def _bound(endpoint) -> str:
+    host, port = endpoint.address[:2]
+    return f"{host}:{port}"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -57,13 +107,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="where to send commands: lcp://HOST:PORT (LCP) or mavlink://HOST:PORT "
                         "(SET_ATTITUDE_TARGET over UDP, signed with --key)")
     add_preset_arg(r, None, "the one stored in the ONNX file; sets the action mapping")
-    r.add_argument("--control-hz", type=float, default=50.0, help="control loop rate in Hz (default 50)")
-    r.add_argument("--stale-ms", type=float, default=50.0, help="failsafe state-age threshold in ms (default 50)")
+    r.add_argument("--control-hz", type=float, default=50.0,
+                   help="control loop rate in Hz, in [1, 1000] (default 50, the training rate)")
+    r.add_argument("--stale-ms", type=float, default=50.0,
+                   help="failsafe state-age threshold in ms, in (0, 1000] (default 50)")
     r.add_argument("--seconds", type=float, default=None,
-                   help="stop after this many seconds (default: run until SIGINT/SIGTERM)")
+                   help="stop after this many seconds, in (0, 604800] (default: run until SIGINT/SIGTERM)")
     r.add_argument("--telemetry", type=Path, default=None, help="per-cycle CSV log FILE (default: none)")
     r.add_argument("--max-thrust", type=float, default=None,
-                   help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed)")
+                   help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed); must be "
+                        "finite and put the hover thrust m g at 0.15-0.8 of it")
     r.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
     _add_security(r)
@@ -80,17 +133,19 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "mavlink://BIND_HOST:PORT (SET_ATTITUDE_TARGET, signed with --key: the twin is the flight "
                         "controller)")
     add_preset_arg(t)
-    t.add_argument("--seconds", type=float, default=20.0, help="seconds to run after the first command (default 20)")
+    t.add_argument("--seconds", type=float, default=20.0,
+                   help="seconds to run after the first command, in (0, 86400] (default 20)")
     t.add_argument("--release-height", type=float, default=None,
-                   help="ball release height in m (default: randomised as in the preset)")
+                   help="ball release height in m, in (0, 10] (default: randomised as in the preset)")
     add_json_arg(t, "the counts")
     t.add_argument("--twin", default=None, metavar="PRESET|FILE",
                    help="run the sim-to-real twin (racket, airframe, battery, sensors + deployment estimators; "
                         "docs/twin.md) from this twin preset (paper, ideal) or YAML file, and send the estimated "
                         "state; default: the plain simulator sending the true state")
-    t.add_argument("--seed", type=int, default=0, help="--twin: seed of the trial (default 0)")
+    t.add_argument("--seed", type=int, default=0, help="--twin: seed of the trial, in [0, 2^32) (default 0)")
     t.add_argument("--time-scale", type=float, default=1.0,
-                   help="--twin: simulated s per wall-clock s (default 1, real time; e.g. 0.5 on a slow machine, "
+                   help="--twin: simulated s per wall-clock s, in (0, 1] (default 1, real time; e.g. 0.5 on a slow "
+                        "machine, "
                         "with `deploy run --control-hz 25 --stale-ms 100`)")
     t.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
@@ -121,11 +176,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "minute, failsafe cycles")
     b.add_argument("--policy", type=Path, default=None,
                    help="policy.onnx (default: export the shipped policy to a temporary file)")
-    b.add_argument("--seconds", type=float, default=60.0, help="duration of transport/loop runs in s (default 60)")
+    b.add_argument("--seconds", type=float, default=60.0,
+                   help="duration of transport/loop/closed-loop/soak runs in s, in (0, 86400] (default 60)")
     b.add_argument("--state-hz", type=float, default=200.0,
-                   help="transport/loop: rate of the simulated state stream in Hz (default 200)")
-    b.add_argument("--repeats", type=int, default=1, help="closed-loop: runs per transport (default 1)")
-    b.add_argument("--iters", type=int, default=20000, help="onnx: inference calls (default 20000)")
+                   help="transport/loop: rate of the simulated state stream in Hz, in [1, 10000] (default 200)")
+    b.add_argument("--repeats", type=int, default=1, help="closed-loop: runs per transport, in [1, 100] (default 1)")
+    b.add_argument("--iters", type=int, default=20000,
+                   help="onnx: inference calls, in [1, 10000000] (default 20000)")
     b.add_argument("--plot", type=Path, default=None,
                    help="transport: write the Fig. 5-style PNG FILE here (default: none)")
     add_json_arg(b, "the numbers")
@@ -146,32 +203,42 @@ def _run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from jugglerl.deploy.endpoints import (
-        COMMAND_SINKS,
-        STATE_SOURCES,
-        open_command_sink,
-        open_state_source,
-        parse_endpoint,
-    )
+    from jugglerl.deploy.checks import check_input_file, check_int, check_number, check_output_file
+    from jugglerl.deploy.endpoints import COMMAND_SINKS, STATE_SOURCES, open_command_sink, open_state_source
     from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.mavlink_sink import check_max_thrust
     from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.runtime import Runtime, RuntimeConfig
     from jugglerl.task.config import TaskConfig
     from jugglerl.task.interface import max_collective_thrust
 
+    # every argument is checked before anything is loaded, bound or written
+    rate = check_number(args.control_hz, "--control-hz", 1.0, 1000.0, lo_open=False, unit="Hz")
+    stale = check_number(args.stale_ms, "--stale-ms", 0.0, 1000.0, unit="ms")
+    seconds = None if args.seconds is None else check_number(args.seconds, "--seconds", 0.0, WEEK_S, unit="s")
+    if args.max_thrust is not None:
+        check_max_thrust(args.max_thrust, what="--max-thrust")
+    check_int(args.realtime, "--realtime", 0, 99)
+    _endpoint(args.state, STATE_SOURCES, "--state", receiver=True)
+    _endpoint(args.command_url, COMMAND_SINKS, "--command", receiver=False)
+    policy_path = check_input_file(args.policy, "--policy")
+    if args.telemetry is not None:
+        check_output_file(args.telemetry, "--telemetry")
+    security = _security(args)
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    cfg = RuntimeConfig(rate_hz=args.control_hz, stale_after=args.stale_ms / 1000.0, duration=args.seconds)
-    parse_endpoint(args.state, tuple(STATE_SOURCES))  # bad URLs fail before anything is loaded or bound
-    parse_endpoint(args.command_url, tuple(COMMAND_SINKS))
-    security = _security(args)
-    policy = OnnxPolicy(args.policy)
+    cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds)
+    policy = OnnxPolicy(policy_path)
     task = TaskConfig.preset(args.preset or policy.preset)
-    set_realtime(args.realtime)
+    hover = task.sim.quad.mass * task.sim.quad.gravity
     max_thrust = max_collective_thrust(task.sim.quad) if args.max_thrust is None else args.max_thrust
-    sink = open_command_sink(args.command_url, security, max_thrust=max_thrust)
+    if args.max_thrust is not None:
+        check_max_thrust(max_thrust, hover, "--max-thrust")
+    set_realtime(args.realtime)
+    sink = _open("--command", open_command_sink, args.command_url, security, max_thrust=max_thrust,
+                 hover_thrust=hover)
     try:
-        source = open_state_source(args.state, security)
+        source = _open("--state", open_state_source, args.state, security)
     except Exception:
         sink.close()
         raise
@@ -188,8 +255,8 @@ def _run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    print(f"deploy: policy {args.policy} (preset {task.name}), state {args.state}, command {args.command_url}, "
-          f"{args.control_hz:g} Hz", flush=True)
+    print(f"deploy: policy {policy_path} (preset {task.name}), state {args.state} (bound {_bound(source)}), "
+          f"command {args.command_url}, {rate:g} Hz", flush=True)
     try:
         summary = runtime.run()
     finally:
@@ -201,17 +268,28 @@ def _run(args: argparse.Namespace) -> int:
 def _twin(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.deploy.endpoints import COMMAND_SOURCES, STATE_SINKS, parse_endpoint
+    from jugglerl.deploy.checks import check_input_file, check_int, check_number
+    from jugglerl.deploy.endpoints import COMMAND_SOURCES, STATE_SINKS
     from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
-    torch.set_num_threads(1)
-    cfg = SimVehicleConfig(preset=args.preset, seconds=args.seconds, release_height=args.release_height)
-    parse_endpoint(args.state, tuple(STATE_SINKS))
-    parse_endpoint(args.command_url, tuple(COMMAND_SOURCES))
+    seconds = check_number(args.seconds, "--seconds", 0.0, DAY_S, unit="s")
+    height = None if args.release_height is None else check_number(args.release_height, "--release-height", 0.0,
+                                                                   10.0, unit="m")
+    check_int(args.seed, "--seed", 0, 2**32 - 1)
+    scale = check_number(args.time_scale, "--time-scale", 0.0, 1.0)
+    check_int(args.realtime, "--realtime", 0, 99)
+    _endpoint(args.state, STATE_SINKS, "--state", receiver=False)
+    _endpoint(args.command_url, COMMAND_SOURCES, "--command", receiver=True)
+    _check_json(args)
+    if args.twin is not None:
+        from jugglerl.twin.config import TWIN_PRESETS
+
+        if args.twin not in TWIN_PRESETS:
+            check_input_file(args.twin, "--twin")
     security = _security(args)
-    if args.json is not None and args.json.is_dir():
-        raise ValueError(f"--json {args.json} is a directory; give a file name")
+    torch.set_num_threads(1)
+    cfg = SimVehicleConfig(preset=args.preset, seconds=seconds, release_height=height)
     set_realtime(args.realtime)
     if args.twin is not None:
         from dataclasses import replace
@@ -222,12 +300,13 @@ def _twin(args: argparse.Namespace) -> int:
         effects = load_twin(args.twin)
         if args.preset != "real":
             effects = replace(effects, task_preset=args.preset)
-        rcfg = RealtimeConfig(seconds=args.seconds, release_height=args.release_height, seed=args.seed,
-                              time_scale=args.time_scale)
-        twin = RealtimeTwin(effects, rcfg, args.state, args.command_url, security)
+        rcfg = RealtimeConfig(seconds=seconds, release_height=height, seed=args.seed, time_scale=scale)
+        twin = _open("--command", lambda url, *a: RealtimeTwin(effects, rcfg, args.state, url, *a), args.command_url,
+                     security)
     else:
-        twin = SimVehicle(cfg, args.state, args.command_url, security)
-    print(f"twin: state -> {args.state}, commands <- {args.command_url}; waiting for the first command", flush=True)
+        twin = _open("--command", lambda url, *a: SimVehicle(cfg, args.state, url, *a), args.command_url, security)
+    print(f"twin: state -> {args.state}, commands <- {args.command_url} (bound {_bound(twin.rx)}); waiting for the "
+          "first command", flush=True)
     try:
         result = twin.run()
     finally:
@@ -238,18 +317,25 @@ def _twin(args: argparse.Namespace) -> int:
 
 
 def _keygen(args: argparse.Namespace) -> int:
+    from jugglerl.deploy.checks import check_output_file
     from jugglerl.deploy.security import write_key_file
 
-    print(f"wrote {write_key_file(args.out, overwrite=args.force)} (mode 0600); give this file to every end with --key")
+    path = check_output_file(args.out, "--out")
+    try:
+        written = write_key_file(path, overwrite=args.force)
+    except ValueError as exc:
+        raise ValueError(f"--out: {exc}") from None
+    print(f"wrote {written} (mode 0600); give this file to every end with --key")
     return 0
 
 
 def _plot(args: argparse.Namespace) -> int:
+    from jugglerl.deploy.checks import check_input_file, check_output_file
     from jugglerl.deploy.telemetry import plot_telemetry
 
-    if not args.telemetry.exists():
-        raise FileNotFoundError(f"telemetry file not found: {args.telemetry}")
-    print(f"wrote {plot_telemetry(args.telemetry, args.out)}")
+    telemetry = check_input_file(args.telemetry, "telemetry")
+    out = check_output_file(args.out, "--out")
+    print(f"wrote {plot_telemetry(telemetry, out)}")
     return 0
 
 
@@ -259,8 +345,19 @@ def _bench(args: argparse.Namespace) -> int:
     import torch
 
     from jugglerl.deploy import bench
+    from jugglerl.deploy.checks import check_input_file, check_int, check_number, check_output_file
     from jugglerl.deploy.realtime import set_realtime
 
+    seconds = check_number(args.seconds, "--seconds", 0.0, DAY_S, unit="s")
+    state_hz = check_number(args.state_hz, "--state-hz", 1.0, 10000.0, lo_open=False, unit="Hz")
+    check_int(args.repeats, "--repeats", 1, 100)
+    check_int(args.iters, "--iters", 1, 10_000_000)
+    check_int(args.realtime, "--realtime", 0, 99)
+    if args.policy is not None:
+        check_input_file(args.policy, "--policy")
+    if args.plot is not None:
+        check_output_file(args.plot, "--plot")
+    _check_json(args)
     torch.set_num_threads(1)
     set_realtime(args.realtime)  # children (senders, runtimes) inherit or set it themselves
     with tempfile.TemporaryDirectory() as tmp:
@@ -273,21 +370,20 @@ def _bench(args: argparse.Namespace) -> int:
         if args.what == "onnx":
             result = bench.bench_onnx(policy, iters=args.iters)
         elif args.what == "transport":
-            result = bench.bench_transport(seconds=args.seconds, rate_hz=args.state_hz, plot=args.plot,
-                                           realtime=args.realtime)
+            result = bench.bench_transport(seconds=seconds, rate_hz=state_hz, plot=args.plot, realtime=args.realtime)
         elif args.what == "closed-loop":
-            result = bench.bench_closed_loop(policy, seconds=args.seconds, repeats=args.repeats)
+            result = bench.bench_closed_loop(policy, seconds=seconds, repeats=args.repeats)
         elif args.what == "soak":
             from jugglerl.deploy.soak import bench_soak
 
-            result = bench_soak(policy, seconds=args.seconds, realtime=args.realtime)
+            result = bench_soak(policy, seconds=seconds, realtime=args.realtime)
         elif args.what == "loop":
-            result = bench.bench_loop(policy, seconds=args.seconds, rate_hz=args.state_hz, realtime=args.realtime)
+            result = bench.bench_loop(policy, seconds=seconds, rate_hz=state_hz, realtime=args.realtime)
         else:
             from jugglerl.estimation.sensor_sim import evaluate_ball_tracker, evaluate_drone_filter
 
-            result = {"bench": "estimation", "drone": evaluate_drone_filter(args.seconds),
-                      "ball": evaluate_ball_tracker(args.seconds)}
+            result = {"bench": "estimation", "drone": evaluate_drone_filter(seconds),
+                      "ball": evaluate_ball_tracker(seconds)}
     print(bench.format_result(result))
     if args.plot is not None and args.what == "transport":
         print(f"wrote {args.plot}")

@@ -16,20 +16,19 @@ Signing: given the pre-shared key (``--key``, 32 bytes), every message is MAVLin
 (pymavlink's ``MAVLinkSigning``: SHA-256 signature, 48-bit timestamp in 10 us units since
 2015-01-01, link id ``MavlinkSinkConfig.link_id``); the timestamp follows the wall clock (it is set to
 ``max(last + 1, now)`` before every message), so a receiver's replay guard accepts a restarted sink
-at once and refuses recorded messages.
+at once and refuses recorded messages. Give the flight controller the same key (PX4:
+``SETUP_SIGNING`` / the ``MAV_x_SIGN`` parameters; ArduPilot: Mission Planner's signing page) and make
+it reject unsigned messages; then only the key holder can command the vehicle.
 
 Numbers that reach the flight controller are bounded: ``max_thrust`` must be finite and put the
 hover thrust at a plausible fraction of it (``HOVER_FRACTION``, :func:`check_max_thrust`), thrust is
-clipped to [0, 1], body rates to +-``max_rate``, and a non-finite command is refused (ValueError). Give the flight controller the same key
-(PX4: ``SETUP_SIGNING`` / the ``MAV_x_SIGN`` parameters; ArduPilot: Mission Planner's signing page)
-and make it reject unsigned messages; then only the key holder can command the vehicle.
+clipped to [0, 1], body rates to +-``max_rate``, and a non-finite command is refused (ValueError).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import socket
 import time
 from dataclasses import dataclass, field
 
