@@ -26,8 +26,11 @@ class TelemetryWriter:
         self.path = Path(path)
         if self.path.is_dir():
             raise ValueError(f"telemetry path {self.path} is a directory; give a CSV file name")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("w", newline="")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = self.path.open("w", newline="")
+        except OSError as exc:
+            raise ValueError(f"telemetry path {self.path}: {exc.strerror or exc}") from None
         self._csv = csv.writer(self._file)
         self._csv.writerow(COLUMNS)
         self._flush_every = flush_every
@@ -45,16 +48,26 @@ class TelemetryWriter:
 
 
 def read_telemetry(path: Path) -> dict[str, np.ndarray]:
-    """Telemetry CSV -> column name -> array (float, NaN for empty cells; ``reason`` as strings)."""
-    with Path(path).open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    out: dict[str, np.ndarray] = {}
-    for c in COLUMNS:
-        vals = [r[c] for r in rows]
-        if c == "reason":
-            out[c] = np.array(vals, dtype=object)
-        else:
-            out[c] = np.array([float(v) if v != "" else np.nan for v in vals], dtype=float)
+    """Telemetry CSV -> column name -> array (float, NaN for empty cells; ``reason`` as strings); ValueError if
+    ``path`` is not a telemetry CSV (missing columns, non-numbers, not UTF-8 text)."""
+    try:
+        with Path(path).open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in COLUMNS if c not in (reader.fieldnames or ())]
+            if missing:
+                raise ValueError(f"no column {missing[0]!r}")
+            rows = list(reader)
+        out: dict[str, np.ndarray] = {}
+        for c in COLUMNS:
+            vals = [r[c] for r in rows]
+            if c == "reason":
+                out[c] = np.array(vals, dtype=object)
+            else:
+                out[c] = np.array([float(v) if v not in ("", None) else np.nan for v in vals], dtype=float)
+    except (UnicodeDecodeError, csv.Error, TypeError) as exc:
+        raise ValueError(f"{path}: not a telemetry CSV ({type(exc).__name__})") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: not a telemetry CSV ({exc})") from None
     return out
 
 
@@ -76,6 +89,8 @@ def plot_telemetry(path: Path, out: Path, nominal_period: float = 0.02) -> Path:
     import matplotlib.pyplot as plt
 
     t = read_telemetry(path)
+    if t["wake_s"].size == 0:
+        raise ValueError(f"{path}: telemetry CSV has no rows")
     time_s = t["wake_s"] - t["wake_s"][0]
     fig, ax = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
     ax[0].plot(time_s, (t["period_s"] - nominal_period) * 1e3, lw=0.8, label="period - nominal")
