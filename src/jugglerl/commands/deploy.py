@@ -50,7 +50,7 @@ def _security(args: argparse.Namespace):
     key = None
     if args.key is not None:
         try:
-            key = read_key_file(check_input_file(args.key, "--key"))
+            key = read_key_file(check_input_file(args.key, "--key", "key file"))
         except ValueError as exc:
             raise ValueError(f"--key: {exc}") from None
     return LinkSecurity(key, allow, max_clock_offset=offset / 1000.0)
@@ -221,10 +221,10 @@ def _run(args: argparse.Namespace) -> int:
     check_int(args.realtime, "--realtime", 0, 99)
     _endpoint(args.state, STATE_SOURCES, "--state", receiver=True)
     _endpoint(args.command_url, COMMAND_SINKS, "--command", receiver=False)
-    policy_path = check_input_file(args.policy, "--policy")
+    security = _security(args)
+    policy_path = check_input_file(args.policy, "--policy", "policy file")
     if args.telemetry is not None:
         check_output_file(args.telemetry, "--telemetry")
-    security = _security(args)
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds)
@@ -333,7 +333,7 @@ def _plot(args: argparse.Namespace) -> int:
     from jugglerl.deploy.checks import check_input_file, check_output_file
     from jugglerl.deploy.telemetry import plot_telemetry
 
-    telemetry = check_input_file(args.telemetry, "telemetry")
+    telemetry = check_input_file(args.telemetry, "telemetry", "telemetry file")
     out = check_output_file(args.out, "--out")
     print(f"wrote {plot_telemetry(telemetry, out)}")
     return 0
@@ -354,7 +354,7 @@ def _bench(args: argparse.Namespace) -> int:
     check_int(args.iters, "--iters", 1, 10_000_000)
     check_int(args.realtime, "--realtime", 0, 99)
     if args.policy is not None:
-        check_input_file(args.policy, "--policy")
+        check_input_file(args.policy, "--policy", "policy file")
     if args.plot is not None:
         check_output_file(args.plot, "--plot")
     _check_json(args)

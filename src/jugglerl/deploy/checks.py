@@ -69,12 +69,13 @@ def _stat(p: Path, flag: str, follow: bool = True) -> os.stat_result | None:
         raise ValueError(f"{flag} {str(p)!r}: {exc.strerror or exc}") from None
 
 
-def check_input_file(path: str | os.PathLike, flag: str) -> Path:
-    """``path`` if it names a readable regular file; FileNotFoundError if it does not exist."""
+def check_input_file(path: str | os.PathLike, flag: str, what: str = "file") -> Path:
+    """``path`` if it names a readable regular file; FileNotFoundError (``"{flag}: {what} not found"``) if it
+    does not exist."""
     p = _check_name(path, flag)
     st = _stat(p, flag)
     if st is None:
-        raise FileNotFoundError(f"{flag}: file not found: {p}")
+        raise FileNotFoundError(f"{flag}: {what} not found: {p}")
     if stat.S_ISDIR(st.st_mode):
         raise ValueError(f"{flag} {p} is a directory; give a file")
     if not stat.S_ISREG(st.st_mode):
