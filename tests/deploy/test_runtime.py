@@ -160,3 +160,23 @@ def test_batched_stream_observation_is_the_single_stream_observation_per_row():
             np.testing.assert_array_equal(got[j], want[0])
             seen += int(want[0, 24] > 0)
     assert seen > 10  # the bounce features were exercised
+
+
+def test_check_action_mapping_refuses_an_onnx_file_exported_for_other_constants():
+    import json
+    from types import SimpleNamespace
+
+    from jugglerl.deploy.runtime import check_action_mapping
+    from jugglerl.task.config import TaskConfig
+    from jugglerl.task.interface import action_mapping
+
+    task = TaskConfig.preset("real")
+    good = SimpleNamespace(path="p.onnx", meta={"action_mapping": json.dumps(action_mapping(task))})
+    check_action_mapping(good, task)
+    for key in ("thrust_max_acc", "mass", "rate_max"):
+        stored = {**action_mapping(task), key: action_mapping(task)[key] * 1.1}
+        bad = SimpleNamespace(path="p.onnx", meta={"action_mapping": json.dumps(stored)})
+        with pytest.raises(ValueError, match=f"action_mapping.{key} = "):
+            check_action_mapping(bad, task)
+    with pytest.raises(ValueError, match="action_mapping.thrust_max_acc = None"):
+        check_action_mapping(SimpleNamespace(path="p.onnx", meta={}), task)

@@ -149,9 +149,13 @@ def check_action_mapping(policy: OnnxPolicy, task: TaskConfig) -> None:
     """ValueError if the ONNX file's stored action mapping differs from ``task``'s."""
     import json
 
+    from jugglerl.task.interface import action_mapping
+
     stored = json.loads(policy.meta.get("action_mapping", "{}"))
-    want = {"thrust_max_acc": task.thrust_max_acc, "mass": task.sim.quad.mass, "rate_max": task.rate_max}
+    want = action_mapping(task)
     for k, v in want.items():
+        if k == "formula":
+            continue
         if k not in stored or not math.isclose(float(stored[k]), v, rel_tol=1e-9):
             raise ValueError(f"{policy.path}: action_mapping.{k} = {stored.get(k)} but preset "
                              f"{task.name!r} uses {v}; export the policy for this preset")
