@@ -1,4 +1,4 @@
-"""The one reader of the YAML files a user hands in: ``--params``, ``train --config``, ``--twin``.
+"""The one reader of the YAML files a user hands in: ``--params``, ``train --config``, ``--twin``, sweep grids.
 
 :func:`read_yaml_mapping` reads such a file with ``yaml.safe_load`` (plain data only, never Python
 objects) and refuses, with a one-line ValueError naming the file (FileNotFoundError when it is absent):
@@ -87,11 +87,12 @@ def parse_yaml_mapping(text: str, where: str, expected: str = "a mapping of KEY:
 def read_yaml_mapping(path: str | Path, what: str, expected: str = "a mapping of KEY: VALUE",
                       max_bytes: int = MAX_YAML_BYTES) -> dict | None:
     """Read the YAML file ``path`` as a dict (None when empty). ``what`` names the file in errors (e.g.
-    ``"params file"``): FileNotFoundError when absent, ValueError for anything refused (module docstring)."""
+    ``"params file"``; "" starts them with the path): FileNotFoundError when absent, ValueError for
+    anything refused (module docstring)."""
     path = Path(path)
-    where = f"{what} {path}"
+    where = f"{what} {path}" if what else str(path)
     if not path.exists():
-        raise FileNotFoundError(f"{what} not found: {path}")
+        raise FileNotFoundError(f"{what or 'file'} not found: {path}")
     if path.is_dir():
         raise ValueError(f"{where} is a directory; give a YAML file")
     if not path.is_file():

@@ -16,6 +16,8 @@ BAD_GRIDS = {
     "unknown preset": (TINY_GRID.replace("preset: real", "preset: rael"), "unknown preset 'rael'"),
     "empty axis": (TINY_GRID.split("axes:")[0] + "axes:\n  ablation: []\n", "axes.ablation: empty axis"),
     "malformed YAML": (TINY_GRID.replace("seeds: [0, 1]", "seeds: [0, 1"), "not valid YAML at line"),
+    "YAML alias": (TINY_GRID.replace("seeds: [0, 1]", "seeds: &s [0, 1]") + "again: *s\n",
+                   "YAML aliases (*s) are not allowed"),
     "typo'd task field": (TINY_GRID.replace("rewards.xy=0", "rewards.xyz=0"), "row 'w/o r_xy': task override"),
     "typo'd twin field": (TINY_GRID.replace("kind: baseline", "knd: baseline"),
                           "row 'w/o LCP': twin: unknown twin config field"),

@@ -264,25 +264,17 @@ def _type_name(tp: Any) -> str:
 
 
 def read_yaml_mapping(path: Path) -> dict:
-    """A YAML file whose top level is a mapping; ValueError / FileNotFoundError naming the file (and the
+    """A YAML file whose top level is a mapping, read by :func:`jugglerl.yaml_file.read_yaml_mapping` (at
+    most MAX_GRID_BYTES, UTF-8, no YAML aliases); ValueError / FileNotFoundError naming the file (and the
     line of a YAML error)."""
-    import yaml
+    from jugglerl import yaml_file
 
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"grid file not found: {path}")
-    if path.stat().st_size > MAX_GRID_BYTES:
-        raise ValueError(f"{path}: larger than {MAX_GRID_BYTES} bytes; a grid file is a few hundred lines")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not UTF-8 text") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = (getattr(exc, "problem", None) or str(exc)).replace("\n", " ")
-        raise ValueError(f"{path}: not valid YAML{where}: {problem}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping with keys {', '.join(GRID_KEYS)}")
+    expected = f"a mapping with keys {', '.join(GRID_KEYS)}"
+    data = yaml_file.read_yaml_mapping(path, "", expected, max_bytes=MAX_GRID_BYTES)
+    if data is None:
+        raise ValueError(f"{path}: expected {expected} (the file is empty)")
     return data
 
 
