@@ -194,11 +194,12 @@ def cached_result(plan: CellPlan) -> dict | None:
 
 
 def write_json_atomic(path: Path, data: object) -> None:
-    """Write ``data`` as JSON through a temporary file and a rename, so a reader never sees half a file."""
+    """Write ``data`` as JSON with the report cache's atomic write (temp file, fsync, rename): a reader
+    never sees half a file."""
+    from jugglerl.report.runner import write_atomic
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=2, default=float) + "\n")
 
 
 _DIE_WITH_PARENT = ("import ctypes, os, signal, sys\n"

@@ -14,7 +14,8 @@ tensors that are all finite (a NaN or inf weight, e.g. from a diverged run, is r
 Loading is safe: every ``.pt`` file is read with ``torch.load(weights_only=True)``, whose unpickler
 builds only tensors and plain data (dict, list, tuple, str, numbers, None) and refuses anything else,
 so a crafted checkpoint cannot run code; the metadata is written as JSON-compatible plain data and
-run configs are read with ``yaml.safe_load`` under size and alias limits (:func:`read_run_config`).
+run configs are read with :func:`jugglerl.yaml_file.read_yaml_mapping` (size, alias and depth limits;
+:func:`read_run_config`).
 """
 
 from __future__ import annotations
@@ -139,21 +140,10 @@ def safe_torch_load(path: Path, what: str = "checkpoint", device: str | torch.de
 def read_run_config(path: Path) -> dict:
     """A run's ``config.yaml``, checked: size-limited, no YAML aliases, and complete (the sections a
     resume or a training checkpoint needs). ValueError naming the problem."""
-    import yaml
+    from jugglerl.yaml_file import read_yaml_mapping
 
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"run config not found: {path}")
-    if path.stat().st_size > MAX_CONFIG_BYTES:
-        raise ValueError(f"{path}: {path.stat().st_size} bytes; a run config is at most {MAX_CONFIG_BYTES}")
-    text = path.read_text(errors="replace")
-    try:
-        events = list(yaml.parse(text, Loader=yaml.SafeLoader))
-        if any(isinstance(e, yaml.AliasEvent) for e in events):
-            raise ValueError(f"{path}: YAML aliases are not allowed in a run config")
-        meta = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not valid YAML (truncated?): {str(exc).splitlines()[0]}") from None
+    meta = read_yaml_mapping(path, "run config", max_bytes=MAX_CONFIG_BYTES)
     missing = [k for k in ("command", "seed", "train", "task") if not isinstance(meta, dict) or k not in meta]
     if not missing:
         missing = [f"train.{k}" for k in ("hidden_dims", "activation", "num_envs")
