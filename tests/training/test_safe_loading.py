@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 import pytest
 import torch
@@ -86,4 +87,14 @@ def test_run_config_is_checked_for_truncation_aliases_and_size(tmp_path):
         read_run_config(path)
     path.write_text("train: [unclosed\n")
     with pytest.raises(ValueError, match="not valid YAML"):
+        read_run_config(path)
+
+
+@pytest.mark.parametrize("case", ["billion-laughs", "2MB", "directory", "truncated"])
+def test_hostile_run_configs_are_refused_in_bounded_time_and_memory(tmp_path, case):
+    from tests.yaml_files import bad_yaml_files, bounded
+
+    path, message = bad_yaml_files(tmp_path, "train", "hidden_dims")[case]
+    message = "at most 1000000" if case == "2MB" else message
+    with bounded(), pytest.raises(ValueError, match=re.escape(message)):
         read_run_config(path)
