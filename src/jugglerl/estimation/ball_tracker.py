@@ -8,6 +8,11 @@ time ``t`` with the same flight model, so the state can be published at 200 Hz f
 :class:`BallTrackerBank` tracks N balls (row i = one ball, each with its own marker clock; calls name
 the rows they feed) with one batched :class:`BallKalmanFilter`; :class:`BallTracker` is one ball, a
 bank of one (the deployment's tracker), so the lockstep twin and ``deploy run`` share this code.
+
+Known mocap delay (``measurement_delay_s`` = d, ``estimation.delay``): a marker received at t was taken
+at t - d, so it is filtered as the marker of t - d (the tracker's clock ``t`` is the sample time) and
+the state published at t is the filtered state flown forward with the flight model (``estimate``,
+``extrapolate``), the delay included. d = 0 takes each marker at its receive time.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import numpy as np
 import torch
 
 from jugglerl.estimation.ball_filter import BallFilterConfig, BallKalmanFilter, ball_flight
+from jugglerl.estimation.delay import check_delay
 
 
 @dataclass(frozen=True)
@@ -31,19 +37,24 @@ class BallTrackerConfig:
     """Innovation norm (m) above which the filter restarts (a racket hit or a lost marker)."""
     max_gap: float = 0.1
     """A marker gap longer than this (s) restarts the filter."""
+    measurement_delay_s: float = 0.0
+    """Known mocap delay (sample time -> receive time), s, in [0, 0.2]: a marker received at t is
+    filtered at t - delay and the estimate flown forward (module docstring)."""
 
     def __post_init__(self) -> None:
         if not self.reset_gate > 0:
             raise ValueError(f"BallTrackerConfig.reset_gate must be > 0 m (got {self.reset_gate})")
         if not self.max_gap > 0:
             raise ValueError(f"BallTrackerConfig.max_gap must be > 0 s (got {self.max_gap})")
+        check_delay(self.measurement_delay_s, "BallTrackerConfig.measurement_delay_s")
 
 
 class BallTrackerBank:
     """N balls from mocap marker positions (see module docstring), float64 on the CPU.
 
-    Per row: ``t`` (N,) time of the last marker (NaN before one), ``resets`` (N,) filter restarts; the
-    filtered state is ``kf.pos`` / ``kf.vel`` (N, 3).
+    Per row: ``t`` (N,) sample time of the last marker (its receive time minus the measurement delay;
+    NaN before one), ``resets`` (N,) filter restarts; the filtered state (at ``t``) is ``kf.pos`` /
+    ``kf.vel`` (N, 3).
     """
 
     def __init__(self, n: int, cfg: BallTrackerConfig | None = None) -> None:
@@ -55,9 +66,12 @@ class BallTrackerBank:
         self.resets = np.zeros(n, dtype=np.int64)
 
     def marker(self, rows, t, pos: np.ndarray) -> None:
-        """Marker positions (k, 3, m, world) of distinct ``rows`` (k,) measured at times ``t`` (k,) s."""
+        """Marker positions (k, 3, m, world) of distinct ``rows`` (k,) received at times ``t`` (k,) s (taken
+        ``measurement_delay_s`` earlier)."""
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         t = np.broadcast_to(np.asarray(t, float), rows.shape).astype(float)
+        if self.cfg.measurement_delay_s:
+            t = t - self.cfg.measurement_delay_s
         pos = np.asarray(pos, float).reshape(-1, 3)
         t_last = self.t[rows]
         seen = ~np.isnan(t_last)
@@ -125,7 +139,7 @@ class BallTracker:
 
     @property
     def t(self) -> float | None:
-        """Time of the last marker, s (None before one)."""
+        """Sample time of the last marker, s (receive time minus the measurement delay; None before one)."""
         t = float(self.bank.t[0])
         return None if math.isnan(t) else t
 
@@ -135,7 +149,7 @@ class BallTracker:
         return int(self.bank.resets[0])
 
     def marker(self, t: float, pos: np.ndarray) -> None:
-        """Marker position (3, m, world) measured at time ``t`` (s)."""
+        """Marker position (3, m, world) received at time ``t`` (s)."""
         self.bank.marker(_ROW0, t, np.asarray(pos, float)[None])
 
     def snapshot(self) -> tuple[float, torch.Tensor, torch.Tensor]:

@@ -21,6 +21,14 @@ q_true = q (x) Exp(dtheta).
 
 The estimate (``pos``, ``vel``, ``quat``, ``omega``) is available after every call; the deployment
 publishes it at the IMU rate. Samples older than the filter time are ignored (counted).
+
+Known mocap delay (``measurement_delay_s`` = d > 0, ``estimation.delay``): a pose received at t was
+taken at t - d. The Kalman filter above then runs on a horizon delayed by d: IMU samples wait in a
+per-row queue and reach it once they are d older than the newest one, or when a pose arrives (those
+up to t - d first, then the pose is fused at t - d). The published estimate (``estimate``) is the
+filter's nominal state integrated forward through the queued IMU samples with the same integration
+(the newest IMU sample's time; the covariance stays on the delayed horizon). d = 0 fuses each pose
+at its receive time, with no queue.
 """
 
 from __future__ import annotations
@@ -29,6 +37,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from jugglerl.estimation.delay import SampleQueue, check_delay
 
 
 @dataclass(frozen=True)
@@ -59,11 +69,15 @@ class DroneFilterConfig:
     """Gravity magnitude, m/s^2."""
     max_dt: float = 0.05
     """Longest propagation step accepted, s (a longer gap re-initialises at the next mocap sample)."""
+    measurement_delay_s: float = 0.0
+    """Known mocap delay (sample time -> receive time), s, in [0, 0.2]: a pose received at t is fused
+    as the state at t - delay and the estimate predicted forward with the IMU (module docstring)."""
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
-            if name != "gravity" and not getattr(self, name) > 0:
+            if name not in ("gravity", "measurement_delay_s") and not getattr(self, name) > 0:
                 raise ValueError(f"DroneFilterConfig.{name} must be > 0 (got {getattr(self, name)})")
+        check_delay(self.measurement_delay_s, "DroneFilterConfig.measurement_delay_s")
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -139,6 +153,19 @@ _POSE = np.array([0, 1, 2, 6, 7, 8])
 """Error-state indices the mocap pose observes (position, attitude)."""
 
 
+def _integrate(p: np.ndarray, v: np.ndarray, q0: np.ndarray, f_b: np.ndarray, w_b: np.ndarray, d: np.ndarray,
+               g: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Nominal state (k, 3), (k, 3), (k, 4) integrated over (k, 1) ``d`` s with bias-corrected specific
+    force ``f_b`` and body rate ``w_b`` (k, 3) held; returns (p, v, q, R(q0), dq)."""
+    r = quat_matrix(q0)
+    a_w = (r @ f_b[..., None])[..., 0] + g
+    p = p + v * d + 0.5 * a_w * d * d
+    v = v + a_w * d
+    dq = quat_exp(w_b * d)
+    q = quat_mul(q0, dq)
+    return p, v, q / np.linalg.norm(q, axis=-1, keepdims=True), r, dq
+
+
 def _rows_times(rows, t, n: int) -> tuple[np.ndarray, np.ndarray]:
     rows = np.asarray(rows, dtype=np.int64).reshape(-1)
     return rows, np.broadcast_to(np.asarray(t, float), rows.shape).astype(float)
@@ -150,7 +177,8 @@ class DroneFilterBank:
     State per row: ``p``, ``v`` (N, 3), ``q`` (N, 4), ``b_a``, ``b_g`` (N, 3), ``cov`` (N, 15, 15), the
     filter time ``t`` (N,), ``initialised`` (N,) bool and ``ignored`` (N,) int. ``imu`` and ``mocap``
     take ``rows`` (k,) distinct row indices, times (k,) (or one time for all) and (k, ...) samples; each
-    row does exactly what a one-vehicle filter does with that sample.
+    row does exactly what a one-vehicle filter does with that sample. With a measurement delay these
+    arrays are the filter on the delayed horizon and ``estimate(rows)`` is the published state.
     """
 
     def __init__(self, n: int, cfg: DroneFilterConfig | None = None) -> None:
@@ -178,11 +206,44 @@ class DroneFilterBank:
                                         [c.gyro_sigma**2 / c.imu_rate] * 3, [c.accel_bias_walk**2] * 3,
                                         [c.gyro_bias_walk**2] * 3])
         self._rm = np.diag([c.mocap_pos_sigma**2] * 3 + [c.mocap_att_sigma**2] * 3)
+        self.delay = c.measurement_delay_s
+        self.queue: SampleQueue | None = None
+        """IMU samples (acc, gyro) of the last ``delay`` not yet fed to the filter (None without a delay)."""
+        if self.delay > 0:  # the samples of one delay at twice the nominal rate; more push the oldest out
+            self.queue = SampleQueue(n, int(math.ceil(2.0 * self.delay * c.imu_rate)) + 4, 6)
 
     @property
     def omega(self) -> np.ndarray:
         """(N, 3) body angular velocity, rad/s (last gyro sample minus the estimated bias; 0 before one)."""
         return np.where(self.has_imu[:, None], self.gyro - self.b_g, 0.0)
+
+    def estimate(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The published state of ``rows`` (k,): position (k, 3), velocity (k, 3), attitude (k, 4) and body
+        rate (k, 3), at the newest IMU sample. With a measurement delay: the filter's nominal state
+        integrated through the queued IMU samples as the filter will integrate them."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        p, v, q, om = self.p[rows], self.v[rows], self.q[rows], self.omega[rows]
+        if self.queue is None or not self.queue.count[rows].any():
+            return p, v, q, om
+        qu, c = self.queue, self.cfg
+        t, has = self.t[rows].copy(), self.has_imu[rows].copy()
+        acc, gyro = self.acc[rows].copy(), self.gyro[rows].copy()
+        b_a, b_g, live = self.b_a[rows], self.b_g[rows], self.initialised[rows].copy()
+        count = qu.count[rows]
+        for j in range(int(count.max())):  # what ``imu`` will do with each queued sample, nominal state only
+            s = np.flatnonzero(count > j)
+            tj, xj = qu.t[rows[s], j], qu.x[rows[s], j]
+            dt = tj - t[s]
+            live[s] &= dt <= c.max_dt
+            go = has[s] & live[s] & (dt > 0)  # the interval's mean of the held and the queued sample
+            g_ = s[go]
+            if g_.size:
+                f_b = 0.5 * (acc[g_] + xj[go, :3]) - b_a[g_]
+                w_b = 0.5 * (gyro[g_] + xj[go, 3:]) - b_g[g_]
+                p[g_], v[g_], q[g_], _, _ = _integrate(p[g_], v[g_], q[g_], f_b, w_b, dt[go][:, None], self._g)
+            t[s] = np.maximum(t[s], tj)
+            acc[s], gyro[s], has[s] = xj[:, :3], xj[:, 3:], True
+        return p, v, q, np.where(has[:, None], gyro - b_g, 0.0)
 
     def _initialise(self, rows: np.ndarray, t: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
         self.t[rows], self.p[rows], self.v[rows] = t, pos, 0.0
@@ -203,17 +264,10 @@ class DroneFilterBank:
                 return
         ix = slice(None) if rows.size == self.n and np.array_equal(rows, self._all) else rows  # all: views
         d = dt[:, None]
-        q0 = self.q[ix]
-        r = quat_matrix(q0)
         f_b = self.acc[ix] - self.b_a[ix]
         w_b = self.gyro[ix] - self.b_g[ix]
-        a_w = (r @ f_b[..., None])[..., 0] + self._g
-        v0 = self.v[ix]
-        self.p[ix] = self.p[ix] + v0 * d + 0.5 * a_w * d * d
-        self.v[ix] = v0 + a_w * d
-        dq = quat_exp(w_b * d)
-        q = quat_mul(q0, dq)
-        self.q[ix] = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        self.p[ix], self.v[ix], self.q[ix], r, dq = _integrate(self.p[ix], self.v[ix], self.q[ix], f_b, w_b, d,
+                                                               self._g)
         d3 = d[:, :, None]
         f = np.tile(_EYE15, (rows.size, 1, 1))
         f[:, 0:3, 3:6] = np.eye(3) * d3
@@ -230,6 +284,25 @@ class DroneFilterBank:
         """IMU samples of ``rows`` at times ``t`` (s): specific force (k, 3, m/s^2, body), body rate (k, 3, rad/s)."""
         rows, t = _rows_times(rows, t, self.n)
         acc, gyro = np.asarray(acc, float).reshape(-1, 3), np.asarray(gyro, float).reshape(-1, 3)
+        if self.queue is None:
+            self._imu(rows, t, acc, gyro)
+            return
+        old = t < np.maximum(self.t[rows], self.queue.newest(rows))
+        self.ignored[rows[old]] += 1
+        keep = ~old
+        rows, t = rows[keep], t[keep]
+        out_r, out_t, out_x = self.queue.push(rows, t, np.concatenate([acc[keep], gyro[keep]], axis=-1))
+        if out_r.size:  # a full queue: its oldest sample goes to the filter now
+            self._imu(out_r, out_t, out_x[:, :3], out_x[:, 3:])
+        self._release(rows, t - self.delay)
+
+    def _release(self, rows: np.ndarray, t: np.ndarray) -> None:
+        """Feed the filter the queued IMU samples of ``rows`` (k,) taken at or before ``t`` (k,) s, in order."""
+        for r, tj, xj in self.queue.pop_through(rows, t):
+            self._imu(r, tj, xj[:, :3], xj[:, 3:])
+
+    def _imu(self, rows: np.ndarray, t: np.ndarray, acc: np.ndarray, gyro: np.ndarray) -> None:
+        """The filter's IMU step (``imu`` on the filter's horizon)."""
         init = self.initialised[rows]
         old = init & (t < self.t[rows])
         self.ignored[rows[old]] += 1
@@ -249,9 +322,17 @@ class DroneFilterBank:
         self.t[rows[lost]] = t[lost]
 
     def mocap(self, rows, t, pos: np.ndarray, quat: np.ndarray) -> None:
-        """Mocap poses of ``rows`` at times ``t`` (s): positions (k, 3, m), attitude quaternions (k, 4, w x y z)."""
+        """Mocap poses of ``rows`` received at times ``t`` (s), taken ``measurement_delay_s`` earlier: positions
+        (k, 3, m), attitude quaternions (k, 4, w x y z)."""
         rows, t = _rows_times(rows, t, self.n)
         pos, quat = np.asarray(pos, float).reshape(-1, 3), np.asarray(quat, float).reshape(-1, 4)
+        if self.queue is not None:
+            t = t - self.delay
+            self._release(rows, t)
+        self._mocap(rows, t, pos, quat)
+
+    def _mocap(self, rows: np.ndarray, t: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
+        """The filter's pose update at the sample times ``t`` (k,)."""
         init = self.initialised[rows]
         if not init.all():
             self._initialise(rows[~init], t[~init], pos[~init], quat[~init])
@@ -297,7 +378,7 @@ class DroneKalmanFilter:
 
     @property
     def t(self) -> float:
-        """Filter time, s."""
+        """Filter time, s (the delayed horizon with a measurement delay)."""
         return float(self.bank.t[0])
 
     @property
@@ -305,25 +386,31 @@ class DroneKalmanFilter:
         """Samples older than the filter time (ignored)."""
         return int(self.bank.ignored[0])
 
+    def estimate(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(position (3,), velocity (3,), attitude (4,), body rate (3,)) at the newest IMU sample
+        (:meth:`DroneFilterBank.estimate`)."""
+        p, v, q, om = self.bank.estimate(_ROW0)
+        return p[0], v[0], q[0], om[0]
+
     @property
     def pos(self) -> np.ndarray:
-        """(3,) position, world, m."""
-        return self.bank.p[0].copy()
+        """(3,) position, world, m (the published estimate)."""
+        return self.estimate()[0]
 
     @property
     def vel(self) -> np.ndarray:
-        """(3,) velocity, world, m/s."""
-        return self.bank.v[0].copy()
+        """(3,) velocity, world, m/s (the published estimate)."""
+        return self.estimate()[1]
 
     @property
     def quat(self) -> np.ndarray:
-        """(4,) attitude (w, x, y, z), body->world."""
-        return self.bank.q[0].copy()
+        """(4,) attitude (w, x, y, z), body->world (the published estimate)."""
+        return self.estimate()[2]
 
     @property
     def omega(self) -> np.ndarray:
         """(3,) body angular velocity, rad/s (last gyro sample minus the estimated bias)."""
-        return self.bank.omega[0]
+        return self.estimate()[3]
 
     @property
     def b_a(self) -> np.ndarray:
@@ -345,5 +432,5 @@ class DroneKalmanFilter:
         self.bank.imu(_ROW0, t, np.asarray(acc, float)[None], np.asarray(gyro, float)[None])
 
     def mocap(self, t: float, pos: np.ndarray, quat: np.ndarray) -> None:
-        """Mocap pose at time ``t`` (s): position (3, m) and attitude quaternion (4, w x y z)."""
+        """Mocap pose received at time ``t`` (s): position (3, m) and attitude quaternion (4, w x y z)."""
         self.bank.mocap(_ROW0, t, np.asarray(pos, float)[None], np.asarray(quat, float)[None])
