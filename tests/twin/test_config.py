@@ -6,12 +6,14 @@ from jugglerl.twin.config import (
     BASELINE_LATENCY_QUANTILES_S,
     LCP_LATENCY_QUANTILES_S,
     TWIN_PRESETS,
+    SensingEffects,
     TwinConfig,
     dump_twin_config,
     load_twin,
     load_twin_config,
     sample_latency,
     twin_preset,
+    with_changes,
 )
 
 
@@ -35,9 +37,23 @@ def test_yaml_round_trip_and_overrides(tmp_path):
     assert cfg.trial_limit_s() == 100
 
 
+def test_estimator_mocap_delay_round_trip(tmp_path):
+    cfg = with_changes(twin_preset("paper"), sensing={"mocap_latency_s": 0.015, "estimator_mocap_delay_s": 0.015})
+    f = tmp_path / "t.yaml"
+    f.write_text(dump_twin_config(cfg))
+    assert load_twin_config(f) == cfg and load_twin_config(f).sensing.estimator_mocap_delay_s == 0.015
+    f.write_text("sensing: {mocap_latency_s: 0.015}\n")  # the estimators are told no delay unless set
+    assert load_twin_config(f).sensing.estimator_mocap_delay_s == 0.0
+    for bad in (-0.001, float("nan"), 0.25):
+        with pytest.raises(ValueError, match=r"^SensingEffects\.estimator_mocap_delay_s must be .*\[0, 0\.2\]"):
+            SensingEffects(estimator_mocap_delay_s=bad)
+
+
 @pytest.mark.parametrize("text, match", [("racket: {sweet_radiuss: 0.1}\n", "sweet_radiuss"),
                                          ("transport: {kind: tcp}\n", "TransportEffects.kind"),
-                                         ("battery: {thrust_sag: 0.9}\n", "thrust_sag")])
+                                         ("battery: {thrust_sag: 0.9}\n", "thrust_sag"),
+                                         ("sensing: {estimator_mocap_delay_s: 0.5}\n",
+                                          "SensingEffects.estimator_mocap_delay_s")])
 def test_yaml_errors_name_the_field(tmp_path, text, match):
     f = tmp_path / "bad.yaml"
     f.write_text(text)

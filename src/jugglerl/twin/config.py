@@ -141,7 +141,11 @@ class SensingEffects:
     ball_dropout: float = 0.02
     """Probability that a ball marker sample is lost (occlusion)."""
     mocap_latency_s: float = 0.0
-    """Mocap pipeline latency (sample time -> estimator), s."""
+    """Mocap pipeline latency (sample time -> estimator), s: the true one, the estimators' input is late by it."""
+    estimator_mocap_delay_s: float = 0.0
+    """Mocap delay the estimators are told, s, in [0, 0.2] (``measurement_delay_s`` of the drone filter and
+    the ball tracker, ``estimation.delay``): each sample is fused at its receive time minus this; set it
+    to the measured ``mocap_latency_s`` to compensate (0: fused at its receive time)."""
     accel_sigma: float = 0.05
     """Accelerometer noise std per sample, m/s^2."""
     gyro_sigma: float = 5e-3
@@ -160,6 +164,8 @@ class SensingEffects:
             _check(getattr(self, name) >= 0, f"SensingEffects.{name}", ">= 0", getattr(self, name))
         for name in ("mocap_dropout", "ball_dropout"):
             _check(0.0 <= getattr(self, name) < 1.0, f"SensingEffects.{name}", "in [0, 1)", getattr(self, name))
+        _check(0.0 <= self.estimator_mocap_delay_s <= 0.2, "SensingEffects.estimator_mocap_delay_s",
+               "a finite delay in [0, 0.2] s", self.estimator_mocap_delay_s)  # NaN and inf fail the comparison
 
 
 TRANSPORTS = ("lcp", "baseline")

@@ -6,12 +6,14 @@ Everything is batched over the trials (vehicle i = trial i): per physics sub-ste
 * samples the mocap (``mocap_rate``, per-trial clock phase) at the sample times that fall inside the
   sub-step, interpolating the true state linearly between the sub-step's ends (quaternions by
   normalised lerp), adds noise, drops samples with the dropout probabilities, and feeds the drone pose
-  and the ball marker to the deployment's filters (``estimation.drone_filter.DroneFilterBank`` and
+  and the ball marker, when received (sample time + ``mocap_latency_s``, in the sub-step of that time,
+  before its IMU sample; stamped with it, the filters told ``estimator_mocap_delay_s``), to the
+  deployment's filters (``estimation.drone_filter.DroneFilterBank`` and
   ``estimation.ball_tracker.BallTrackerBank``: per vehicle the code ``deploy.state_estimator`` runs for
   one vehicle);
 * samples the IMU at the sub-step end (specific force R^T (dv/dt - g) of the sub-step, body rates,
   noise and constant biases) and feeds it;
-* publishes the estimate stamped with the sub-step end (:class:`Published`: the drone filter's state and
+* publishes the estimate stamped with the sub-step end (:class:`Published`: the drone filter's estimate and
   the ball tracker's last filtered state; the ball is flown to the stamp when the state is read, as
   ``StateEstimator.snapshot(t).msg()`` does).
 
@@ -102,14 +104,15 @@ class SensorSuite:
         self.g = np.array([0.0, 0.0, -gravity])
         self.ba = np.asarray(cfg.accel_bias, float)
         self.bg = np.asarray(cfg.gyro_bias, float)
-        self.ball_cfg = with_noise(BallTrackerConfig(), max(cfg.ball_marker_sigma, 1e-5))
+        self.ball_cfg = with_noise(BallTrackerConfig(measurement_delay_s=cfg.estimator_mocap_delay_s),
+                                   max(cfg.ball_marker_sigma, 1e-5))
         self._last: tuple[SimState, np.ndarray] | None = None  # the last state and its values (the next prev)
         if not cfg.enabled:
             return
         dcfg = DroneFilterConfig(mocap_pos_sigma=max(cfg.mocap_pos_sigma, 1e-5),
                                  mocap_att_sigma=max(cfg.mocap_att_sigma, 1e-5),
                                  accel_sigma=max(cfg.accel_sigma, 1e-4), gyro_sigma=max(cfg.gyro_sigma, 1e-5),
-                                 imu_rate=1.0 / dt)
+                                 imu_rate=1.0 / dt, measurement_delay_s=cfg.estimator_mocap_delay_s)
         self.drone = DroneFilterBank(n, dcfg)
         self.ball = BallTrackerBank(n, self.ball_cfg)
         self.period = 1.0 / cfg.mocap_rate
@@ -118,6 +121,23 @@ class SensorSuite:
         self.imu_noise = VehicleStreams(seeds, 0x1A0, 6, normal=True)
         self.mocap_noise = VehicleStreams(seeds, 0x3C0, 9, normal=True)  # pose position, attitude, ball marker
         self.mocap_drop = VehicleStreams(seeds, 0xD20, 2, normal=False)  # pose, ball marker
+        self.in_transit: list[tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        """Mocap samples taken, not yet received (oldest first): (drone pose?, vehicles (k,), receive times
+        (k,), positions (k, 3), attitudes (k, 4) or None for ball markers)."""
+
+    def _receive(self, t1: float) -> None:
+        """Feed the filters, in the order taken, the mocap samples received by ``t1`` (before its IMU sample)."""
+        left = []
+        for is_pose, rows, t, pos, q in self.in_transit:
+            due = t <= t1
+            if due.any():
+                if is_pose:
+                    self.drone.mocap(rows[due], t[due], pos[due], q[due])
+                else:
+                    self.ball.marker(rows[due], t[due], pos[due])
+            if not due.all():
+                left.append((is_pose, rows[~due], t[~due], pos[~due], None if q is None else q[~due]))
+        self.in_transit = left
 
     def read(self, values: np.ndarray, ball_t: np.ndarray, t: np.ndarray) -> np.ndarray:
         """(k, 19) published states read at times ``t`` (k,): the ball flown from ``ball_t`` to ``t``."""
@@ -149,15 +169,16 @@ class SensorSuite:
             if pose.any():
                 q = true[pose, _QUAT] / np.linalg.norm(true[pose, _QUAT], axis=-1, keepdims=True)
                 q = quat_mul(q, quat_exp(c.mocap_att_sigma * z[pose, 3:6]))
-                self.drone.mocap(sampled[pose], ts[pose] + c.mocap_latency_s,
-                                 true[pose, _POS] + c.mocap_pos_sigma * z[pose, 0:3], q)
+                self.in_transit.append((True, sampled[pose], ts[pose] + c.mocap_latency_s,
+                                        true[pose, _POS] + c.mocap_pos_sigma * z[pose, 0:3], q))
             marker = u[:, 1] >= c.ball_dropout
             if marker.any():
-                self.ball.marker(sampled[marker], ts[marker] + c.mocap_latency_s,
-                                 true[marker, _BALL_POS] + c.ball_marker_sigma * z[marker, 6:9])
+                self.in_transit.append((False, sampled[marker], ts[marker] + c.mocap_latency_s,
+                                        true[marker, _BALL_POS] + c.ball_marker_sigma * z[marker, 6:9], None))
             self.next_mocap[sampled] = ts + self.period
             tm = self.next_mocap[active]
             due = tm <= t1
+        self._receive(t1)
         ba_ = b[active]
         rot = quat_matrix(ba_[:, _QUAT])
         acc = (ba_[:, _VEL] - a[active, _VEL]) / self.dt
@@ -167,9 +188,10 @@ class SensorSuite:
         self.drone.imu(active, t1, f, gyro)
         ready = self.drone.initialised[active] & ~np.isnan(self.ball.t[active])
         pub = active[ready]
-        d, kf = self.drone, self.ball.kf
-        values = np.concatenate([d.p[pub], d.q[pub], d.v[pub], d.omega[pub], kf.pos.numpy()[pub],
-                                 kf.vel.numpy()[pub]], axis=-1)  # the STATE_SLICES order
+        p, v, q, omega = self.drone.estimate(pub)
+        kf = self.ball.kf
+        values = np.concatenate([p, q, v, omega, kf.pos.numpy()[pub], kf.vel.numpy()[pub]],
+                                axis=-1)  # the STATE_SLICES order
         return Published(pub, values, self.ball.t[pub], t1, self)
 
 
