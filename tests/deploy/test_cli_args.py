@@ -237,3 +237,13 @@ def test_plot_refuses_a_file_that_is_not_telemetry(tmp_path, capsys):
         line = _fails_in_one_line(["deploy", "plot", str(bad), "--out", str(tmp_path / "p.png")], capsys, "t.csv",
                                   [tmp_path])
         assert "not a telemetry CSV" in line
+
+
+def test_estimator_mocap_delay_is_checked_and_needs_the_twin(files, capsys):
+    base = _base("twin", files)
+    for value in ("inf", "nan", "-1", "1e9", "201", ""):
+        _fails_in_one_line([*base, "--twin", "paper", f"--estimator-mocap-delay-ms={value}"], capsys,
+                           "--estimator-mocap-delay-ms", [files["dir"]])
+    line = _fails_in_one_line([*base, "--estimator-mocap-delay-ms=5"], capsys, "--estimator-mocap-delay-ms",
+                              [files["dir"]])
+    assert "needs --twin" in line

@@ -33,3 +33,14 @@ def test_estimated_state_travels_through_lcp_into_the_observation():
             est.ball_marker(t, b["meas"][i])
     assert len(errs) > 150
     assert np.sqrt(np.mean(np.square(errs))) < 0.03
+
+
+def test_a_known_mocap_delay_reaches_both_filters():
+    from jugglerl.estimation.ball_tracker import BallTrackerConfig
+    from jugglerl.estimation.drone_filter import DroneFilterConfig
+
+    est = StateEstimator(mocap_delay_s=0.015)
+    assert est.drone.cfg.measurement_delay_s == 0.015 and est.ball.cfg.measurement_delay_s == 0.015
+    kept = StateEstimator(DroneFilterConfig(measurement_delay_s=0.01), BallTrackerConfig())
+    assert kept.drone.cfg.measurement_delay_s == 0.01 and kept.ball.cfg.measurement_delay_s == 0.0
+    assert StateEstimator().drone.cfg.measurement_delay_s == 0.0

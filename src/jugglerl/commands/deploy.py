@@ -142,6 +142,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="run the sim-to-real twin (racket, airframe, battery, sensors + deployment estimators; "
                         "docs/twin.md) from this twin preset (paper, ideal) or YAML file, and send the estimated "
                         "state; default: the plain simulator sending the true state")
+    t.add_argument("--estimator-mocap-delay-ms", type=float, default=None, metavar="MS",
+                   help="--twin: the mocap delay the twin's estimators compensate (fuse each sample at the time it "
+                        "was taken), ms in [0, 200]; the true delay is the twin config's sensing.mocap_latency_s "
+                        "(default: the twin config's sensing.estimator_mocap_delay_s)")
     t.add_argument("--seed", type=int, default=0, help="--twin: seed of the trial, in [0, 2^32) (default 0)")
     t.add_argument("--time-scale", type=float, default=1.0,
                    help="--twin: simulated s per wall-clock s, in (0, 1] (default 1, real time; e.g. 0.5 on a slow "
@@ -287,6 +291,11 @@ def _twin(args: argparse.Namespace) -> int:
 
         if args.twin not in TWIN_PRESETS:
             check_input_file(args.twin, "--twin")
+    if args.estimator_mocap_delay_ms is not None:
+        if args.twin is None:
+            raise ValueError("--estimator-mocap-delay-ms needs --twin (the plain simulator sends the true state)")
+        check_number(args.estimator_mocap_delay_ms, "--estimator-mocap-delay-ms", 0.0, 200.0, lo_open=False,
+                     unit="ms")
     security = _security(args)
     torch.set_num_threads(1)
     cfg = SimVehicleConfig(preset=args.preset, seconds=seconds, release_height=height)
@@ -298,6 +307,9 @@ def _twin(args: argparse.Namespace) -> int:
         from jugglerl.twin.realtime import RealtimeConfig, RealtimeTwin
 
         effects = load_twin(args.twin)
+        if args.estimator_mocap_delay_ms is not None:
+            effects = replace(effects, sensing=replace(effects.sensing,
+                                                       estimator_mocap_delay_s=args.estimator_mocap_delay_ms * 1e-3))
         if args.preset != "real":
             effects = replace(effects, task_preset=args.preset)
         rcfg = RealtimeConfig(seconds=seconds, release_height=height, seed=args.seed, time_scale=scale)

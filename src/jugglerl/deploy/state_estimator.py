@@ -8,6 +8,8 @@ Runs where the sensors arrive (the companion computer or the mocap PC): feed it 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from jugglerl.deploy.lcp import StateMsg
@@ -18,7 +20,13 @@ from jugglerl.estimation.drone_filter import DroneFilterConfig, DroneKalmanFilte
 class StateEstimator:
     """Both estimators behind one interface (see module docstring)."""
 
-    def __init__(self, drone_cfg: DroneFilterConfig | None = None, ball_cfg: BallTrackerConfig | None = None) -> None:
+    def __init__(self, drone_cfg: DroneFilterConfig | None = None, ball_cfg: BallTrackerConfig | None = None,
+                 mocap_delay_s: float | None = None) -> None:
+        """``mocap_delay_s``: the lab's measured mocap latency (s, the ``measurement_delay_s`` of both
+        filters, which then fuse each pose / marker at the time it was taken); None keeps the configs'."""
+        if mocap_delay_s is not None:
+            drone_cfg = replace(drone_cfg or DroneFilterConfig(), measurement_delay_s=mocap_delay_s)
+            ball_cfg = replace(ball_cfg or BallTrackerConfig(), measurement_delay_s=mocap_delay_s)
         self.drone = DroneKalmanFilter(drone_cfg)
         self.ball = BallTracker(ball_cfg)
 
@@ -48,9 +56,8 @@ class StateEstimator:
         ``msg()``), or None before both estimators have data."""
         if not self.ready:
             return None
-        d = self.drone
-        return StateSnapshot(t, (d.pos, d.quat, d.vel, d.omega), self.ball,
-                             self.ball.snapshot())
+        p, v, q, om = self.drone.estimate()
+        return StateSnapshot(t, (p, q, v, om), self.ball, self.ball.snapshot())
 
 
 class StateSnapshot:
