@@ -50,7 +50,7 @@ def make_task(
     values (each switches its randomisation off), then dotted ``overrides`` (``"rewards.xy=0"``).
 
     release_height: fixed ball release height, m (inside ``ball_z_bounds``); restitution: fixed
-    sweet-spot restitution; ball_mass: fixed ball mass, kg.
+    sweet-spot restitution, in [0, 1]; ball_mass: fixed ball mass, kg, below the drone's mass.
     """
     from jugglerl.params import BallParams, RacketParams
 
@@ -67,9 +67,14 @@ def make_task(
         task = replace(task, release_height=release_height)
         dr = replace(dr, ball_z=())
     if restitution is not None:
+        if not 0.0 <= restitution <= 1.0:  # also NaN
+            raise ValueError(f"restitution (--restitution) must be in [0, 1] (got {restitution})")
         sim = replace(sim, racket=RacketParams(**{**sim.racket.__dict__, "e_sweet": restitution}))
         dr = replace(dr, restitution=())
     if ball_mass is not None:
+        if not 0.0 < ball_mass < sim.quad.mass:  # also NaN and inf
+            raise ValueError(f"ball_mass (--ball-mass) must be in (0, {sim.quad.mass:g}) kg, lighter than the drone "
+                             f"(got {ball_mass})")
         sim = replace(sim, ball=BallParams(**{**sim.ball.__dict__, "mass": ball_mass}))
         dr = replace(dr, ball_mass=())
     task = replace(task, sim=sim, dr=dr)

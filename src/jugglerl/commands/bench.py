@@ -23,12 +23,26 @@ from jugglerl.commands.options import (
     add_device_arg,
     add_json_arg,
     add_no_progress_arg,
+    check_count,
+    check_output_file,
+    check_seed,
     check_threads,
     progress_enabled,
     write_json,
 )
 
 MODES = ("eager", "compiled", "packed")  # = jugglerl.physics.bench.MODES (not imported: keeps --help fast)
+
+MAX_ENVS = 10_000_000
+"""Largest --envs batch (memory is checked as well, ``jugglerl.devices.check_memory``)."""
+MAX_REPEATS = 1000
+"""Most timed --repeats per configuration."""
+MAX_STEPS = 100_000
+"""Most --steps (control steps) per repeat, and most --warmup-steps."""
+MAX_ITERATIONS = 10_000
+"""Most --iterations per round and --warmup-iterations (--train, --sb3)."""
+MAX_SB3_SINGLE = 1024
+"""Most single envs in the --sb3 DummyVecEnv (each is a Python object stepped one by one)."""
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="simulator throughput (env-steps/s) and peak memory",
@@ -96,22 +110,28 @@ def _log(msg: str) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.devices import resolve_device
+    from jugglerl.devices import ENV_BYTES, check_memory, resolve_device
     from jugglerl.params import SimParams
     from jugglerl.physics.bench import bench_step
 
-    if args.envs is not None and any(n < 1 for n in args.envs):
-        raise ValueError(f"--envs must be positive integers (got {args.envs})")
+    check_output_file(args.json, "--json", stdout_ok=True)
+    for n in args.envs or []:
+        check_count(n, "--envs", 1, MAX_ENVS)
     if args.train + args.mbpp + args.sb3 > 1:
         raise ValueError("--train, --mbpp and --sb3 are different benchmarks: give one")
     if args.repeats is None:
         args.repeats = 50 if args.mbpp else 3 if args.train or args.sb3 else 5
-    if args.repeats < 1:
-        raise ValueError(f"--repeats must be >= 1 (got {args.repeats})")
+    check_count(args.repeats, "--repeats", 1, MAX_REPEATS)
     if args.threads is not None:
         check_threads(args.threads)
-    if args.steps is not None and args.steps < 1:
-        raise ValueError(f"--steps must be >= 1 (omit it for automatic) (got {args.steps})")
+    check_count(args.steps, "--steps", 1, MAX_STEPS)
+    check_seed(args.seed)
+    check_count(args.warmup_steps, "--warmup-steps", 0, MAX_STEPS)
+    check_count(args.iterations, "--iterations", 1, MAX_ITERATIONS)
+    check_count(args.warmup_iterations, "--warmup-iterations", 0, MAX_ITERATIONS)
+    check_count(args.sb3_single, "--sb3-single", 0, MAX_SB3_SINGLE)
+    _check_train_flags(args)
+    check_memory(max(args.envs or [1]), ENV_BYTES, resolve_device(args.device), "--envs")
     if args.train:
         return _run_train(args)
     if args.sb3:
@@ -150,6 +170,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_train_flags(args: argparse.Namespace) -> None:
+    """ValueError for a --profile, --set or --variant that TrainConfig does not take (checked whichever
+    benchmark runs)."""
+    from dataclasses import replace
+
+    from jugglerl.overrides import parse_fields
+    from jugglerl.training.config import PROFILES, TrainConfig
+
+    if args.profile not in PROFILES:
+        raise ValueError(f"--profile {args.profile!r}: valid profiles: {', '.join(PROFILES)}")
+    cfg = TrainConfig.from_profile(args.profile, **parse_fields(TrainConfig, args.set, "--set"))
+    for spec in args.variant:
+        items = [x for x in spec.split(";") if x]
+        if not items:
+            raise ValueError(f"--variant {spec!r}: expected FIELD=VALUE[;FIELD=VALUE]")
+        replace(cfg, **parse_fields(TrainConfig, items, "--variant"))
+
+
 def _write_json(path: str | None, records: list[dict]) -> None:
     """Write the records without their private ``_`` keys (no-op when ``path`` is None; '-': stdout)."""
     write_json(path, [{k: v for k, v in rec.items() if not k.startswith("_")} for rec in records])
@@ -184,10 +222,6 @@ def _run_sb3(args: argparse.Namespace) -> int:
     from jugglerl.adapters.sb3_bench import SB3BenchConfig, bench_sb3, require_sb3
     from jugglerl.devices import resolve_device
 
-    if args.iterations < 1:
-        raise ValueError(f"--iterations must be >= 1 (got {args.iterations})")
-    if args.sb3_single < 0:
-        raise ValueError(f"--sb3-single must be >= 0 (got {args.sb3_single})")
     require_sb3()
     global _quiet
     _quiet = not progress_enabled(args)
@@ -213,11 +247,9 @@ def _run_train(args: argparse.Namespace) -> int:
 
     from jugglerl.devices import resolve_device
     from jugglerl.overrides import parse_fields
-    from jugglerl.training.config import PROFILES, TrainConfig
+    from jugglerl.training.config import TrainConfig
     from jugglerl.training.throughput import Variant, baseline_variant, measure_training
 
-    if args.profile not in PROFILES:
-        raise ValueError(f"--profile {args.profile!r}: valid profiles: {', '.join(PROFILES)}")
     if args.envs is not None and len(args.envs) != 1:
         raise ValueError(f"--train takes one --envs value (got {args.envs})")
     overrides = parse_fields(TrainConfig, args.set, "--set")

@@ -9,13 +9,23 @@ import sys
 from pathlib import Path
 
 from jugglerl.commands.options import (
+    MAX_EPISODES,
+    MAX_SECONDS,
     add_device_arg,
     add_mbpp_args,
     add_no_progress_arg,
     add_policy_args,
     add_threads_arg,
+    check_checkpoint,
+    check_controller_args,
+    check_count,
+    check_output_dir,
+    check_range,
+    check_seed,
+    check_target_apex,
     check_threads,
     controller_options,
+    path_arg,
     progress_enabled,
 )
 from jugglerl.registry import CONTROLLERS, make_controller, make_task
@@ -50,7 +60,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_threads_arg(p)
     add_no_progress_arg(p)
     add_mbpp_args(p)
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=path_arg, default=None,
                    help="output FOLDER for results.json, table.md and the PNG (default runs/compare_<what>)")
     return p
 
@@ -58,17 +68,28 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.devices import resolve_device
+    from jugglerl.devices import ENV_BYTES, check_memory, resolve_device
     from jugglerl.evaluation.compare import compare_sweep, restitution_release_height, sweep_table
     from jugglerl.evaluation.evaluate import evaluate
     from jugglerl.evaluation.feasibility import racket_speed_share, restitution_floor
     from jugglerl.viz.compare import plot_heights
 
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1 (got {args.episodes})")
+    out = args.out or Path("runs") / f"compare_{args.what}"
+    check_output_dir(out, "--out")
+    check_count(args.episodes, "--episodes", 1, MAX_EPISODES)
+    check_range(args.seconds, "--seconds", 0.0, MAX_SECONDS, low_open=True, unit="s")
+    check_seed(args.seed)
+    check_controller_args(args)
+    check_checkpoint(args.checkpoint)
+    for e in args.restitutions:
+        check_range(e, "--restitutions", 0.0, 1.0)
     check_threads(args.threads)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
+    check_memory(args.episodes, ENV_BYTES, device, "--episodes")
+    for value in [*(args.heights if args.what == "heights" else []), args.release_height]:
+        task = make_task(args.preset, args.params, release_height=value)  # every release height, up front
+        check_target_apex(args.mbpp_target_apex, task)
 
     options = controller_options(args)
 
@@ -90,9 +111,6 @@ def run(args: argparse.Namespace) -> int:
                             variable="release_height")
         png_name = "heights.png"
     else:
-        for e in args.restitutions:
-            if not 0.0 <= e <= 1.0:
-                raise ValueError(f"--restitutions must lie in [0, 1] (got {e})")
         if args.release_height is None:
             args.release_height = restitution_release_height(args.preset)
         task = make_task(args.preset, args.params, release_height=args.release_height)  # validates both up front
@@ -106,7 +124,6 @@ def run(args: argparse.Namespace) -> int:
         cmp.limits = {"restitution_floor": restitution_floor(task).e_min,
                       "racket_speed_share": [racket_speed_share(task, e) for e in args.restitutions]}
         png_name = "restitution.png"
-    out = args.out or Path("runs") / f"compare_{args.what}"
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(cmp.to_dict(), indent=2) + "\n")
     table = sweep_table(cmp)

@@ -6,17 +6,26 @@ baseline (``jugglerl.baseline``) through the same loop."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from jugglerl.commands.options import (
+    MAX_EPISODES,
+    MAX_SECONDS,
     add_device_arg,
     add_json_arg,
     add_mbpp_args,
     add_no_progress_arg,
     add_policy_args,
     add_threads_arg,
+    check_checkpoint,
+    check_controller_args,
+    check_count,
+    check_output_file,
+    check_range,
+    check_seed,
+    check_target_apex,
     check_threads,
     controller_options,
+    path_arg,
     progress_enabled,
     write_json,
 )
@@ -46,7 +55,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="also print lost episodes by release condition (ball offset from the drone, drop height)")
     add_threads_arg(p)
     add_no_progress_arg(p)
-    p.add_argument("--html", type=Path, default=None, metavar="FILE",
+    p.add_argument("--html", type=path_arg, default=None, metavar="FILE",
                    help="also write a 3-D replay page of the episodes chosen by --pick (re-runs the same "
                         "episodes with recording: about twice the time; default: none)")
     p.add_argument("--pick", nargs="+", default=["best", "failed"], metavar="WHICH",
@@ -67,11 +76,20 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.devices import ENV_BYTES, check_memory, resolve_device
     from jugglerl.evaluation.evaluate import evaluate, format_result, losses_by_start
 
+    check_output_file(args.json, "--json", stdout_ok=True)
+    check_output_file(args.html, "--html")
+    check_count(args.episodes, "--episodes", 1, MAX_EPISODES)
+    check_range(args.seconds, "--seconds", 0.0, MAX_SECONDS, low_open=True, unit="s")
+    check_seed(args.seed)
+    check_picks(args.pick, args.episodes)
+    check_controller_args(args)
+    check_checkpoint(args.checkpoint)
     check_threads(args.threads)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     check_memory(args.episodes, ENV_BYTES, device, "--episodes")  # before any controller allocates them
     task = make_task(args.preset, args.params, args.release_height, args.restitution, args.ball_mass)
+    check_target_apex(args.mbpp_target_apex, task)
     controller, name = make_controller(args.controller, task, args.episodes, device, controller_options(args))
     result = evaluate(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
                       device=device, progress=progress_enabled(args))
@@ -91,13 +109,28 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+PICK_WORDS = ("best", "worst", "failed", "median")
+"""The --pick words (``jugglerl.viz.html_viewer.pick_episodes``); any other pick is an episode number."""
+
+
+def check_picks(picks: list[str], episodes: int) -> None:
+    """ValueError unless every --pick is one of PICK_WORDS or an episode number in 0..episodes-1."""
+    for p in picks:
+        if p in PICK_WORDS:
+            continue
+        try:
+            idx = int(p)
+        except ValueError:
+            raise ValueError(f"--pick {p!r}: use {', '.join(PICK_WORDS)} or an episode number") from None
+        if not 0 <= idx < episodes:
+            raise ValueError(f"--pick {idx}: episode numbers are 0..{episodes - 1} (--episodes {episodes})")
+
+
 def write_eval_viewer(args: argparse.Namespace, task, device, result, name: str) -> None:
     """Record the evaluated episodes again (same env, seed and loop) and write the --pick ones as a page."""
     from jugglerl.viz.html_viewer import ViewerGeometry, default_label, pick_episodes, write_viewer
     from jugglerl.viz.trajectory import rollout_batch
 
-    if args.html.is_dir():
-        raise ValueError(f"--html {args.html} is a folder; give an .html file name")
     controller, _ = make_controller(args.controller, task, args.episodes, device, controller_options(args))
     trajs = rollout_batch(controller, task, episodes=args.episodes, seconds=args.seconds, seed=args.seed,
                           device=device, progress=progress_enabled(args))

@@ -7,10 +7,28 @@ import json
 import sys
 from pathlib import Path
 
-from jugglerl.commands.options import add_json_arg, add_no_progress_arg, progress_enabled, write_json
+from jugglerl.commands.options import (
+    MAX_SECONDS,
+    add_json_arg,
+    add_no_progress_arg,
+    check_checkpoint,
+    check_count,
+    check_output_dir,
+    check_output_file,
+    check_range,
+    check_seed,
+    check_text,
+    path_arg,
+    progress_enabled,
+    write_json,
+)
 
 EXPERIMENT_NAMES = ("real-world", "baseline", "light-ball", "lcp", "behaviour")
 """= jugglerl.twin.experiments.EXPERIMENTS (not imported: that loads torch, and --help stays fast; a test
+keeps the two equal)."""
+
+MAX_TRIALS = 10_000
+"""= jugglerl.twin.experiments.MAX_TRIALS, most trials per setting (checked before the twin loads; a test
 keeps the two equal)."""
 
 
@@ -33,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--cap", type=float, default=None,
                    help="trial cap in s of simulated flight (default: the twin config's, 600 s; the battery "
                         "ends trials at 360 s)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=path_arg, default=None,
                    help="output FOLDER for NAME.json, NAME.md and the plots (default runs/experiments/NAME)")
     add_json_arg(p, "the result (also written to --out)")
     add_no_progress_arg(p)
@@ -50,14 +68,19 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.twin.experiments import ExperimentConfig, markdown, run_experiment
     from jugglerl.twin.plots import plot_behaviour, plot_trials
 
+    out = args.out or Path("runs/experiments") / args.name
+    check_output_dir(out, "--out")
+    check_output_file(args.json, "--json", stdout_ok=True)
+    check_count(args.trials, "--trials", 1, MAX_TRIALS)
+    check_seed(args.seed)
+    check_range(args.cap, "--cap", 0.0, MAX_SECONDS, low_open=True, unit="s")
+    check_checkpoint(args.policy)
+    check_text(args.twin, "--twin")
     torch.set_num_threads(1)
     twin = load_twin(args.twin)
     if args.cap is not None:
-        if not args.cap > 0:
-            raise ValueError(f"--cap must be > 0 s (got {args.cap})")
         twin = replace(twin, trial_cap_s=args.cap)
     cfg = ExperimentConfig(trials=args.trials, seed=args.seed, policy=args.policy)
-    out = args.out or Path("runs/experiments") / args.name
     out.mkdir(parents=True, exist_ok=True)
 
     def progress(setting: str, e: dict) -> None:

@@ -4,9 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from jugglerl.commands.options import add_policy_args
+from jugglerl.commands.options import (
+    add_policy_args,
+    check_checkpoint,
+    check_count,
+    check_input_file,
+    check_output_file,
+    path_arg,
+)
+
+MAX_CHECK = 1_000_000
+"""Most random observations --check compares (a million takes seconds; more only costs memory)."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -15,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "observation normaliser and mean action inside, pinned opset, metadata "
                                    "(observation layout, action mapping, training config hash).")
     add_policy_args(p)
-    p.add_argument("--out", type=Path, required=True, help="output .onnx FILE")
+    p.add_argument("--out", type=path_arg, required=True, help="output .onnx FILE")
     p.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")
     p.add_argument("--check", type=int, default=1000,
                    help="compare onnxruntime with torch on this many random observations (0: skip; default 1000)")
@@ -29,9 +38,11 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.deploy.export import ExportConfig, OnnxPolicy, export_onnx
     from jugglerl.training.checkpoints import load_policy
 
+    check_output_file(args.out, "--out")
+    check_checkpoint(args.checkpoint)
+    check_input_file(args.params, "--params")
+    check_count(args.check, "--check", 0, MAX_CHECK)
     torch.set_num_threads(1)
-    if args.check < 0:
-        raise ValueError(f"--check must be >= 0 observations (0: skip) (got {args.check})")
     meta = export_onnx(args.checkpoint, args.out, preset=args.preset, cfg=ExportConfig(opset=args.opset))
     print(f"wrote {args.out} (opset {args.opset}, preset {meta['preset']}, "
           f"train config {meta['train_config_hash'][:12]})")

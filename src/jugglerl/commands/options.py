@@ -8,8 +8,12 @@ imported while ``jugglerl --help`` builds its parsers, so it imports nothing hea
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
@@ -26,6 +30,18 @@ PRESET_NAMES = ("paper-sim", "real", "twin")
 
 JSON_STDOUT = "-"
 """``--json -``: the JSON goes to standard output and the command's human-readable text to stderr."""
+
+SEED_MAX = 2**32 - 1
+"""Largest --seed: seeds are 0 .. 2**32 - 1 (numpy's and torch's generators both take that range)."""
+
+MAX_SECONDS = 3600.0
+"""Longest episode or trial a command simulates, s (one hour of flight; the paper's episodes are 60 s)."""
+
+MAX_EPISODES = 1_000_000
+"""Most episodes (parallel envs) one evaluation runs; memory is checked as well (``jugglerl.devices``)."""
+
+MAX_MOCAP_SIGMA = 1.0
+"""Largest --mocap-sigma, m (noise larger than the workspace carries no position)."""
 
 _json_stream: TextIO | None = None
 """Where ``write_json(JSON_STDOUT, ...)`` writes: the real stdout, saved by :func:`json_to_stdout`."""
@@ -62,7 +78,7 @@ def add_preset_arg(p: argparse.ArgumentParser, default: str | None = "real", non
 
 def add_params_arg(p: argparse.ArgumentParser) -> None:
     """The --params FILE flag shared by every command that builds a task (train, eval, play)."""
-    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+    p.add_argument("--params", type=path_arg, default=None, metavar="FILE",
                    help="YAML parameter file (e.g. from 'jugglerl sysid'); replaces the preset's physical "
                         "parameters (see docs/sysid.md) (default: none, the preset's own)")
 
@@ -85,6 +101,22 @@ def add_mbpp_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mbpp-target-apex", type=float, default=None, metavar="Z",
                    help="MBPP: apex height of the ball to aim for, m, inside the apex window "
                         "(default: the window's centre)")
+
+
+def check_controller_args(args: argparse.Namespace) -> None:
+    """ValueError for an MBPP flag outside its range (checked whichever controller runs): --mocap-sigma in
+    [0, MAX_MOCAP_SIGMA] m, --mbpp-target-apex finite (:func:`check_target_apex` checks the window)."""
+    check_range(args.mocap_sigma, "--mocap-sigma", 0.0, MAX_MOCAP_SIGMA, unit="m")
+    check_range(args.mbpp_target_apex, "--mbpp-target-apex", -math.inf, math.inf, unit="m")
+
+
+def check_target_apex(apex: float | None, task: object) -> None:
+    """ValueError unless --mbpp-target-apex (if given) lies in ``task.apex_window``."""
+    if apex is None:
+        return
+    lo, hi = task.apex_window
+    if not lo <= apex <= hi:
+        raise ValueError(f"--mbpp-target-apex must lie in the task's apex window [{lo:g}, {hi:g}] m (got {apex})")
 
 
 def controller_options(args: argparse.Namespace) -> ControllerOptions:
@@ -129,11 +161,13 @@ def set_json_stream(stream: TextIO | None) -> None:
 def write_json(path: str | Path | None, data: object) -> None:
     """Write ``data`` as indented JSON to ``path``; ``'-'`` writes to stdout; ``None`` writes nothing.
 
-    A "wrote FILE" note follows on stdout (which is stderr under ``--json -``, see ``jugglerl.cli``).
+    The text is valid JSON: a NaN or infinity (a metric with no sample, such as the apex error of an
+    evaluation without a hit) is written as ``null`` (:func:`json_safe`). A "wrote FILE" note follows on
+    stdout (which is stderr under ``--json -``, see ``jugglerl.cli``).
     """
     if path is None:
         return
-    text = json.dumps(data, indent=2) + "\n"
+    text = json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n"
     if str(path) == JSON_STDOUT:
         stream = _json_stream or sys.stdout
         stream.write(text)
@@ -143,3 +177,186 @@ def write_json(path: str | Path | None, data: object) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     print(f"wrote {path}")
+
+
+# --- argument checks: every command runs them at the top of run(), before any work -----------------
+def path_arg(text: str) -> Path:
+    """argparse ``type=`` of every path flag: a :class:`Path`, but not from '' (``Path('')`` is the current
+    folder, so an empty ``--out ''`` would otherwise write there)."""
+    if not text:
+        raise argparse.ArgumentTypeError("the path must not be empty")
+    return Path(text)
+
+
+def show_path(path: str | Path, limit: int = 80) -> str:
+    """``path`` for an error message: escapes for bytes that are not UTF-8, and at most ``limit`` characters."""
+    text = str(path).encode("utf-8", "backslashreplace").decode("utf-8")
+    return text if len(text) <= limit else f"{text[:limit // 2]}...{text[-limit // 4:]} ({len(text)} characters)"
+
+
+def check_range(value: float | None, flag: str, low: float, high: float, *, low_open: bool = False,
+                unit: str = "") -> None:
+    """ValueError unless ``value`` is a finite number in [low, high] ((low, high] with ``low_open``);
+    None (flag not given) passes."""
+    if value is None:
+        return
+    inside = low < value <= high if low_open else low <= value <= high  # False for NaN
+    if not (math.isfinite(value) and inside):
+        bounds = "" if math.isinf(low) and math.isinf(high) else f" in {'(' if low_open else '['}{low:g}, {high:g}]"
+        raise ValueError(f"{flag} must be a finite number{bounds}{' ' + unit if unit else ''} (got {value})")
+
+
+def check_count(value: int | None, flag: str, low: int, high: int) -> None:
+    """ValueError unless ``low <= value <= high`` (counts, sizes, seeds); None (flag not given) passes."""
+    if value is not None and not low <= value <= high:
+        raise ValueError(f"{flag} must be an integer in {low}..{high} (got {value})")
+
+
+def check_seed(seed: int | None, flag: str = "--seed") -> None:
+    """ValueError unless ``0 <= seed <= SEED_MAX``."""
+    check_count(seed, flag, 0, SEED_MAX)
+
+
+def check_checkpoint(spec: str | Path, flag: str = "--checkpoint") -> None:
+    """ValueError unless ``spec`` is 'default' or an existing file (a policy or checkpoint; the loader checks
+    its contents)."""
+    check_text(str(spec), flag)
+    if str(spec) == "default":
+        return
+    path = Path(spec)
+    if not path.is_file():
+        what = "is a folder; give a policy file" if path.is_dir() else "not found"
+        raise ValueError(f"{flag} {show_path(path)}: {what} (give 'default' or a policy file)")
+
+
+def check_text(value: str | None, flag: str) -> None:
+    """ValueError for an empty name (a checkpoint, preset or project name); None (not given) passes."""
+    if value is not None and not value.strip():
+        raise ValueError(f"{flag} must not be empty")
+
+
+def _check_path_name(path: Path, flag: str) -> None:
+    """'' , a name that is not UTF-8 (the commands print and embed their paths), or one longer than the
+    file system takes (NAME_MAX per component, PATH_MAX in all)."""
+    text = str(path)
+    if not text:
+        raise ValueError(f"{flag} must not be empty")
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError(f"{flag} {show_path(path)}: the name is not valid UTF-8; give a UTF-8 name") from None
+    anchor = _existing_ancestor(path)
+    name_max = _pathconf(anchor, "PC_NAME_MAX", 255)
+    path_max = _pathconf(anchor, "PC_PATH_MAX", 4096)
+    if any(len(os.fsencode(part)) > name_max for part in path.parts):
+        raise ValueError(f"{flag} {show_path(path)}: a file or folder name is longer than {name_max} bytes")
+    if len(os.fsencode(os.path.abspath(path))) >= path_max:
+        raise ValueError(f"{flag} {show_path(path)}: the path is longer than {path_max - 1} bytes")
+
+
+def _pathconf(path: Path, name: str, default: int) -> int:
+    try:
+        return int(os.pathconf(path, name))
+    except (OSError, ValueError):
+        return default
+
+
+def _exists(path: Path) -> bool:
+    """``path.exists()``, False where even asking fails (a name too long)."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
+def _existing_ancestor(path: Path) -> Path:
+    """The nearest folder above ``path`` (or ``path`` itself) that exists."""
+    p = Path(os.path.abspath(path))
+    while not _exists(p) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_folder(folder: Path, flag: str, path: Path) -> None:
+    """ValueError unless a file can be created in the existing folder ``folder`` (a temporary file, removed)."""
+    if not folder.is_dir():
+        raise ValueError(f"{flag} {show_path(path)}: {show_path(folder)} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".jugglerl-probe-", dir=folder)
+    except OSError as exc:
+        raise ValueError(f"{flag} {show_path(path)}: cannot write in {show_path(folder)} "
+                         f"({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output_file(path: str | Path | None, flag: str, stdout_ok: bool = False) -> None:
+    """ValueError unless ``path`` can be written as a file: not '', not a folder, a UTF-8 name within the
+    file system's length limits, and its folder (or the nearest existing one above it) writable. Checks
+    create nothing (a temporary probe file is removed). None passes; '-' passes when ``stdout_ok``
+    (``--json -``)."""
+    if path is None or (stdout_ok and str(path) == JSON_STDOUT):
+        return
+    if str(path) == "":
+        raise ValueError(f"{flag} must not be empty")
+    path = Path(path)
+    _check_path_name(path, flag)
+    if path.is_dir():
+        raise ValueError(f"{flag} {show_path(path)} is a folder; give a file name")
+    if path.exists():
+        try:  # opens for appending and writes nothing: fails on a read-only or immutable file
+            with open(path, "ab"):
+                pass
+        except OSError as exc:
+            raise ValueError(f"{flag} {show_path(path)}: cannot write it ({exc.strerror or exc})") from None
+        return
+    _probe_folder(_existing_ancestor(path.parent), flag, path)
+
+
+def check_output_dir(path: str | Path | None, flag: str) -> None:
+    """ValueError unless ``path`` can be used as an output folder: not '', not an existing file, a UTF-8
+    name within the length limits, and it (or the nearest existing folder above it) writable. Creates
+    nothing. None passes."""
+    if path is None:
+        return
+    if str(path) == "":
+        raise ValueError(f"{flag} must not be empty")
+    path = Path(path)
+    _check_path_name(path, flag)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {show_path(path)} exists and is not a folder")
+    _probe_folder(_existing_ancestor(path), flag, path)
+
+
+def check_input_file(path: str | Path | None, flag: str) -> None:
+    """ValueError unless ``path`` is an existing file (not '' and not a folder); None passes."""
+    if path is None:
+        return
+    if str(path) == "":
+        raise ValueError(f"{flag} must not be empty")
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag} {show_path(path)} is a folder; give a file")
+    if not path.exists():
+        raise ValueError(f"{flag} {show_path(path)}: no such file")
+
+
+def describe_os_error(exc: OSError) -> str:
+    """One line for an OSError: its reason and the path it names, if any (shortened, escaped)."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno == errno.ENAMETOOLONG:
+        reason = "file name too long"
+    names = [show_path(f) for f in (exc.filename, exc.filename2) if f is not None]
+    return f"{' -> '.join(names)}: {reason}" if names else reason
+
+
+def json_safe(data: object) -> object:
+    """``data`` with every NaN and infinity (float, also inside lists, tuples and dicts) replaced by None,
+    so that it is valid JSON (``null``)."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: json_safe(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [json_safe(v) for v in data]
+    return data

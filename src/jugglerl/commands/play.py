@@ -6,7 +6,19 @@ import argparse
 import time
 from pathlib import Path
 
-from jugglerl.commands.options import add_device_arg, add_policy_args, add_threads_arg, check_threads
+from jugglerl.commands.options import (
+    MAX_SECONDS,
+    add_device_arg,
+    add_policy_args,
+    add_threads_arg,
+    check_checkpoint,
+    check_output_dir,
+    check_output_file,
+    check_range,
+    check_seed,
+    check_threads,
+    path_arg,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -18,13 +30,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_policy_args(p)
     p.add_argument("--seconds", type=float, default=20.0, help="episode length in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episode's randomisation (default 0)")
-    p.add_argument("--out", type=Path, default=Path("out/play"),
+    p.add_argument("--out", type=path_arg, default=Path("out/play"),
                    help="output FOLDER for play.mp4 and trajectory.png (default out/play)")
     p.add_argument("--no-video", action="store_true", help="skip the video (plot only)")
-    p.add_argument("--html", type=Path, default=None, metavar="FILE",
+    p.add_argument("--html", type=path_arg, default=None, metavar="FILE",
                    help="also write a self-contained 3-D replay page (three.js, opens offline) to FILE "
                         "(default: none)")
-    p.add_argument("--rerun", type=Path, default=None, metavar="FILE",
+    p.add_argument("--rerun", type=path_arg, default=None, metavar="FILE",
                    help="also write a Rerun recording (.rrd) to FILE; needs pip install 'jugglerl[rerun]' "
                         "(default: none)")
     p.add_argument("--fps", type=int, default=25, help="video frame rate (default 25)")
@@ -42,14 +54,14 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.viz.plots import plot_trajectory
     from jugglerl.viz.trajectory import rollout
 
-    if not 0 < args.seconds <= 3600:  # also NaN and inf
-        raise ValueError(f"--seconds must be in (0, 3600] (got {args.seconds})")
+    check_range(args.seconds, "--seconds", 0.0, MAX_SECONDS, low_open=True, unit="s")
     if not 1 <= args.fps <= 50:
         raise ValueError(f"--fps must be in 1..50 (got {args.fps})")
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out {args.out} exists and is not a folder")
-    if args.html is not None and args.html.is_dir():
-        raise ValueError(f"--html {args.html} is a folder; give an .html file name")
+    check_seed(args.seed)
+    check_checkpoint(args.checkpoint)
+    check_output_dir(args.out, "--out")
+    check_output_file(args.html, "--html")
+    check_output_file(args.rerun, "--rerun")
     check_threads(args.threads)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)

@@ -11,7 +11,9 @@ from jugglerl.commands.options import (
     add_device_arg,
     add_no_progress_arg,
     add_threads_arg,
+    check_output_dir,
     check_threads,
+    path_arg,
     progress_enabled,
 )
 
@@ -22,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "of the project: the paper's metric, 3-D replays, release heights, restitution, "
                                    "learning curves, simulator/deployment benchmarks, SysID accuracy, and plug-ins "
                                    "(docs/report.md). Writes OUT/report.html (self-contained) and OUT/report.md.")
-    p.add_argument("--out", type=Path, default=Path("report"), help="output FOLDER (default report/)")
+    p.add_argument("--out", type=path_arg, default=Path("report"), help="output FOLDER (default report/)")
     p.add_argument("--quick", action="store_true",
                    help="tiny budgets (seconds per experiment): checks the pipeline, numbers are not results")
     p.add_argument("--only", nargs="+", default=None, metavar="NAME",
@@ -47,6 +49,7 @@ def _git_commit() -> str:
 
 def run(args: argparse.Namespace) -> int:
     from jugglerl import __version__
+    from jugglerl.devices import resolve_device
     from jugglerl.report.builtin import machine
     from jugglerl.report.registry import experiments
     from jugglerl.report.render import write_report
@@ -62,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
         if name not in exps:
             raise ValueError(f"unknown experiment {name!r}; choose from {', '.join(exps)}")
     check_threads(args.threads)
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out {args.out} exists and is not a folder")
+    check_output_dir(args.out, "--out")
+    resolve_device(args.device)  # an unknown device fails here, not in the first experiment
     chosen = [e for n, e in exps.items() if args.only is None or n in args.only]
     outcomes = run_experiments(chosen, args.out, quick=args.quick, rerun=args.recompute, device=args.device,
                                threads=args.threads, show_progress=progress_enabled(args))

@@ -12,9 +12,24 @@ from jugglerl.commands.options import (
     add_device_arg,
     add_no_progress_arg,
     add_params_arg,
+    check_count,
+    check_output_dir,
+    check_range,
+    check_seed,
+    check_text,
     check_threads,
+    path_arg,
 )
 from jugglerl.training.config import LOGGERS, PROFILES, RECIPES
+
+MAX_MINUTES = 7 * 24 * 60.0
+"""Longest --minutes budget: a week of wall-clock time."""
+
+MAX_ENVS = 10_000_000
+"""Most --envs (memory is checked as well when the run starts)."""
+
+MAX_ITERATIONS = 1_000_000
+"""Most --iterations (the shipped policies took a few thousand)."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -22,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                        description="Train a juggling policy with PPO (rsl_rl OnPolicyRunner, asymmetric critic).")
     # preset, profile, envs, seed, threads: None here so that --config can set them; the help says
     # the default that applies when neither the flag nor the config file does
-    p.add_argument("--config", type=Path, default=None, metavar="FILE",
+    p.add_argument("--config", type=path_arg, default=None, metavar="FILE",
                    help="YAML file with 'train:' (TrainConfig fields, as --set) and 'task:' (task fields, as "
                         "--task) sections; a run's config.yaml is one. Flags given on the command line win "
                         "(default: none)")
@@ -42,7 +57,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="torch CPU threads (default 1: single-threaded kernels, the critic's work on a second "
                         "stream; 2: two-thread kernels, faster on an idle machine, much slower when another "
                         "job shares the cores: docs/training.md)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=path_arg, default=None,
                    help="run FOLDER (checkpoints, policy.pt, config.yaml, curve.csv, logs) "
                         "(default runs/<preset>-s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from model_latest.pt")
@@ -76,6 +91,13 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.training.runner import TrainingDiverged
     from jugglerl.training.train import train
 
+    if args.out is not None:
+        check_output_dir(args.out, "--out")
+    check_range(args.minutes, "--minutes", 0.0, MAX_MINUTES, low_open=True, unit="min")
+    check_count(args.iterations, "--iterations", 1, MAX_ITERATIONS)
+    check_count(args.envs, "--envs", 1, MAX_ENVS)
+    check_seed(args.seed)
+    check_text(args.log_project, "--log-project")
     device = str(resolve_device(args.device))
     request = TrainingRequest(preset=args.preset, params=args.params, config=args.config, profile=args.profile,
                               seed=args.seed, num_envs=args.envs, threads=args.threads, logger=args.logger,
@@ -90,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     if iterations is None and minutes is None:
         minutes = 10.0
     out = args.out or Path("runs") / f"{cfg.preset}-s{cfg.seed}"
+    check_output_dir(out, "--out")
     command = "jugglerl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv else None
     try:
         m = train(cfg, out, iterations=iterations, minutes=minutes, device=device, resume=args.resume,
