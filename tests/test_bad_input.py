@@ -68,7 +68,7 @@ def test_file_arguments(tmp_path, capsys, onnx_file):
     d = tmp_path / "adir"
     d.mkdir()
     out = tmp_path / "p.onnx"
-    assert "directory" in _fails_cleanly(["export", "--out", d], capsys)
+    assert "is a folder" in _fails_cleanly(["export", "--out", d], capsys)
     _fails_cleanly(["export", "--out", out, "--check", "-1"], capsys, out)
     _fails_cleanly(["sysid", "synth", "drop", "--segments", "0", "--out", tmp_path / "l.csv"], capsys,
                    tmp_path / "l.csv")

@@ -68,7 +68,8 @@ def make_task(
         dr = replace(dr, ball_z=())
     if restitution is not None:
         if not 0.0 <= restitution <= 1.0:  # also NaN
-            raise ValueError(f"restitution (--restitution) must be in [0, 1] (got {restitution})")
+            raise ValueError(f"restitution (--restitution, the sweet spot's e_sweet) must be in [0, 1] "
+                             f"(got {restitution})")
         sim = replace(sim, racket=RacketParams(**{**sim.racket.__dict__, "e_sweet": restitution}))
         dr = replace(dr, restitution=())
     if ball_mass is not None:

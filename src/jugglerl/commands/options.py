@@ -209,7 +209,7 @@ def check_range(value: float | None, flag: str, low: float, high: float, *, low_
 def check_count(value: int | None, flag: str, low: int, high: int) -> None:
     """ValueError unless ``low <= value <= high`` (counts, sizes, seeds); None (flag not given) passes."""
     if value is not None and not low <= value <= high:
-        raise ValueError(f"{flag} must be an integer in {low}..{high} (got {value})")
+        raise ValueError(f"{flag} must be in [{low}, {high}] (got {value})")
 
 
 def check_seed(seed: int | None, flag: str = "--seed") -> None:
@@ -225,7 +225,7 @@ def check_checkpoint(spec: str | Path, flag: str = "--checkpoint") -> None:
         return
     path = Path(spec)
     if not path.is_file():
-        what = "is a folder; give a policy file" if path.is_dir() else "not found"
+        what = "is a folder, not a policy file" if path.is_dir() else "checkpoint not found"
         raise ValueError(f"{flag} {show_path(path)}: {what} (give 'default' or a policy file)")
 
 

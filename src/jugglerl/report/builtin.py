@@ -23,8 +23,14 @@ def _cmd(argv: list[str]) -> str:
     return "jugglerl " + " ".join(argv)
 
 
-def _f(x: float, fmt: str = ".1f") -> str:
+def _f(x: float | None, fmt: str = ".1f") -> str:
+    """``x`` formatted, 'n/a' for None (``null`` in a command's --json: no value) and NaN."""
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
+
+
+def _times(x: float | None, k: float) -> float | None:
+    """``x * k``; None (``null`` in a command's --json) stays None."""
+    return None if x is None else x * k
 
 
 def machine() -> str:
@@ -61,7 +67,7 @@ def run_eval(cfg: dict, ctx: RunContext) -> dict:
         rows.append([preset, f"{r['mean_successful_hits']:.1f} ± {r['std_successful_hits']:.1f}",
                      f"{r['min_successful_hits']:.0f}-{r['max_successful_hits']:.0f}",
                      f"{100 * r['survival_rate']:.0f}%",
-                     f"{r['cycle_limited_max_hits']:.1f}", _f(r["mean_apex_error_m"] * 100),
+                     f"{r['cycle_limited_max_hits']:.1f}", _f(_times(r["mean_apex_error_m"], 100)),
                      paper.SIM_RL_HITS if preset == "paper-sim" else paper.REAL_RL_HITS if preset == "real" else "—"])
         ctx.tick(preset)
     return {
@@ -275,17 +281,17 @@ def run_deploy(cfg: dict, ctx: RunContext) -> dict:
     ctx.tick("onnx")
     o = json.loads((ctx.folder / "onnx.json").read_text())
     for k in ("inference_us", "cycle_compute_us"):
-        rows.append([f"{k.removesuffix('_us').replace('_', ' ')} (us)", f"p50 {o[k]['p50']:.1f}, p99 {o[k]['p99']:.1f}",
+        rows.append([f"{k.removesuffix('_us').replace('_', ' ')} (us)", f"p50 {_f(o[k]['p50'])}, p99 {_f(o[k]['p99'])}",
                      paper.DEPLOY_RATE])
     es = ["deploy", "bench", "estimation", "--seconds", str(cfg["seconds"])]
     run_cli([*es, "--json", str(ctx.folder / "estimation.json")])
     cmds.append(_cmd(es))
     ctx.tick("estimation")
     e = json.loads((ctx.folder / "estimation.json").read_text())
-    rows.append(["drone velocity RMSE, filter (m/s)", f"{e['drone']['filter']['rmse']:.3f}", paper.ESTIMATION])
+    rows.append(["drone velocity RMSE, filter (m/s)", _f(e['drone']['filter']['rmse'], ".3f"), paper.ESTIMATION])
     rows.append(["drone velocity RMSE, mocap finite difference (m/s)",
-                 f"{e['drone']['mocap_finite_difference']['rmse']:.3f}", "—"])
-    rows.append(["ball velocity RMSE away from hits (m/s)", f"{e['ball']['away_from_hits']['rmse']:.3f}", "—"])
+                 _f(e['drone']['mocap_finite_difference']['rmse'], ".3f"), "—"])
+    rows.append(["ball velocity RMSE away from hits (m/s)", _f(e['ball']['away_from_hits']['rmse'], ".3f"), "—"])
     return {"command": " ; ".join(cmds), "seed": None,
             "summary": f"ONNX policy latency at batch 1 and the state estimators on simulated sensor streams; "
                        f"measured on {machine()}.",
@@ -306,7 +312,8 @@ def run_sysid(cfg: dict, ctx: RunContext) -> dict:
     run_cli([*argv, "--json", str(js)])
     ctx.tick("done")
     r = json.loads(js.read_text())
-    rows = [[k, f"{r['worst'][k]:.4f}", f"{r['targets'][k]:.4f}", "yes" if r["worst"][k] <= r["targets"][k] else "NO",
+    rows = [[k, _f(r["worst"][k], ".4f"), _f(r["targets"][k], ".4f"),
+             "yes" if r["worst"][k] is not None and r["worst"][k] <= r["targets"][k] else "NO",
              paper.SYSID_VALUES.get(k, "—")] for k in r["targets"]]
     return {"command": _cmd(argv), "seed": None,
             "summary": f"Logs simulated with known parameters (twin preset), seeds 0..{cfg['seeds'] - 1}, fitted back.",
