@@ -18,6 +18,7 @@ from jugglerl.commands.options import (
     check_range,
     check_seed,
     check_text,
+    json_safe,
     path_arg,
     progress_enabled,
     write_json,
@@ -102,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         geometry = behaviour_geometry(twin)
         result["behaviour"], longest = behaviour_summary(trials["fixed"], geometry)
         files += plot_behaviour(longest, out, geometry.sweet_radius, geometry.outer_radius, geometry.apex_window)
-    text = json.dumps(result, indent=1)
+    text = json.dumps(json_safe(result), indent=1, allow_nan=False)  # null for NaN, as --json
     (out / f"{args.name}.json").write_text(text + "\n")
     write_json(args.json, result)
     md = markdown(result)
