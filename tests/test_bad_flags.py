@@ -20,7 +20,8 @@ import pytest
 from jugglerl.cli import build_parser, main
 from jugglerl.commands.options import path_arg
 
-COMMANDS = ("train", "eval", "play", "export", "compare", "experiment", "report", "view", "curves", "bench")
+COMMANDS = ("train", "eval", "play", "export", "compare", "experiment", "report", "view", "curves", "bench",
+            "sweep")
 
 VALUES = ("inf", "nan", "0", "-1", "1e9", "1000000000", "")
 """Mistyped values tried on every flag that takes a value."""
@@ -46,6 +47,9 @@ VALID = {
                               "are checked by test_out_file_flags_reject_a_folder)",
 }
 """(command, flag, value) triples a command must accept; '*' matches any command or value."""
+
+SHIPPED_GRID = Path(__file__).resolve().parents[1] / "src" / "jugglerl" / "sweep" / "grids" / "ablations.yaml"
+"""A valid grid file: ``sweep``'s positional, so that its flags are what fails."""
 
 OUTPUTS = ("out", "json", "html", "rerun")
 """dests of the output path flags."""
@@ -73,6 +77,8 @@ TRIPWIRES = (
     ("jugglerl.baseline.bench", "bench_mbpp"),
     ("jugglerl.training.throughput", "measure_training"),
     ("jugglerl.adapters.sb3_bench", "bench_sb3"),
+    ("jugglerl.sweep.runners", "prepare"),
+    ("jugglerl.sweep.runners", "run_sweep"),
 )
 """(module, name) of each command's work; every one raises ReachedWork in these tests."""
 
@@ -165,7 +171,7 @@ def _base(command: str, inputs: dict[str, Path]) -> list[str]:
     """Valid positionals and required flags of ``command`` (each would start the work)."""
     return {"export": ["export", "--out", "p.onnx"], "compare": ["compare", "heights"],
             "experiment": ["experiment", "real-world"], "view": ["view", str(inputs["traj"])],
-            "curves": ["curves", str(inputs["run"])]}.get(command, [command])
+            "curves": ["curves", str(inputs["run"])], "sweep": ["sweep", str(SHIPPED_GRID)]}.get(command, [command])
 
 
 def _bad_path(kind: str, inputs: dict[str, Path]) -> str:

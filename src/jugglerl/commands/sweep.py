@@ -3,11 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import re
 import shlex
+import shutil
 import sys
 from pathlib import Path
 
-from jugglerl.commands.options import add_json_arg, add_no_progress_arg, progress_enabled, write_json
+from jugglerl.commands.options import (
+    add_json_arg,
+    add_no_progress_arg,
+    check_output_dir,
+    check_output_file,
+    path_arg,
+    progress_enabled,
+    write_json,
+)
+
+RAY_ADDRESS = re.compile(r"(ray://)?[A-Za-z0-9][A-Za-z0-9.-]*:[0-9]{1,5}")
+"""What ``--ray`` takes besides 'auto': a cluster's HOST:PORT (``ray start --head`` prints it) or ray://HOST:PORT."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -16,12 +29,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "'jugglerl eval' and 'jugglerl experiment' as subprocesses, here or on a Ray "
                                    "cluster; reuse finished cells from the cache in --out; print and write the "
                                    "results table (mean ± std over seeds per row). See docs/sweep.md.")
-    p.add_argument("grid", type=Path, help="grid file (YAML: base, eval, experiment, seeds, axes; docs/sweep.md)")
-    p.add_argument("--out", type=Path, default=Path("runs/sweep"),
+    p.add_argument("grid", type=path_arg, help="grid file (YAML: base, eval, experiment, seeds, axes; docs/sweep.md)")
+    p.add_argument("--out", type=path_arg, default=Path("runs/sweep"),
                    help="cache FOLDER (cells/, runs/) and where NAME.json / NAME.md are written; share it between "
                         "grids and machines to share finished cells (default runs/sweep)")
     p.add_argument("--workers", type=int, default=None,
-                   help="cells at once on this machine (default: its CPUs // the grid's cpus per cell)")
+                   help="cells at once on this machine, 1 to 1024 (default: its CPUs // the grid's cpus per cell)")
     p.add_argument("--ray", default=None, metavar="auto|ADDRESS",
                    help="run the cells as Ray tasks on a running cluster: 'auto' (the one 'ray start' runs here) "
                         "or its address (pip install 'jugglerl[ray]'; default: none, the local pool)")
@@ -40,6 +53,19 @@ def run(args: argparse.Namespace) -> int:
     from jugglerl.sweep.runners import SweepConfig, prepare, run_sweep
     from jugglerl.sweep.table import markdown
 
+    if not args.grid.is_file():
+        raise FileNotFoundError(f"grid file not found: {args.grid}" if not args.grid.exists()
+                                else f"grid {args.grid} is not a file; give a GRID.yaml")
+    check_output_dir(args.out, "--out")
+    check_output_file(args.json, "--json", stdout_ok=True)
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ValueError(f"--workers must be 1 to 1024 cells at once (got {args.workers})")
+    if args.ray is not None and args.ray != "auto" and not RAY_ADDRESS.fullmatch(args.ray):
+        raise ValueError(f"--ray must be 'auto' or a cluster address HOST:PORT or ray://HOST:PORT (got {args.ray!r})")
+    if args.launcher is not None:
+        words = shlex.split(args.launcher)
+        if not words or shutil.which(words[0]) is None:
+            raise ValueError(f"--launcher must be a command whose program is on PATH (got {args.launcher!r})")
     cfg = SweepConfig(grid=args.grid, out=args.out, workers=args.workers, ray=args.ray,
                       launcher=tuple(shlex.split(args.launcher)) if args.launcher else (),
                       show_progress=progress_enabled(args))
