@@ -82,6 +82,11 @@ TRIPWIRES = (
 )
 """(module, name) of each command's work; every one raises ReachedWork in these tests."""
 
+BIND_AT_IMPORT = ("jugglerl.twin.plots", "jugglerl.sysid.heatmap", "jugglerl.viz.compare", "jugglerl.viz.plots",
+                  "jugglerl.viz.video", "jugglerl.viz.curves", "jugglerl.training.throughput")
+"""Modules that bind a tripwired name at import (``from matplotlib.figure import Figure``, ``from
+jugglerl.training.train import ...``): a first import while the tripwires are set would keep the tripwire."""
+
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:
     parser = build_parser()
@@ -159,6 +164,8 @@ def tripwires(monkeypatch):
     def trip(*args, **kwargs):
         raise ReachedWork
 
+    for module in BIND_AT_IMPORT:  # imported first, so none of them binds a tripwire for later tests
+        importlib.import_module(module)
     for module, name in TRIPWIRES:
         try:
             mod = importlib.import_module(module)
