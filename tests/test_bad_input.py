@@ -72,7 +72,7 @@ def test_file_arguments(tmp_path, capsys, onnx_file):
     _fails_cleanly(["export", "--out", out, "--check", "-1"], capsys, out)
     _fails_cleanly(["sysid", "synth", "drop", "--segments", "0", "--out", tmp_path / "l.csv"], capsys,
                    tmp_path / "l.csv")
-    assert "directory" in _fails_cleanly(
+    assert "is a folder" in _fails_cleanly(
         ["deploy", "run", "--policy", onnx_file, "--state", "lcp://127.0.0.1:0", "--command", "lcp://127.0.0.1:9",
          "--no-auth", "--telemetry", d], capsys)
 

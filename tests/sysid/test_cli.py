@@ -46,4 +46,4 @@ def test_bad_logs_exit_2_with_the_reason(tmp_path, capsys):
     assert main(["sysid", "thrust", "--log", str(balls)]) == 2
     assert "lacks column(s) throttle, quad_z" in capsys.readouterr().err
     assert main(["sysid", "restitution", "--log", str(tmp_path / "none.csv")]) == 2
-    assert "none.csv not found" in capsys.readouterr().err
+    assert "--log " in (err := capsys.readouterr().err) and "none.csv: log not found" in err

@@ -9,7 +9,7 @@ topic flags 0, -1, 1e9 and '' (inf and nan are valid topic names).
 
 from __future__ import annotations
 
-import os
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -60,14 +60,30 @@ def _cases() -> list[tuple[str, str, str]]:
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
+    """The inputs, a folder, and ``ro``: a folder nobody can write in, root included (immutable; else mode
+    0555, and the read-only cases are skipped where root still writes in it)."""
     d = tmp_path_factory.mktemp("flags")
     (d / "hover.csv").write_text(HOVER)
     (d / "base.yaml").write_text("quad:\n  mass: 1.09\n")
     (d / "folder").mkdir()
-    (d / "ro").mkdir()
-    (d / "ro").chmod(0o555)
+    ro = d / "ro"
+    ro.mkdir()
+    immutable = subprocess.run(["chattr", "+i", str(ro)], capture_output=True).returncode == 0
+    if not immutable:
+        ro.chmod(0o555)
     yield d
-    (d / "ro").chmod(0o755)
+    if immutable:
+        subprocess.run(["chattr", "-i", str(ro)], check=False)
+    ro.chmod(0o755)
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        (folder / "probe").touch()
+    except OSError:
+        return False
+    (folder / "probe").unlink()
+    return True
 
 
 @pytest.fixture(scope="module")
@@ -84,10 +100,9 @@ def test_bad_flag_value_is_one_line_exit_2_and_writes_nothing(tool, flag, value,
                                                               monkeypatch):
     monkeypatch.setattr(cli, "build_parser", lambda: parser)  # built once: parsing holds no state between calls
     monkeypatch.chdir(tmp_path)
-    real_access = os.access
     read_only = files / "ro"
-    # root writes into a read-only folder anyway: let the check see the folder's mode bits
-    monkeypatch.setattr(os, "access", lambda p, mode, **kw: (Path(p) != read_only and real_access(p, mode, **kw)))
+    if value == "<read-only>" and _writable(read_only):
+        pytest.skip("cannot make a read-only folder here")
     bad = {"<folder>": str(files / "folder"), "<long>": str(tmp_path / ("n" * 5000)),
            "<file-as-folder>": str(files / "base.yaml" / "x.out"), "<read-only>": str(read_only / "x.png")}
     argv = [a.format(log=files / "hover.csv", params=files / "base.yaml", w=tmp_path) for a in BASE[tool]]

@@ -6,7 +6,16 @@ import argparse
 import json
 from pathlib import Path
 
-from jugglerl.commands.options import JSON_STDOUT, add_json_arg, add_preset_arg, write_json
+from jugglerl.commands.options import (
+    add_json_arg,
+    add_preset_arg,
+    check_count,
+    check_input_file,
+    check_output_file,
+    check_range,
+    path_arg,
+    write_json,
+)
 
 DAY_S = 86400.0
 """Longest ``--seconds`` of the twin and the benchmarks (a soak is 1800 s)."""
@@ -15,7 +24,7 @@ WEEK_S = 7 * DAY_S
 
 
 def _add_security(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--key", type=Path, default=None,
+    p.add_argument("--key", type=path_arg, default=None,
                    help="pre-shared key FILE (64 hex characters, mode 0600; `jugglerl deploy keygen`): LCP datagrams "
                         "are authenticated with it and MAVLink commands signed (default: none, then --no-auth is "
                         "required)")
@@ -34,10 +43,9 @@ def _add_security(p: argparse.ArgumentParser) -> None:
 def _security(args: argparse.Namespace):
     import logging
 
-    from jugglerl.deploy.checks import check_input_file, check_number
     from jugglerl.deploy.security import LinkSecurity, check_source_address, read_key_file, resolve_host
 
-    offset = check_number(args.max_clock_offset_ms, "--max-clock-offset-ms", 0.0, 60000.0, unit="ms")
+    offset = check_range(args.max_clock_offset_ms, "--max-clock-offset-ms", 0.0, 60000.0, unit="ms", low_open=True)
     if args.key is not None and args.no_auth:
         raise ValueError("--key and --no-auth exclude each other")
     if args.key is None and not args.no_auth:
@@ -77,13 +85,6 @@ def _open(flag: str, opener, url: str, *a, **kw):
         raise ValueError(f"{flag} {url}: {exc}") from None
 
 
-def _check_json(args: argparse.Namespace) -> None:
-    from jugglerl.deploy.checks import check_output_file
-
-    if args.json is not None and str(args.json) != JSON_STDOUT:
-        check_output_file(args.json, "--json")
-
-
 def _bound(endpoint) -> str:
     host, port = endpoint.address[:2]
     return f"{host}:{port}"
@@ -99,7 +100,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                     "commands to --command (LCP over UDP, or MAVLink SET_ATTITUDE_TARGET). Stale "
                                     "(> --stale-ms) or malformed state, or a non-finite action, sends a level hover. "
                                     "Stops on SIGINT/SIGTERM or after --seconds.")
-    r.add_argument("--policy", type=Path, required=True, help="policy.onnx written by `jugglerl export`")
+    r.add_argument("--policy", type=path_arg, required=True, help="policy.onnx written by `jugglerl export`")
     r.add_argument("--state", required=True,
                    help="where to receive state: lcp://BIND_HOST:PORT (LCP v3 over UDP; an explicit interface "
                         "address, never 0.0.0.0), or json+tcp://BIND_HOST:PORT (the baseline, comparisons only)")
@@ -113,7 +114,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="failsafe state-age threshold in ms, in (0, 1000] (default 50)")
     r.add_argument("--seconds", type=float, default=None,
                    help="stop after this many seconds, in (0, 604800] (default: run until SIGINT/SIGTERM)")
-    r.add_argument("--telemetry", type=Path, default=None, help="per-cycle CSV log FILE (default: none)")
+    r.add_argument("--telemetry", type=path_arg, default=None, help="per-cycle CSV log FILE (default: none)")
     r.add_argument("--max-thrust", type=float, default=None,
                    help="MAVLink: collective thrust in N that maps to 1.0 (default: 4 rotors at max speed); must be "
                         "finite and put the hover thrust m g at 0.15-0.8 of it")
@@ -159,14 +160,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     k = dsub.add_parser("keygen", help="write a new pre-shared key file (mode 0600) for --key",
                         description="Writes 32 random bytes as 64 hex characters; give the same file to the state "
                                     "sender, `deploy run` and the command receiver (twin or flight controller).")
-    k.add_argument("--out", type=Path, required=True, metavar="FILE", help="key FILE to write")
+    k.add_argument("--out", type=path_arg, required=True, metavar="FILE", help="key FILE to write")
     k.add_argument("--force", action="store_true", help="replace an existing key file")
     k.set_defaults(_deploy=_keygen)
 
     pl = dsub.add_parser("plot", help="plot a runtime telemetry CSV (timing, state age, actions, commands)",
                          description="Four-panel PNG from `deploy run --telemetry` output.")
-    pl.add_argument("telemetry", type=Path, help="telemetry CSV written by `jugglerl deploy run --telemetry`")
-    pl.add_argument("--out", type=Path, required=True, help="output PNG FILE")
+    pl.add_argument("telemetry", type=path_arg, help="telemetry CSV written by `jugglerl deploy run --telemetry`")
+    pl.add_argument("--out", type=path_arg, required=True, help="output PNG FILE")
     pl.set_defaults(_deploy=_plot)
 
     b = dsub.add_parser("bench", help="latency benchmarks: onnx, transport (LCP vs baseline), loop jitter",
@@ -178,7 +179,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "closed-loop: the policy juggling the twin with state over LCP vs the baseline; soak: "
                         "`deploy run` against the continuous twin for --seconds (e.g. 1800): memory, latency per "
                         "minute, failsafe cycles")
-    b.add_argument("--policy", type=Path, default=None,
+    b.add_argument("--policy", type=path_arg, default=None,
                    help="policy.onnx (default: export the shipped policy to a temporary file)")
     b.add_argument("--seconds", type=float, default=60.0,
                    help="duration of transport/loop/closed-loop/soak runs in s, in (0, 86400] (default 60)")
@@ -187,7 +188,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=int, default=1, help="closed-loop: runs per transport, in [1, 100] (default 1)")
     b.add_argument("--iters", type=int, default=20000,
                    help="onnx: inference calls, in [1, 10000000] (default 20000)")
-    b.add_argument("--plot", type=Path, default=None,
+    b.add_argument("--plot", type=path_arg, default=None,
                    help="transport: write the Fig. 5-style PNG FILE here (default: none)")
     add_json_arg(b, "the numbers")
     b.add_argument("--realtime", type=int, default=0, metavar="PRIO",
@@ -207,7 +208,6 @@ def _run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from jugglerl.deploy.checks import check_input_file, check_int, check_number, check_output_file
     from jugglerl.deploy.endpoints import COMMAND_SINKS, STATE_SOURCES, open_command_sink, open_state_source
     from jugglerl.deploy.export import OnnxPolicy
     from jugglerl.deploy.mavlink_sink import check_max_thrust
@@ -217,18 +217,17 @@ def _run(args: argparse.Namespace) -> int:
     from jugglerl.task.interface import max_collective_thrust
 
     # every argument is checked before anything is loaded, bound or written
-    rate = check_number(args.control_hz, "--control-hz", 1.0, 1000.0, lo_open=False, unit="Hz")
-    stale = check_number(args.stale_ms, "--stale-ms", 0.0, 1000.0, unit="ms")
-    seconds = None if args.seconds is None else check_number(args.seconds, "--seconds", 0.0, WEEK_S, unit="s")
+    rate = check_range(args.control_hz, "--control-hz", 1.0, 1000.0, unit="Hz")
+    stale = check_range(args.stale_ms, "--stale-ms", 0.0, 1000.0, unit="ms", low_open=True)
+    seconds = check_range(args.seconds, "--seconds", 0.0, WEEK_S, unit="s", low_open=True)
     if args.max_thrust is not None:
         check_max_thrust(args.max_thrust, what="--max-thrust")
-    check_int(args.realtime, "--realtime", 0, 99)
+    check_count(args.realtime, "--realtime", 0, 99)
     _endpoint(args.state, STATE_SOURCES, "--state", receiver=True)
     _endpoint(args.command_url, COMMAND_SINKS, "--command", receiver=False)
     security = _security(args)
     policy_path = check_input_file(args.policy, "--policy", "policy file")
-    if args.telemetry is not None:
-        check_output_file(args.telemetry, "--telemetry")
+    check_output_file(args.telemetry, "--telemetry")
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds)
@@ -272,20 +271,18 @@ def _run(args: argparse.Namespace) -> int:
 def _twin(args: argparse.Namespace) -> int:
     import torch
 
-    from jugglerl.deploy.checks import check_input_file, check_int, check_number
     from jugglerl.deploy.endpoints import COMMAND_SOURCES, STATE_SINKS
     from jugglerl.deploy.realtime import set_realtime
     from jugglerl.deploy.twin import SimVehicle, SimVehicleConfig
 
-    seconds = check_number(args.seconds, "--seconds", 0.0, DAY_S, unit="s")
-    height = None if args.release_height is None else check_number(args.release_height, "--release-height", 0.0,
-                                                                   10.0, unit="m")
-    check_int(args.seed, "--seed", 0, 2**32 - 1)
-    scale = check_number(args.time_scale, "--time-scale", 0.0, 1.0)
-    check_int(args.realtime, "--realtime", 0, 99)
+    seconds = check_range(args.seconds, "--seconds", 0.0, DAY_S, unit="s", low_open=True)
+    height = check_range(args.release_height, "--release-height", 0.0, 10.0, unit="m", low_open=True)
+    check_count(args.seed, "--seed", 0, 2**32 - 1)
+    scale = check_range(args.time_scale, "--time-scale", 0.0, 1.0, low_open=True)
+    check_count(args.realtime, "--realtime", 0, 99)
     _endpoint(args.state, STATE_SINKS, "--state", receiver=False)
     _endpoint(args.command_url, COMMAND_SOURCES, "--command", receiver=True)
-    _check_json(args)
+    check_output_file(args.json, "--json", stdout_ok=True)
     if args.twin is not None:
         from jugglerl.twin.config import TWIN_PRESETS
 
@@ -294,7 +291,7 @@ def _twin(args: argparse.Namespace) -> int:
     if args.estimator_mocap_delay_ms is not None:
         if args.twin is None:
             raise ValueError("--estimator-mocap-delay-ms needs --twin (the plain simulator sends the true state)")
-        check_number(args.estimator_mocap_delay_ms, "--estimator-mocap-delay-ms", 0.0, 200.0, lo_open=False,
+        check_range(args.estimator_mocap_delay_ms, "--estimator-mocap-delay-ms", 0.0, 200.0,
                      unit="ms")
     security = _security(args)
     torch.set_num_threads(1)
@@ -329,10 +326,9 @@ def _twin(args: argparse.Namespace) -> int:
 
 
 def _keygen(args: argparse.Namespace) -> int:
-    from jugglerl.deploy.checks import check_output_file
     from jugglerl.deploy.security import write_key_file
 
-    path = check_output_file(args.out, "--out")
+    path = check_output_file(args.out, "--out", symlink_ok=False)
     try:
         written = write_key_file(path, overwrite=args.force)
     except ValueError as exc:
@@ -342,7 +338,6 @@ def _keygen(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from jugglerl.deploy.checks import check_input_file, check_output_file
     from jugglerl.deploy.telemetry import plot_telemetry
 
     telemetry = check_input_file(args.telemetry, "telemetry", "telemetry file")
@@ -357,19 +352,16 @@ def _bench(args: argparse.Namespace) -> int:
     import torch
 
     from jugglerl.deploy import bench
-    from jugglerl.deploy.checks import check_input_file, check_int, check_number, check_output_file
     from jugglerl.deploy.realtime import set_realtime
 
-    seconds = check_number(args.seconds, "--seconds", 0.0, DAY_S, unit="s")
-    state_hz = check_number(args.state_hz, "--state-hz", 1.0, 10000.0, lo_open=False, unit="Hz")
-    check_int(args.repeats, "--repeats", 1, 100)
-    check_int(args.iters, "--iters", 1, 10_000_000)
-    check_int(args.realtime, "--realtime", 0, 99)
-    if args.policy is not None:
-        check_input_file(args.policy, "--policy", "policy file")
-    if args.plot is not None:
-        check_output_file(args.plot, "--plot")
-    _check_json(args)
+    seconds = check_range(args.seconds, "--seconds", 0.0, DAY_S, unit="s", low_open=True)
+    state_hz = check_range(args.state_hz, "--state-hz", 1.0, 10000.0, unit="Hz")
+    check_count(args.repeats, "--repeats", 1, 100)
+    check_count(args.iters, "--iters", 1, 10_000_000)
+    check_count(args.realtime, "--realtime", 0, 99)
+    check_input_file(args.policy, "--policy", "policy file")
+    check_output_file(args.plot, "--plot")
+    check_output_file(args.json, "--json", stdout_ok=True)
     torch.set_num_threads(1)
     set_realtime(args.realtime)  # children (senders, runtimes) inherit or set it themselves
     with tempfile.TemporaryDirectory() as tmp:

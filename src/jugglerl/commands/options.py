@@ -12,6 +12,7 @@ import errno
 import json
 import math
 import os
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -180,6 +181,10 @@ def write_json(path: str | Path | None, data: object) -> None:
 
 
 # --- argument checks: every command runs them at the top of run(), before any work -----------------
+# Output paths are checked the way they will be written: a non-existent folder above an output file (or an
+# output folder) is created when the command writes, so the nearest existing folder above it must take a
+# new file (a temporary probe file is created there and removed at once: mode bits alone miss a read-only
+# mount, an immutable folder and root's rights). No check leaves anything behind.
 def path_arg(text: str) -> Path:
     """argparse ``type=`` of every path flag: a :class:`Path`, but not from '' (``Path('')`` is the current
     folder, so an empty ``--out ''`` would otherwise write there)."""
@@ -194,22 +199,39 @@ def show_path(path: str | Path, limit: int = 80) -> str:
     return text if len(text) <= limit else f"{text[:limit // 2]}...{text[-limit // 4:]} ({len(text)} characters)"
 
 
+def _show_number(value: object) -> str:
+    """``value`` for an error message: 50.0 as 50, 1e9 as 1e+09, a float ``%g`` would round as its repr."""
+    if isinstance(value, float) and math.isfinite(value):
+        short = f"{value:g}"
+        return short if float(short) == value else repr(value)
+    return str(value)
+
+
 def check_range(value: float | None, flag: str, low: float, high: float, *, low_open: bool = False,
-                unit: str = "") -> None:
-    """ValueError unless ``value`` is a finite number in [low, high] ((low, high] with ``low_open``);
-    None (flag not given) passes."""
+                unit: str = "") -> float | None:
+    """``value`` as a float if it is a finite number in [low, high] ((low, high] with ``low_open``; infinite
+    bounds: any finite number); ValueError naming ``flag``, the interval and ``unit`` otherwise. None (flag
+    not given) passes and is returned."""
     if value is None:
-        return
-    inside = low < value <= high if low_open else low <= value <= high  # False for NaN
-    if not (math.isfinite(value) and inside):
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{flag} must be a number (got {value!r})") from None
+    inside = low < v <= high if low_open else low <= v <= high  # False for NaN
+    if not (math.isfinite(v) and inside):
         bounds = "" if math.isinf(low) and math.isinf(high) else f" in {'(' if low_open else '['}{low:g}, {high:g}]"
-        raise ValueError(f"{flag} must be a finite number{bounds}{' ' + unit if unit else ''} (got {value})")
+        raise ValueError(f"{flag} must be a finite number{bounds}{' ' + unit if unit else ''} "
+                         f"(got {_show_number(value)})")
+    return v
 
 
-def check_count(value: int | None, flag: str, low: int, high: int) -> None:
-    """ValueError unless ``low <= value <= high`` (counts, sizes, seeds); None (flag not given) passes."""
+def check_count(value: int | None, flag: str, low: int, high: int) -> int | None:
+    """``value`` if ``low <= value <= high`` (counts, sizes, seeds, priorities); ValueError naming ``flag`` and
+    the range otherwise. None (flag not given) passes."""
     if value is not None and not low <= value <= high:
         raise ValueError(f"{flag} must be in [{low}, {high}] (got {value})")
+    return value
 
 
 def check_seed(seed: int | None, flag: str = "--seed") -> None:
@@ -235,12 +257,13 @@ def check_text(value: str | None, flag: str) -> None:
         raise ValueError(f"{flag} must not be empty")
 
 
-def _check_path_name(path: Path, flag: str) -> None:
-    """'' , a name that is not UTF-8 (the commands print and embed their paths), or one longer than the
-    file system takes (NAME_MAX per component, PATH_MAX in all)."""
-    text = str(path)
+def _check_path_name(path: str | Path, flag: str) -> Path:
+    """``path`` as a Path, unless it is '', a name that is not UTF-8 (the commands print and embed their
+    paths), or one longer than the file system takes (NAME_MAX per component, PATH_MAX in all)."""
+    text = os.fspath(path)
     if not text:
         raise ValueError(f"{flag} must not be empty")
+    path = Path(text)
     try:
         text.encode("utf-8")
     except UnicodeEncodeError:
@@ -252,6 +275,7 @@ def _check_path_name(path: Path, flag: str) -> None:
         raise ValueError(f"{flag} {show_path(path)}: a file or folder name is longer than {name_max} bytes")
     if len(os.fsencode(os.path.abspath(path))) >= path_max:
         raise ValueError(f"{flag} {show_path(path)}: the path is longer than {path_max - 1} bytes")
+    return path
 
 
 def _pathconf(path: Path, name: str, default: int) -> int:
@@ -277,6 +301,17 @@ def _existing_ancestor(path: Path) -> Path:
     return p
 
 
+def _stat(path: Path, flag: str, follow: bool = True) -> os.stat_result | None:
+    """``path``'s stat (``lstat`` unless ``follow``); None where nothing is there (also below a file);
+    ValueError naming ``flag`` for any other reason it cannot be asked (a loop of links, no permission)."""
+    try:
+        return path.stat() if follow else path.lstat()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as exc:
+        raise ValueError(f"{flag} {show_path(path)}: {exc.strerror or exc}") from None
+
+
 def _probe_folder(folder: Path, flag: str, path: Path) -> None:
     """ValueError unless a file can be created in the existing folder ``folder`` (a temporary file, removed)."""
     if not folder.is_dir():
@@ -290,55 +325,78 @@ def _probe_folder(folder: Path, flag: str, path: Path) -> None:
     os.unlink(probe)
 
 
-def check_output_file(path: str | Path | None, flag: str, stdout_ok: bool = False) -> None:
-    """ValueError unless ``path`` can be written as a file: not '', not a folder, a UTF-8 name within the
-    file system's length limits, and its folder (or the nearest existing one above it) writable. Checks
-    create nothing (a temporary probe file is removed). None passes; '-' passes when ``stdout_ok``
-    (``--json -``)."""
+def check_output_file(path: str | Path | None, flag: str, stdout_ok: bool = False,
+                      symlink_ok: bool = True) -> Path | None:
+    """``path`` as a Path if it can be written as a file; ValueError naming ``flag`` otherwise.
+
+    Refused: '', a name that is not UTF-8 or longer than the file system takes, a folder, something other
+    than a regular file (a FIFO, a device), an existing file that cannot be opened for writing, a symbolic
+    link unless ``symlink_ok``, and a path whose folder (or, when that does not exist yet and will be
+    created, the nearest existing folder above it) takes no new file. Creates nothing (the probe file is
+    removed). None passes; '-' passes when ``stdout_ok`` (``--json -``); both return None.
+    """
     if path is None or (stdout_ok and str(path) == JSON_STDOUT):
-        return
-    if str(path) == "":
-        raise ValueError(f"{flag} must not be empty")
-    path = Path(path)
-    _check_path_name(path, flag)
-    if path.is_dir():
-        raise ValueError(f"{flag} {show_path(path)} is a folder; give a file name")
-    if path.exists():
+        return None
+    path = _check_path_name(path, flag)
+    st = _stat(path, flag, follow=symlink_ok)
+    if st is not None:
+        if stat.S_ISLNK(st.st_mode):
+            raise ValueError(f"{flag} {show_path(path)} is a symbolic link; refusing to follow it (give the real "
+                             "path)")
+        if stat.S_ISDIR(st.st_mode):
+            raise ValueError(f"{flag} {show_path(path)} is a folder; give a file name")
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{flag} {show_path(path)} exists and is not a regular file")
         try:  # opens for appending and writes nothing: fails on a read-only or immutable file
-            with open(path, "ab"):
-                pass
+            os.close(os.open(path, os.O_WRONLY | os.O_APPEND))
         except OSError as exc:
             raise ValueError(f"{flag} {show_path(path)}: cannot write it ({exc.strerror or exc})") from None
-        return
     _probe_folder(_existing_ancestor(path.parent), flag, path)
+    return path
 
 
-def check_output_dir(path: str | Path | None, flag: str) -> None:
-    """ValueError unless ``path`` can be used as an output folder: not '', not an existing file, a UTF-8
-    name within the length limits, and it (or the nearest existing folder above it) writable. Creates
-    nothing. None passes."""
+def check_output_dir(path: str | Path | None, flag: str) -> Path | None:
+    """``path`` as a Path if it can be used as an output folder: not '', not an existing file, a UTF-8 name
+    within the length limits, and it (or, when it will be created, the nearest existing folder above it)
+    takes a new file; ValueError naming ``flag`` otherwise. Creates nothing. None passes."""
     if path is None:
-        return
-    if str(path) == "":
-        raise ValueError(f"{flag} must not be empty")
-    path = Path(path)
-    _check_path_name(path, flag)
-    if path.exists() and not path.is_dir():
+        return None
+    path = _check_path_name(path, flag)
+    st = _stat(path, flag)
+    if st is not None and not stat.S_ISDIR(st.st_mode):
         raise ValueError(f"{flag} {show_path(path)} exists and is not a folder")
     _probe_folder(_existing_ancestor(path), flag, path)
+    return path
 
 
-def check_input_file(path: str | Path | None, flag: str) -> None:
-    """ValueError unless ``path`` is an existing file (not '' and not a folder); None passes."""
+def check_input_file(path: str | Path | None, flag: str, what: str = "file", folder_ok: bool = False) -> Path | None:
+    """``path`` as a Path if it names a readable regular file (or, with ``folder_ok``, a folder: a ROS 2 bag).
+
+    ValueError naming ``flag`` for '', a name that is not UTF-8 or too long, a folder, something other than a
+    regular file, a file that cannot be read, or a path below a file; FileNotFoundError
+    (``"FLAG PATH: WHAT not found"``) when nothing is there. None passes.
+    """
     if path is None:
-        return
-    if str(path) == "":
-        raise ValueError(f"{flag} must not be empty")
-    path = Path(path)
-    if path.is_dir():
+        return None
+    path = _check_path_name(path, flag)
+    st = _stat(path, flag)
+    if st is None:
+        anchor = _existing_ancestor(path.parent)
+        if not anchor.is_dir():
+            raise ValueError(f"{flag} {show_path(path)}: {show_path(anchor)} is not a folder")
+        raise FileNotFoundError(f"{flag} {show_path(path)}: {what} not found")
+    if stat.S_ISDIR(st.st_mode):
+        if folder_ok:
+            return path
         raise ValueError(f"{flag} {show_path(path)} is a folder; give a file")
-    if not path.exists():
-        raise ValueError(f"{flag} {show_path(path)}: no such file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{flag} {show_path(path)} is not a regular file")
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{flag} {show_path(path)}: cannot read it ({exc.strerror or exc})") from None
+    return path
 
 
 def describe_os_error(exc: OSError) -> str:

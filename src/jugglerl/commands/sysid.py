@@ -5,13 +5,21 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import NoReturn
 
-from jugglerl.commands.options import JSON_STDOUT, add_json_arg, add_preset_arg, write_json
+from jugglerl.commands.options import (
+    add_json_arg,
+    add_preset_arg,
+    check_count,
+    check_input_file,
+    check_output_file,
+    check_range,
+    path_arg,
+    show_path,
+    write_json,
+)
 from jugglerl.sysid.limits import (
     MASS_RANGE_KG,
     MAX_MIN_BOUNCES,
@@ -27,87 +35,14 @@ from jugglerl.sysid.limits import (
 PARAMS_DEFAULT = "default: the twin preset's physics, the paper's values with the racket annulus to 10 cm"
 """What every sysid tool uses when --params is not given (``_base``)."""
 
-NAME_MAX_BYTES = 255
-"""Longest file name (one path component) a file system takes."""
-
-
-class _ToolParser(argparse.ArgumentParser):
-    """Parser of one sysid tool: a usage error is one line ``jugglerl sysid TOOL: error: ...`` (exit 2)."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def _path(text: str) -> Path:
-    """argparse type of a FILE flag: an empty string is refused (Path('') would mean the current folder)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError("an empty path; give a FILE")
-    return Path(text)
-
-
-def _shown(path: Path | str) -> str:
-    """``path`` for an error message, shortened past 80 characters."""
-    text = str(path)
-    return text if len(text) <= 80 else f"{text[:60]}...({len(text)} characters)"
-
-
-def _name_check(path: Path, flag: str) -> None:
-    if any(len(os.fsencode(part)) > NAME_MAX_BYTES for part in path.parts):
-        raise ValueError(f"{flag} {_shown(path)}: a file name is longer than {NAME_MAX_BYTES} bytes")
-
-
-def _check_out(path: Path | str | None, flag: str) -> None:
-    """ValueError naming ``flag`` unless ``path`` can be written as a file: not a folder, names of at most
-    255 bytes, and the nearest existing folder above it writable (missing folders are created when written)."""
-    if path is None or str(path) == JSON_STDOUT and flag == "--json":
-        return
-    if not str(path).strip():
-        raise ValueError(f"{flag} is empty; give a FILE")
-    path = Path(path)
-    _name_check(path, flag)
-    try:
-        if path.is_dir():
-            raise ValueError(f"{flag} {_shown(path)} is a folder; give the FILE to write")
-        parent = path.parent
-        while not parent.exists() and parent != parent.parent:
-            parent = parent.parent
-        if not parent.is_dir():
-            raise ValueError(f"{flag} {_shown(path)}: {_shown(parent)} is a file, not a folder")
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise ValueError(f"{flag} {_shown(path)}: the folder {_shown(parent)} is not writable")
-        if path.exists() and not os.access(path, os.W_OK):
-            raise ValueError(f"{flag} {_shown(path)}: the file is read-only")
-    except OSError as exc:
-        raise ValueError(f"{flag} {_shown(path)}: {exc.strerror or exc}") from None
-
-
-def _check_in(path: Path | None, flag: str, folder_ok: bool = False) -> None:
-    """FileNotFoundError / ValueError naming ``flag`` unless ``path`` (None: not given) is an existing file with a
-    file name the file system takes, or (``folder_ok``) a ROS 2 bag folder."""
-    if path is None:
-        return
-    _name_check(path, flag)
-    try:
-        exists = path.exists()
-        is_dir = exists and path.is_dir()
-    except OSError as exc:
-        raise ValueError(f"{flag} {_shown(path)}: {exc.strerror or exc}") from None
-    if not exists:
-        raise FileNotFoundError(f"{flag} {_shown(path)} not found")
-    if is_dir:
+def _check_log(path: Path, flag: str) -> None:
+    """An input log: a readable file, or a folder that is a ROS 2 bag (:func:`check_input_file`)."""
+    check_input_file(path, flag, "log", folder_ok=True)
+    if path.is_dir():
         from jugglerl.sysid.log_import import is_rosbag
 
-        if not folder_ok:
-            raise ValueError(f"{flag} {_shown(path)} is a folder; give a FILE")
         if not is_rosbag(path):
-            raise ValueError(f"{flag} {_shown(path)} is a folder but not a ROS 2 bag (no metadata.yaml)")
-
-
-def _check_number(flag: str, value: float | None, lo: float, hi: float, unit: str = "") -> None:
-    """ValueError naming ``flag`` unless ``value`` (None: not given) is a finite number in [lo, hi]."""
-    if value is not None and not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"{flag} must be a finite number in [{lo:g}, {hi:g}]{' ' + unit if unit else ''} "
-                         f"(got {value:g})")
+            raise ValueError(f"{flag} {show_path(path)} is a folder but not a ROS 2 bag (no metadata.yaml)")
 
 
 def _check_topics(args: argparse.Namespace) -> None:
@@ -116,7 +51,7 @@ def _check_topics(args: argparse.Namespace) -> None:
     for role in ("quad", "ball", "throttle"):
         topic = getattr(args, f"{role}_topic")
         if not valid_topic(topic):
-            raise ValueError(f"--{role}-topic {_shown(repr(topic))} is not a ROS 2 topic name (e.g. /quad/pose: "
+            raise ValueError(f"--{role}-topic {show_path(repr(topic))} is not a ROS 2 topic name (e.g. /quad/pose: "
                              f"letters, digits, _ and single slashes, no leading digit, at most "
                              f"{MAX_TOPIC_CHARS} characters)")
 
@@ -124,12 +59,12 @@ def _check_topics(args: argparse.Namespace) -> None:
 def _check_common(args: argparse.Namespace) -> None:
     """The flags every fitting tool shares (--log, --params, --out, --json, topics), before any work."""
     for path in args.log:
-        _check_in(path, "--log", folder_ok=True)
+        _check_log(path, "--log")
     for path in getattr(args, "step_log", None) or []:
-        _check_in(path, "--step-log", folder_ok=True)
-    _check_in(args.params, "--params")
-    _check_out(args.out, "--out")
-    _check_out(args.json, "--json")
+        _check_log(path, "--step-log")
+    check_input_file(args.params, "--params")
+    check_output_file(args.out, "--out")
+    check_output_file(args.json, "--json", stdout_ok=True)
     _check_topics(args)
 
 
@@ -145,13 +80,13 @@ def _topic_args(p: argparse.ArgumentParser) -> None:
 
 
 def _common(p: argparse.ArgumentParser, what: str) -> None:
-    p.add_argument("--log", type=_path, nargs="+", required=True, metavar="FILE",
+    p.add_argument("--log", type=path_arg, nargs="+", required=True, metavar="FILE",
                    help=f"log(s) with {what}: CSV (format: docs/sysid.md), PX4 ULog (.ulg) or ROS 2 bag (folder, "
                         ".db3 or .mcap); several are used together")
     _topic_args(p)
-    p.add_argument("--params", type=_path, default=None, metavar="FILE",
+    p.add_argument("--params", type=path_arg, default=None, metavar="FILE",
                    help=f"parameter file with the measured values the fit needs ({PARAMS_DEFAULT})")
-    p.add_argument("--out", type=_path, default=None, metavar="FILE",
+    p.add_argument("--out", type=path_arg, default=None, metavar="FILE",
                    help="write the --params file with the fitted values to this YAML FILE (may be the --params "
                         "file) (default: none, print only)")
     add_json_arg(p)
@@ -161,14 +96,14 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("sysid", help="system identification: calibrate the simulator's parameters from logs",
                        description="Fit physical parameters from mocap/flight logs and write a parameter file "
                                    "that train/eval/play load with --params (docs/sysid.md).")
-    tools = p.add_subparsers(dest="tool", metavar="TOOL", required=True, parser_class=_ToolParser)
+    tools = p.add_subparsers(dest="tool", metavar="TOOL", required=True)
 
     t = tools.add_parser("thrust", help="k_f from hover throttle and mass; T_m from a throttle-step log",
                          description="k_f = m (g + a_z) / (4 mean(throttle cos tilt) omega_max^2) over hover "
                                      "segments (the paper's method); optionally the motor time constant T_m "
                                      "from throttle steps.")
     _common(t, "throttle, drone height and attitude while hovering")
-    t.add_argument("--step-log", type=_path, nargs="+", default=None, metavar="FILE",
+    t.add_argument("--step-log", type=path_arg, nargs="+", default=None, metavar="FILE",
                    help="log(s) with open-loop throttle steps to fit the motor time constant T_m (default: none)")
     t.add_argument("--mass", type=float, default=None,
                    help=f"measured total mass in kg, {MASS_RANGE_KG[0]:g} to {MASS_RANGE_KG[1]:g} (default: --params)")
@@ -184,7 +119,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     r.add_argument("--outer-radius", type=float, default=None,
                    help=f"physical racket radius in m, {OUTER_RADIUS_RANGE_M[0]:g} to {OUTER_RADIUS_RANGE_M[1]:g} "
                         "(default: --params racket.outer_radius)")
-    r.add_argument("--plot", type=_path, default=None, metavar="FILE",
+    r.add_argument("--plot", type=path_arg, default=None, metavar="FILE",
                    help="heat-map PNG FILE (default: next to --out as <out>_heatmap.png; none without --out)")
     r.add_argument("--min-bounces", type=int, default=10,
                    help=f"fewest usable bounces to accept, 6 to {MAX_MIN_BOUNCES} (default 10)")
@@ -199,8 +134,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                          description="Simulate hover, throttle-step, drop-test or throw segments and write a "
                                      "log with mocap noise, dropouts and the given rate.")
     s.add_argument("kind", choices=("hover", "step", "drop", "throw"), help="what the log records")
-    s.add_argument("--out", type=_path, required=True, metavar="FILE", help="CSV log to write")
-    s.add_argument("--params", type=_path, default=None, metavar="FILE", help=f"true parameters ({PARAMS_DEFAULT})")
+    s.add_argument("--out", type=path_arg, required=True, metavar="FILE", help="CSV log to write")
+    s.add_argument("--params", type=path_arg, default=None, metavar="FILE", help=f"true parameters ({PARAMS_DEFAULT})")
     s.add_argument("--segments", type=int, default=None,
                    help=f"segments: drops, throws, step runs or hover runs, 1 to {MAX_SEGMENTS}, at most "
                         f"{MAX_SAMPLES:,} samples in all (default hover 4, step 4, drop 80, throw 8)")
@@ -216,7 +151,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                          description="Simulate hover, step, drop and throw logs with known parameters for each "
                                      "seed, fit them, and print the errors against the truth and the targets.")
     a.add_argument("--seeds", type=int, default=5, help=f"seeds 0..N-1, N from 1 to {MAX_SEEDS} (default 5)")
-    a.add_argument("--params", type=_path, default=None, metavar="FILE", help=f"true parameters ({PARAMS_DEFAULT})")
+    a.add_argument("--params", type=path_arg, default=None, metavar="FILE", help=f"true parameters ({PARAMS_DEFAULT})")
     a.add_argument("--noise", type=float, default=0.001,
                    help=f"mocap position noise std in m, 0 to {MAX_NOISE_M:g} (default 0.001)")
     add_json_arg(a, "the errors")
@@ -224,13 +159,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     c = tools.add_parser("convert", help="a PX4 ULog or ROS 2 bag -> the CSV log format",
                          description="Read a PX4 ULog (.ulg) or a ROS 2 bag and write it in the CSV log format "
                                      "every sysid tool reads (column mapping: docs/sysid.md).")
-    c.add_argument("--log", type=_path, required=True, metavar="FILE", help="the ULog file or ROS 2 bag")
-    c.add_argument("--out", type=_path, required=True, metavar="FILE", help="CSV FILE to write")
+    c.add_argument("--log", type=path_arg, required=True, metavar="FILE", help="the ULog file or ROS 2 bag")
+    c.add_argument("--out", type=path_arg, required=True, metavar="FILE", help="CSV FILE to write")
     _topic_args(c)
 
     q = tools.add_parser("params", help="write a parameter file (the paper's values or a preset's)",
                          description="Write the physical parameters of a preset as a commented YAML file.")
-    q.add_argument("--out", type=_path, required=True, metavar="FILE", help="YAML FILE to write")
+    q.add_argument("--out", type=path_arg, required=True, metavar="FILE", help="YAML FILE to write")
     add_preset_arg(q, None, "the paper's values")
     return p
 
@@ -260,8 +195,8 @@ def _convert(args: argparse.Namespace) -> int:
     from jugglerl.sysid.log_format import write_log
     from jugglerl.sysid.log_import import read_any_log
 
-    _check_in(args.log, "--log", folder_ok=True)
-    _check_out(args.out, "--out")
+    _check_log(args.log, "--log")
+    check_output_file(args.out, "--out")
     _check_topics(args)
     log = read_any_log(args.log, _topics(args))
     write_log(args.out, log)
@@ -296,9 +231,9 @@ def _thrust(args: argparse.Namespace) -> int:
     quad = sim.quad
     mass = quad.mass if args.mass is None else args.mass
     omega_max = quad.omega_max if args.omega_max is None else args.omega_max
-    _check_number("--mass" if args.mass is not None else "quad.mass of --params", mass, *MASS_RANGE_KG, "kg")
-    _check_number("--omega-max" if args.omega_max is not None else "quad.omega_max of --params", omega_max,
-                  *OMEGA_MAX_RANGE_RAD_S, "rad/s")
+    check_range(mass, "--mass" if args.mass is not None else "quad.mass of --params", *MASS_RANGE_KG, unit="kg")
+    check_range(omega_max, "--omega-max" if args.omega_max is not None else "quad.omega_max of --params",
+                *OMEGA_MAX_RANGE_RAD_S, unit="rad/s")
     fit = fit_thrust(_logs(args.log, args), mass, omega_max, quad.gravity)
     print(f"k_f = {fit.k_f:.4e} N/(rad/s)^2   (f_max {fit.f_max:.3f} N per rotor, hover throttle "
           f"{fit.hover_throttle:.4f}; {fit.duration_s:.1f} s of hover in {fit.segments} segments; mass {mass:g} kg, "
@@ -323,18 +258,17 @@ def _restitution(args: argparse.Namespace) -> int:
     from jugglerl.sysid.restitution import RestitutionConfig, fit_restitution
 
     _check_common(args)
-    _check_number("--outer-radius", args.outer_radius, *OUTER_RADIUS_RANGE_M, "m")
-    if not 6 <= args.min_bounces <= MAX_MIN_BOUNCES:
-        raise ValueError(f"--min-bounces must be in [6, {MAX_MIN_BOUNCES}] (got {args.min_bounces})")
+    check_range(args.outer_radius, "--outer-radius", *OUTER_RADIUS_RANGE_M, unit="m")
+    check_count(args.min_bounces, "--min-bounces", 6, MAX_MIN_BOUNCES)
     plot = args.plot
     if plot is None and args.out is not None:
         plot = args.out.with_name(f"{args.out.stem}_heatmap.png")
-    _check_out(plot, "--plot" if args.plot is not None else "--out (its heat map)")
+    check_output_file(plot, "--plot" if args.plot is not None else "--out (its heat map)")
     if plot is not None:
         from jugglerl.sysid.heatmap import IMAGE_SUFFIXES
 
         if plot.suffix.lower() not in IMAGE_SUFFIXES:
-            raise ValueError(f"--plot {_shown(plot)}: give an image FILE ending in .png (or "
+            raise ValueError(f"--plot {show_path(plot)}: give an image FILE ending in .png (or "
                              f"{', '.join(x for x in IMAGE_SUFFIXES if x != '.png')})")
     sim = _base(args.params)
     if args.outer_radius is not None:
@@ -385,14 +319,14 @@ def _synth(args: argparse.Namespace) -> int:
     from jugglerl.sysid.synth import SynthConfig, segment_samples, synth_log
 
     segments = {"hover": 4, "step": 4, "drop": 80, "throw": 8}[args.kind] if args.segments is None else args.segments
-    _check_out(args.out, "--out")
-    _check_in(args.params, "--params")
+    check_output_file(args.out, "--out")
+    check_input_file(args.params, "--params")
     if not 1 <= segments <= MAX_SEGMENTS:
         raise ValueError(f"--segments must be in [1, {MAX_SEGMENTS}] (got {segments})")
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0 (got {args.seed})")
-    _check_number("--noise", args.noise, 0.0, MAX_NOISE_M, "m")
-    _check_number("--mocap-hz", args.mocap_hz, *RATE_RANGE_HZ, "Hz")
+    check_range(args.noise, "--noise", 0.0, MAX_NOISE_M, unit="m")
+    check_range(args.mocap_hz, "--mocap-hz", *RATE_RANGE_HZ, unit="Hz")
     if not (math.isfinite(args.dropout) and 0 <= args.dropout < 0.5):
         raise ValueError(f"--dropout must be a fraction in [0, 0.5) (got {args.dropout:g})")
     per = segment_samples(args.kind, args.mocap_hz)
@@ -415,7 +349,7 @@ def _params(args: argparse.Namespace) -> int:
     from jugglerl.params_file import save_params
     from jugglerl.task.config import TaskConfig
 
-    _check_out(args.out, "--out")
+    check_output_file(args.out, "--out")
     sim = SimParams() if args.preset is None else TaskConfig.preset(args.preset).sim
     note = "the paper's values" if args.preset is None else f"physics of the {args.preset} preset"
     save_params(args.out, sim, f"{note}; written by jugglerl sysid params")
@@ -430,9 +364,9 @@ def _accuracy(args: argparse.Namespace) -> int:
 
     if not 1 <= args.seeds <= MAX_SEEDS:
         raise ValueError(f"--seeds must be in [1, {MAX_SEEDS}] (got {args.seeds})")
-    _check_number("--noise", args.noise, 0.0, MAX_NOISE_M, "m")
-    _check_in(args.params, "--params")
-    _check_out(args.json, "--json")
+    check_range(args.noise, "--noise", 0.0, MAX_NOISE_M, unit="m")
+    check_input_file(args.params, "--params")
+    check_output_file(args.json, "--json", stdout_ok=True)
     torch.set_num_threads(1)
     sim = _base(args.params)
     rows = []
