@@ -110,7 +110,8 @@ def write_key_file(path: Path, overwrite: bool = False) -> Path:
 
     The key is written to a new file beside ``path`` (``O_EXCL | O_NOFOLLOW``, mode 0600, fsync) and renamed
     over it, so a reader sees the old key or the new one, never a part. ``path`` must not be a symbolic link
-    (refused, never followed) and its folder must exist. ValueError on anything that cannot be written.
+    (refused, never followed); a folder above it that does not exist is created. ValueError on anything that
+    cannot be written.
     """
     path = Path(path)
     try:
@@ -130,8 +131,10 @@ def write_key_file(path: Path, overwrite: bool = False) -> Path:
         if not overwrite:
             raise FileExistsError(f"{path} exists; pass --force to replace the key")
     folder = path.parent
-    if not folder.is_dir():
-        raise ValueError(f"key file {path}: folder {folder} does not exist")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"key file {path}: cannot create the folder {folder}: {exc.strerror or exc}") from None
     tmp = folder / f".{path.name}.{secrets.token_hex(8)}.tmp"
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
