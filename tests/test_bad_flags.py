@@ -207,7 +207,14 @@ def _one_line_error(argv: list[str], capsys) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
-@pytest.mark.parametrize(("command", "flag", "value"), CASES, ids=[f"{c} {f} {v!r}" for c, f, v in CASES])
+DEFAULT_RUN_VALUES = ("nan", "1e9", "", "folder")
+"""Values every flag meets in the default test run (non-finite, too large, empty, a folder); the others
+(inf, 0, -1, 10**9, a read-only folder, a long or non-UTF-8 name) run with ``-m slow`` (CI runs both)."""
+
+
+@pytest.mark.parametrize(("command", "flag", "value"),
+                         [pytest.param(c, f, v, marks=() if v in DEFAULT_RUN_VALUES else pytest.mark.slow)
+                          for c, f, v in CASES], ids=[f"{c} {f} {v!r}" for c, f, v in CASES])
 def test_bad_flag_values_are_one_line_errors(command, flag, value, inputs, tripwires, tmp_path, monkeypatch,
                                              capsys):
     if value == "read-only" and not inputs["immutable"] and _root():

@@ -17,6 +17,7 @@ def test_end_to_end_episode_from_a_high_release_scores_at_least_5_hits():
     assert result.min_successful_hits >= 5, result.successful_hits
 
 
+@pytest.mark.slow
 def test_mean_apex_height_follows_the_target_and_counts_the_misses_by_side():
     # MBPP aiming low vs high in paper-sim's window (2.85-3.2 m): the reported mean apex height moves
     # with the aim, and every scored apex is inside, below or above the window

@@ -63,7 +63,8 @@ def _compare(task: TaskConfig, steps: int = 100, n: int = 64) -> dict[str, int]:
     return counts
 
 
-@pytest.mark.parametrize("recipe", ["paper", "adaptive", "robust"])
+@pytest.mark.parametrize("recipe", [pytest.param("paper", marks=pytest.mark.slow), "adaptive",
+                                    pytest.param("robust", marks=pytest.mark.slow)])
 def test_compiled_outcome_matches_eager(recipe: str) -> None:
     task = _task(recipe, "rewards.near_miss=50")
     counts = _compare(task)

@@ -305,7 +305,7 @@ def test_minutes_is_the_runs_total_on_resume(tmp_path):
     assert m["iteration"] >= 3 and torch.load(out / "model_latest.pt", weights_only=True)["iter"] == m["iteration"]
 
 
-def test_a_run_stopped_after_its_first_iteration_can_be_resumed(tmp_path, monkeypatch):
+def test_a_run_stopped_after_its_first_iteration_can_be_resumed(tmp_path):
     """A run killed before its first ``save_interval`` still leaves a checkpoint (saved after the first
     iteration), which ``--resume`` continues."""
     from jugglerl.training.runner import CsvCurve
@@ -319,10 +319,9 @@ def test_a_run_stopped_after_its_first_iteration_can_be_resumed(tmp_path, monkey
 
     out = tmp_path / "run"
     cfg = TrainConfig(**TINY, save_interval=50)
-    monkeypatch.setattr(CsvCurve, "__call__", killed_in_iteration_2)
-    with pytest.raises(RuntimeError, match="killed"):
+    with pytest.MonkeyPatch.context() as kill, pytest.raises(RuntimeError, match="killed"):
+        kill.setattr(CsvCurve, "__call__", killed_in_iteration_2)  # its own context: undoing it keeps eager training
         train(cfg, out, iterations=5, progress=False)
-    monkeypatch.undo()
     assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 1 and not (out / "policy.pt").exists()
     train(cfg, out, iterations=3, progress=False, resume=True)
     assert torch.load(out / "model_latest.pt", weights_only=True)["iter"] == 3 and (out / "policy.pt").exists()

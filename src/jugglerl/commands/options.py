@@ -193,8 +193,9 @@ def path_arg(text: str) -> Path:
     return Path(text)
 
 
-def show_path(path: str | Path, limit: int = 80) -> str:
-    """``path`` for an error message: escapes for bytes that are not UTF-8, and at most ``limit`` characters."""
+def show_path(path: str | Path, limit: int = 300) -> str:
+    """``path`` for an error message: escapes for bytes that are not UTF-8; a real path is shown whole, a
+    name longer than ``limit`` characters (a paste gone wrong) shortened to its ends and its length."""
     text = str(path).encode("utf-8", "backslashreplace").decode("utf-8")
     return text if len(text) <= limit else f"{text[:limit // 2]}...{text[-limit // 4:]} ({len(text)} characters)"
 
