@@ -124,3 +124,38 @@ def test_a_recording_replayed_to_a_restarted_runtime_flies_no_cycle(onnx_path, s
     assert run.flown["replay"] == 0 and run.accepted["replay"] == 0
     assert run.src.filter.rejected["stale_stamp"] == len(old)
     assert run.accepted["live"] == len(new) and run.flown["live"] > 90
+
+
+@pytest.mark.parametrize("silence_s", [0.0, 0.1, 0.3])
+def test_a_recording_younger_than_the_window_replayed_to_a_restarted_runtime_flies_no_cycle(onnx_path, silence_s):
+    """The receiver's start bounds what it takes: a recording made before the runtime (re)started is refused
+    (``before_start``) even when it is younger than the freshness window; the live sender is taken."""
+    start = T0 + 2 * S + round(silence_s * S)
+    old = _session(start - DEFAULT_WINDOW_NS + 50_000_000, start)  # the last 0.45 s before the restart
+    assert start - old[0][0] < DEFAULT_WINDOW_NS
+    run = _Run(onnx_path)
+    run.src.filter.started_ns = start  # what the UDP receivers set when they start
+    new = _session(start + S // 2, start + 3 * S)
+    run.fly(new, _replay(old, start + 1_000_000), start, start + 4 * S)
+    assert run.flown["replay"] == 0 and run.accepted["replay"] == 0
+    assert run.src.filter.rejected["before_start"] == len(old)
+    assert run.accepted["live"] == len(new) and run.flown["live"] > 90
+
+
+def test_the_udp_receiver_refuses_datagrams_stamped_before_it_started():
+    import time
+
+    from jugglerl.deploy.lcp import MSG_STATE
+    from jugglerl.deploy.security import LinkSecurity
+    from jugglerl.deploy.transport import LcpUdpReceiver
+
+    rx = LcpUdpReceiver("127.0.0.1", 0, MSG_STATE, LinkSecurity(key=KEY))
+    try:
+        assert rx.filter.started_ns is not None and abs(rx.filter.started_ns - time.time_ns()) < 5 * S
+        cfg = FakeVehicleConfig()
+        before = pack(scripted_state(0.0, cfg), 0, stamp_ns=rx.filter.started_ns - 1000, key=KEY)
+        after = pack(scripted_state(0.0, cfg), 1, stamp_ns=time.time_ns(), key=KEY)
+        assert rx.filter.offer(before) is None and rx.filter.rejected["before_start"] == 1
+        assert rx.filter.offer(after) is not None
+    finally:
+        rx.sock.close()

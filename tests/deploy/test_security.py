@@ -291,7 +291,7 @@ def test_mavlink_command_port_checks_the_signature_before_the_timestamp_and_refu
         for data in recording:
             attacker.sendto(data, rx.address)
         _drain_for(rx, 0.05)
-        assert rx.latest is None and rx.filter.rejected["stale_stamp"] == len(recording)
+        assert rx.latest is None and rx.filter.rejected["before_start"] == len(recording)  # recorded before it started
         forged = bytearray(recording[-1])
         forged[-12:-6] = (2**47).to_bytes(6, "little")  # far-future timestamp, signature no longer valid
         attacker.sendto(bytes(forged), rx.address)

@@ -90,11 +90,12 @@ MAX_DATAGRAM = max(SIZES.values())
 _V1_SIZES = {t: _HEADER.size + p.size + 4 for t, p in PAYLOADS.items()}
 
 REJECT_REASONS = ("short", "oversized", "magic", "version", "type", "length", "auth", "non_finite",
-                  "bad_quaternion", "bad_mode", "replay", "stale_stamp", "future_stamp", "source")
+                  "bad_quaternion", "bad_mode", "replay", "stale_stamp", "future_stamp", "before_start", "source")
 """Why a datagram was rejected (receivers count each; ``source``: from an address not allowed; ``replay``:
 sender time not newer than the newest accepted (a duplicate, reordered or replayed datagram);
-``stale_stamp`` / ``future_stamp``: sender time outside the freshness window of the receiver's clock)."""
-FRESHNESS_REJECTS = ("replay", "stale_stamp", "future_stamp")
+``stale_stamp`` / ``future_stamp``: sender time outside the freshness window of the receiver's clock;
+``before_start``: sender time before the receiver started)."""
+FRESHNESS_REJECTS = ("replay", "stale_stamp", "future_stamp", "before_start")
 """Rejections of authentic, well-formed datagrams that are not the newest: not counted as malformed input."""
 DEFAULT_WINDOW_NS = 500_000_000
 """Default freshness window: largest |sender time - receiver time| accepted, ns (``--max-clock-offset-ms``)."""
@@ -273,9 +274,14 @@ class NewestFilter:
     are the arrival times, default now.
     """
 
-    def __init__(self, expect_type: int, key: bytes | None = None, window_ns: int = DEFAULT_WINDOW_NS) -> None:
+    def __init__(self, expect_type: int, key: bytes | None = None, window_ns: int = DEFAULT_WINDOW_NS,
+                 started_ns: int | None = None) -> None:
+        """``started_ns``: the receiver's CLOCK_REALTIME when it started (the UDP receivers pass their start):
+        a datagram stamped before it was recorded before this receiver existed, and is refused
+        (``before_start``) even inside the window; None: no such bound."""
         if not 0 < window_ns <= MAX_WINDOW_NS:
             raise ValueError(f"NewestFilter.window_ns must be in (0, {MAX_WINDOW_NS}] (got {window_ns})")
+        self.started_ns = started_ns
         self.expect_type = expect_type
         self.key = key
         self.window_ns = int(window_ns)
@@ -307,6 +313,10 @@ class NewestFilter:
         last = self.latest
         if last is not None and dg.stamp_ns <= last.stamp_ns:
             self.rejected["replay"] += 1  # duplicates and reordering are normal: no log line
+            return None
+        if self.started_ns is not None and dg.stamp_ns < self.started_ns:
+            self._reject("before_start", f"sender time {(self.started_ns - dg.stamp_ns) / 1e9:.3f} s before this "
+                                         "receiver started: recorded earlier (a replay), or a sender clock behind")
             return None
         offset = dg.stamp_ns - wall_ns
         if offset < -self.window_ns:

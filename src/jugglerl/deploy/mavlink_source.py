@@ -44,7 +44,7 @@ _SIGN_TIME = struct.Struct("<IH")
 class _Counts:
     def __init__(self) -> None:
         self.accepted = 0
-        self.rejected = {"malformed": 0, "auth": 0, "replay": 0, "stale_stamp": 0, "future_stamp": 0,
+        self.rejected = {"malformed": 0, "auth": 0, "replay": 0, "stale_stamp": 0, "future_stamp": 0, "before_start": 0,
                          "unsupported_type_mask": 0, "non_finite": 0, "source": 0}
 
     @property
@@ -73,6 +73,8 @@ class MavlinkCommandReceiver:
         self._key = security.key
         self._window = max(1, security.window_ns // 10_000)  # signing timestamps count 10 us
         self._streams: dict[tuple[int, int, int], int] = {}
+        self._started = signing_timestamp()
+        """Signing time when this receiver started: a message stamped before it was recorded earlier."""
         self._why: str | None = None
         if security.key is not None:  # as a flight controller with signing on: unsigned messages are refused
             self._parser.signing.secret_key = security.key
@@ -106,6 +108,9 @@ class MavlinkCommandReceiver:
         now = signing_timestamp()
         if last is not None and stamp <= last:
             self._why = "replay"
+            return False
+        if stamp < self._started:
+            self._why = "before_start"
             return False
         if stamp < now - self._window:
             self._why = "stale_stamp"

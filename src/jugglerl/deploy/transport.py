@@ -102,7 +102,8 @@ class LcpUdpReceiver:
         ip = bind_address(host, "LCP receiver")
         self.allow = allowed_sources(ip, security, "LCP receiver")
         self.sock = bind_udp(ip, port, "LCP receiver")
-        self.filter = NewestFilter(msg_type, key=security.key, window_ns=security.window_ns)
+        self.filter = NewestFilter(msg_type, key=security.key, window_ns=security.window_ns,
+                                   started_ns=time.time_ns())
         self.last_rx_ns = 0
         self._buf = bytearray(MAX_DATAGRAM + 1)  # one extra byte detects oversized datagrams
 
