@@ -43,8 +43,8 @@ class LinkSecurity:
     """Source IP addresses receivers accept; () -> loopback only for a loopback bind, else an error."""
     max_clock_offset: float = DEFAULT_WINDOW_NS / 1e9
     """Freshness window of the replay guard, s: largest |sender time - receiver time| a datagram may show
-    (clock offset plus transport delay); also the oldest a recording can be and still be accepted by a
-    receiver that has just started. In (0, 60]."""
+    (clock offset plus transport delay); a receiver also refuses anything stamped before it started.
+    In (0, 60]."""
 
     def __post_init__(self) -> None:
         if self.key is not None and len(self.key) != KEY_BYTES:
