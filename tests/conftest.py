@@ -35,7 +35,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Config) -> None:
     n = config.stash.get(_SLOW_DESELECTED, 0)
     if n:
-        terminalreporter.write_line(f"{n} tests marked slow were deselected; `python -m pytest -q -m slow -n 0` runs them")
+        terminalreporter.write_line(f"{n} tests marked slow were deselected; "
+                                    "`python -m pytest -q -m slow -n 0` runs them")
 
 
 def _identity_compile(fn=None, **_options):
