@@ -43,13 +43,19 @@ class ExperimentOutcome:
     """Wall time of the run that made the result (from the cache when cached)."""
 
 
-def config_key(exp: Experiment, config: dict) -> str:
-    """Cache key of ``exp`` run with ``config`` (see module docstring)."""
+def cache_key(name: str, version: int, config: dict, inputs: object = None) -> str:
+    """Cache key of the work ``name`` (at ``version``) run with ``config`` and ``inputs`` (what else its result
+    depends on): a hash with the package version; the report's experiments and the sweep's cells use it."""
     from jugglerl import __version__
 
-    blob = json.dumps({"experiment": exp.name, "version": exp.version, "jugglerl": __version__, "config": config,
-                       "inputs": exp.fingerprint(config)}, sort_keys=True, default=str)
+    blob = json.dumps({"experiment": name, "version": version, "jugglerl": __version__, "config": config,
+                       "inputs": inputs}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def config_key(exp: Experiment, config: dict) -> str:
+    """Cache key of ``exp`` run with ``config`` (see module docstring)."""
+    return cache_key(exp.name, exp.version, config, exp.fingerprint(config))
 
 
 class _LineTap(io.StringIO):

@@ -32,24 +32,17 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from jugglerl.report.experiment import Experiment
-from jugglerl.report.runner import config_key
+from jugglerl.report.runner import cache_key
 from jugglerl.sweep.grid import CellSpec, GridSpec
 
 CELL_VERSION = 1
 """Bump when what a cell runs for the same config changes (invalidates cached cells)."""
 
 
-def _not_run(config: dict, ctx: object) -> dict:
-    raise RuntimeError("a sweep stage is run by jugglerl.sweep.cells.run_job")
-
-
-TRAIN_STAGE = Experiment(name="sweep-train", title="jugglerl sweep: training", run=_not_run, full={}, quick={},
-                         version=CELL_VERSION)
-"""Cache identity of a cell's training run (its key: ``config_key(TRAIN_STAGE, training config)``)."""
-CELL_STAGE = Experiment(name="sweep-cell", title="jugglerl sweep: cell", run=_not_run, full={}, quick={},
-                        version=CELL_VERSION)
-"""Cache identity of a whole cell (train, eval, experiment)."""
+TRAIN_STAGE = "sweep-train"
+"""Cache name of a cell's training run (its key: ``cache_key(TRAIN_STAGE, CELL_VERSION, training config)``)."""
+CELL_STAGE = "sweep-cell"
+"""Cache name of a whole cell (train, eval, experiment)."""
 
 EVAL_KEYS = ("mean_successful_hits", "std_successful_hits", "survival_rate", "mean_longest_streak",
              "fraction_of_cycle_limit", "episodes", "seconds", "seed", "preset")
@@ -138,13 +131,13 @@ def plan_cells(grid: GridSpec, specs: Sequence[CellSpec], out: Path) -> list[Cel
         tr = spec.training
         training = {"train": to_dict(tr.train), "task": to_dict(tr.task), "iterations": base.iterations,
                     "minutes": base.minutes, "device": base.device}
-        train_key = config_key(TRAIN_STAGE, training)
+        train_key = cache_key(TRAIN_STAGE, CELL_VERSION, training)
         twin_is_preset = set(spec.row.twin) <= {"preset"}
         config = {"training": training, "eval": dataclasses.asdict(ev), "eval_preset": base.preset,
                   "eval_params": _file_digest(params) if params else None,
                   "experiment": {k: v for k, v in dataclasses.asdict(ex).items() if k != "setting"},
                   "twin": to_dict(spec.twin)}
-        key = config_key(CELL_STAGE, config)
+        key = cache_key(CELL_STAGE, CELL_VERSION, config)
         run, folder = out / "runs" / train_key, out / "cells" / key
         policy = str(run / "policy.pt")
         p_args = ("--params", str(params)) if params else ()
