@@ -74,3 +74,57 @@ def test_robust_recipe_runs_with_every_effect_on() -> None:
 def test_bad_values_are_refused_with_the_field_name(item: str) -> None:
     with pytest.raises(ValueError, match=item.split("=")[0].split(".")[1]):
         apply_task_overrides(TaskConfig.preset("real"), [item])
+
+
+def test_action_delay_flies_the_blend_of_the_previous_and_the_new_command() -> None:
+    d = 0.4
+    cfg = _cfg(action_delay_steps=(d, d))
+    physics = make_step(cfg.sim)
+    state = task_step.initial_state(cfg, 16, torch.Generator().manual_seed(0), torch.device("cpu"))
+    assert torch.allclose(state.action_delay, torch.full((16,), d, dtype=state.action_delay.dtype))
+    prev_action = 0.3 * torch.randn(16, 4, generator=torch.Generator().manual_seed(1))
+    state = replace(state, prev_action=prev_action.to(state.prev_action.dtype))
+    action = 0.3 * torch.randn(16, 4, generator=torch.Generator().manual_seed(2))
+    after, _ = task_step.step(cfg, physics, state, action, torch.Generator().manual_seed(3))
+    blend = prev_action + (action - prev_action) * (1.0 - d)
+    plain = replace(cfg, perception=Perception())
+    expected, _ = task_step.step(plain, physics, replace(state, action_delay=None), blend,
+                                 torch.Generator().manual_seed(3))
+    assert torch.allclose(after.sim.pos, expected.sim.pos) and torch.allclose(after.sim.omega, expected.sim.omega)
+    assert torch.equal(after.prev_action, action.to(after.prev_action.dtype))  # the policy's own action
+
+
+def test_delay_jitter_keeps_the_observation_between_the_last_two_states() -> None:
+    cfg = _cfg(delay_steps=(0.0, 0.0), delay_jitter_steps=1.0)
+    physics = make_step(cfg.sim)
+    state = task_step.initial_state(cfg, 512, torch.Generator().manual_seed(0), torch.device("cpu"))
+    prev = policy_observation(state.sim.pos, state.sim.quat, state.sim.vel, state.sim.ball_pos, state.sim.ball_vel)
+    action = 0.5 * torch.randn(512, 4, generator=torch.Generator().manual_seed(1))
+    after, tr = task_step.step(cfg, physics, state, action, torch.Generator().manual_seed(2))
+    obs, _ = task_step.observe(cfg, after, tr.obs_base)
+    sl = OBS_SLICES["ball_pos"]
+    now, old, seen = tr.obs_base[:, sl], prev[:, sl], obs[:, sl]
+    frac = ((now - seen) / (now - old))[:, 2]  # the latency each env saw this step, in steps
+    assert float(frac.min()) >= -1e-4 and float(frac.max()) <= 1.0 + 1e-4
+    assert frac.std().item() == pytest.approx(1.0 / 12**0.5, rel=0.1)  # U[0, 1]
+
+
+@pytest.mark.parametrize("item", ["perception.action_delay_steps=0,1.5", "perception.delay_jitter_steps=2"])
+def test_bad_latency_values_are_refused(item: str) -> None:
+    with pytest.raises(ValueError, match=item.split("=")[0].split(".")[1]):
+        apply_task_overrides(TaskConfig.preset("real"), [item])
+
+
+def test_jitter_needs_a_latency_range() -> None:
+    with pytest.raises(ValueError, match="delay_steps"):
+        apply_task_overrides(TaskConfig.preset("real"), ["perception.delay_jitter_steps=0.2"])
+
+
+def test_margins_recipe_runs_with_every_effect_on() -> None:
+    cfg = apply_task_overrides(TaskConfig.preset("real"), RECIPES["margins"])
+    assert cfg.perception.action_delay_steps and cfg.perception.delay_jitter_steps > 0 and cfg.dr.racket_tilt_deg > 0
+    env = JuggleEnv(cfg, 32, seed=0)
+    for _ in range(100):
+        r = env.step(env.hover_action.expand(32, 4))
+        assert torch.isfinite(r.obs).all() and torch.isfinite(r.critic_obs).all()
+    assert r.obs.shape == (32, D + 4)

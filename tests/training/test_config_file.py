@@ -66,8 +66,8 @@ def test_hand_written_config_and_flags_that_win(tmp_path):
     saved = _saved(out)
     assert saved["train"]["seed"] == 7 and saved["train"]["hidden_dims"] == [16, 16]  # the command line wins
     assert saved["train"]["num_envs"] == 16 and saved["task"]["rewards"]["xy"] == 0.0
-    # the config's task section comes before the training default task override (dr.ball_xy +-0.12)
-    assert saved["task"]["dr"]["ball_xy"] == [-0.12, 0.12]
+    # the config's task section comes before the training default task override (dr.ball_xy +-0.16)
+    assert saved["task"]["dr"]["ball_xy"] == [-0.16, 0.16]
 
 
 @pytest.mark.parametrize(("text", "message"), [

@@ -24,8 +24,15 @@ def test_nothing_asked_is_the_cpu_profile_on_the_default_recipe():
     r = resolve_training(TrainingRequest())
     assert isinstance(r, ResolvedTraining) and r.request == TrainingRequest()
     assert r.train == TrainConfig.from_profile("cpu") and r.train.update_precision == "auto"  # stays 'auto'
-    assert r.task == apply_task_overrides(TaskConfig.preset("real"), list(RECIPES["adaptive"]))
+    assert r.train.recipe == "margins"  # the real preset's own recipe
+    assert r.task == apply_task_overrides(TaskConfig.preset("real"), list(RECIPES["margins"]))
     assert r.task == training_task(r.train) and r.unchanged_task_items == ()
+
+
+@pytest.mark.parametrize(("preset", "recipe"), [("real", "margins"), ("twin", "margins"), ("paper-sim", "adaptive")])
+def test_each_preset_trains_on_its_own_recipe_unless_one_is_named(preset: str, recipe: str):
+    assert resolve_training(TrainingRequest(preset=preset)).train.recipe == recipe
+    assert resolve_training(TrainingRequest(preset=preset, recipe="paper")).train.recipe == "paper"
 
 
 def test_train_fields_file_then_flags_then_set(tmp_path):
@@ -62,17 +69,17 @@ def test_task_fields_preset_params_file_recipe_task_overrides_then_task(tmp_path
     assert t.rewards.xy == 0.0  # the file's task section
     assert t.bounce_features is True and t.rewards.apex_shaping == 25.0  # the recipe's
     assert t.rewards.spin == 0.5 and t.episode_length == 250  # task_overrides, then --task
-    assert t.dr.ball_xy == (-0.2, 0.2)  # --task over the recipe's -0.12,0.12 over the file's -0.1,0.1
+    assert t.dr.ball_xy == (-0.2, 0.2)  # --task over the recipe's -0.16,0.16 over the file's -0.1,0.1
     base = make_task("twin", params, overrides=["rewards.xy=0.0", "dr.ball_xy=-0.1,0.1"])
     assert t == apply_task_overrides(base, list(r.train.training_task_overrides))
     without = resolve_training(TrainingRequest(preset="twin", params=params, config=cfg))
-    assert without.task.dr.ball_xy == (-0.12, 0.12)  # the recipe comes after the config file's task section
+    assert without.task.dr.ball_xy == (-0.16, 0.16)  # the recipe comes after the config file's task section
 
 
 def test_task_items_that_change_nothing_are_reported():
-    r = resolve_training(TrainingRequest(task_items=("dr.ball_xy=-0.12,0.12", "rewards.spin=0",
+    r = resolve_training(TrainingRequest(task_items=("dr.ball_xy=-0.16,0.16", "rewards.spin=0",
                                                      "bounce_features=true")))
-    assert r.unchanged_task_items == ("dr.ball_xy=-0.12,0.12", "bounce_features=true")  # the recipe has them
+    assert r.unchanged_task_items == ("dr.ball_xy=-0.16,0.16", "bounce_features=true")  # the recipe has them
     paper = resolve_training(TrainingRequest(recipe="paper", task_items=("bounce_features=true",)))
     assert paper.unchanged_task_items == () and paper.task.bounce_features is True
 

@@ -103,18 +103,33 @@ class DomainRandomization:
     thrust_scale: Range = ()
     """Thrust delivered per thrust commanded (off by default; not in the paper: battery sag and a wrong
     thrust constant or mass, ``robust`` recipe)."""
+    racket_tilt_deg: float = 0.0
+    """Std of a random tilt of the racket's contact normal per hit, per horizontal axis, deg (0 = off;
+    not in the paper: an uneven racket, as the twin's ``racket.normal_tilt_deg``). A contact's rebound
+    gets the horizontal kick ``theta * dv_n`` (``theta`` ~ N(0, std) per axis, ``dv_n`` the impulse's
+    vertical velocity change), the first-order effect of a normal tilted by ``theta``."""
 
 
 @dataclass(frozen=True)
 class Perception:
-    """What the policy sees instead of the true state (off by default: the paper trains on the true
-    state). Applied to the policy observation only (the critic sees the truth) and to the stream the
-    bounce memory is built from, as the deployment estimators feed ``StreamObservation``. Not in the
-    paper: the ``robust`` recipe uses it to train for the twin's sensing (task/perception.py)."""
+    """What the policy sees instead of the true state, and how late its command acts (off by default:
+    the paper trains on the true state with an immediate command). The observation part is applied to
+    the policy observation only (the critic sees the truth) and to the stream the bounce memory is
+    built from, as the deployment estimators feed ``StreamObservation``. Not in the paper: the
+    ``robust`` and ``margins`` recipes use it to train for a lab's sensing and loop latency
+    (task/perception.py)."""
 
     delay_steps: Range = ()
     """Per-env observation latency, in control steps (U[lo, hi] at reset, hi <= 1): the policy sees
     the state ``d`` steps old, linearly interpolated between the last two states (estimator lag)."""
+    delay_jitter_steps: float = 0.0
+    """Per-step jitter of the observation latency, control steps in [0, 1]: each step's latency is
+    ``min(d + U[0, jitter], 1)`` (0 = a constant latency per env). Needs ``delay_steps``."""
+    action_delay_steps: Range = ()
+    """Per-env command latency, in control steps (U[lo, hi] at reset, hi <= 1): the step flies
+    ``a_prev + (a - a_prev) (1 - d)`` instead of the action ``a`` (the previous command holds for a
+    fraction ``d`` of the step, averaged over it: compute and command-link delay). The reward terms
+    see the policy's action."""
     quad_pos: float = 0.0
     """Std of white noise on the drone position, m."""
     rot: float = 0.0
@@ -138,7 +153,7 @@ DR_MIXTURES = {"ball_z": ("ball_z_short", "ball_z_short_prob", "ball_z_short_sta
 starts at): the mixtures a reset can draw from (``task.step.sample_initial_state``), each off while its
 probability is 0."""
 
-DR_SCALARS = tuple(f for _, prob, start in DR_MIXTURES.values() for f in (prob, start))
+DR_SCALARS = (*(f for _, prob, start in DR_MIXTURES.values() for f in (prob, start)), "racket_tilt_deg")
 """DomainRandomization fields that are numbers, not (lo, hi) ranges."""
 
 
@@ -243,10 +258,17 @@ class TaskConfig:
                 raise ValueError(f"DomainRandomization.{prob} > 0 needs a {second} range "
                                  f"(e.g. --task dr.{second}=lo,hi)")
         pr = self.perception
-        if pr.delay_steps and (len(pr.delay_steps) != 2
-                               or not 0.0 <= pr.delay_steps[0] <= pr.delay_steps[1] <= 1.0):
-            raise ValueError(f"Perception.delay_steps must be () or (lo, hi) with 0 <= lo <= hi <= 1 "
-                             f"(got {pr.delay_steps})")
+        for fname in ("delay_steps", "action_delay_steps"):
+            rng = getattr(pr, fname)
+            if rng and (len(rng) != 2 or not 0.0 <= rng[0] <= rng[1] <= 1.0):
+                raise ValueError(f"Perception.{fname} must be () or (lo, hi) with 0 <= lo <= hi <= 1 (got {rng})")
+        if not 0.0 <= pr.delay_jitter_steps <= 1.0:  # also rejects nan
+            raise ValueError(f"Perception.delay_jitter_steps must lie in [0, 1] (got {pr.delay_jitter_steps})")
+        if pr.delay_jitter_steps > 0 and not pr.delay_steps:
+            raise ValueError("Perception.delay_jitter_steps > 0 needs a delay_steps range "
+                             "(e.g. --task perception.delay_steps=0,0.75)")
+        if not 0.0 <= self.dr.racket_tilt_deg <= 20.0:  # also rejects nan
+            raise ValueError(f"DomainRandomization.racket_tilt_deg must lie in [0, 20] (got {self.dr.racket_tilt_deg})")
         for fname in NOISE_BLOCKS:
             if getattr(pr, fname) < 0:
                 raise ValueError(f"Perception.{fname} must be >= 0 (got {getattr(pr, fname)})")

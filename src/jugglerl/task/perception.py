@@ -52,10 +52,11 @@ def _noise_scale(cfg: Perception, width: int, device: torch.device, dtype: torch
     return scale
 
 
-def sample_delay(cfg: Perception, n: int, gen: torch.Generator, device: torch.device,
+def sample_delay(steps: tuple[float, ...], n: int, gen: torch.Generator, device: torch.device,
                  dtype: torch.dtype) -> torch.Tensor | None:
-    """(N,) per-env latencies in control steps from ``cfg.delay_steps``, or None when it is off."""
-    if not cfg.delay_steps:
+    """(N,) per-env latencies in control steps, U[lo, hi] from ``steps`` = (lo, hi)
+    (``Perception.delay_steps`` or ``action_delay_steps``), or None when it is () (off)."""
+    if not steps:
         return None
-    lo, hi = cfg.delay_steps
+    lo, hi = steps
     return lo + (hi - lo) * torch.rand(n, generator=gen, device=device, dtype=dtype)

@@ -18,6 +18,7 @@ second drone becomes one more axis (N, D, ...) of those fields and of the action
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -58,6 +59,8 @@ class TaskState:
     None: the true observation (task/perception.py)."""
     obs_delay: torch.Tensor | None = None
     """(N,) per-env observation latency in control steps (``cfg.perception.delay_steps``), or None."""
+    action_delay: torch.Tensor | None = None
+    """(N,) per-env command latency in control steps (``cfg.perception.action_delay_steps``), or None."""
 
     @property
     def num_envs(self) -> int:
@@ -73,6 +76,7 @@ class TaskState:
             bounce=self.bounce.where(mask, other.bounce),
             seen=_where_optional(mask, other.seen, self.seen),
             obs_delay=_where_optional(mask, other.obs_delay, self.obs_delay),
+            action_delay=_where_optional(mask, other.action_delay, self.action_delay),
         )
 
 
@@ -127,8 +131,9 @@ def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.d
     sim = sample_initial_state(cfg, n, gen, device, dtype, control_step)
     seen = delay = None
     if cfg.perception.enabled:
-        delay = sample_delay(cfg.perception, n, gen, device, dtype)
+        delay = sample_delay(cfg.perception.delay_steps, n, gen, device, dtype)
         seen = policy_observation(sim.pos, sim.quat, sim.vel, sim.ball_pos, sim.ball_vel)
+    action_delay = sample_delay(cfg.perception.action_delay_steps, n, gen, device, dtype)
     return TaskState(
         sim=sim,
         tracker=HitTracker.initial(n, device),
@@ -137,6 +142,7 @@ def initial_state(cfg: TaskConfig, n: int, gen: torch.Generator, device: torch.d
         bounce=BounceMemory.initial(n, device, dtype),
         seen=seen,
         obs_delay=delay,
+        action_delay=action_delay,
     )
 
 
@@ -232,17 +238,45 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     """
     prev = state.sim
     action = action.to(device=prev.device, dtype=prev.dtype).clamp(-1.0, 1.0)
-    sim, contacts = physics(prev, action_to_ctbr(action, cfg))
+    flown = action if state.action_delay is None else torch.lerp(action, state.prev_action,
+                                                                  state.action_delay.unsqueeze(-1))
+    sim, contacts = physics(prev, action_to_ctbr(flown, cfg))
+    if cfg.dr.racket_tilt_deg > 0:
+        sim = tilt_rebounds(sim, prev, contacts, cfg.dr.racket_tilt_deg, cfg.control_dt, cfg.sim.quad.gravity, gen)
     out = outcome(cfg, state, action, sim, contacts)
     bounce, seen = state.bounce if out.bounce is None else out.bounce, None
     if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one
-        seen = perceive(cfg.perception, out.transition.obs_base, out.prev_base, state.obs_delay, gen)
+        delay = state.obs_delay
+        if cfg.perception.delay_jitter_steps > 0 and delay is not None:
+            jitter = torch.rand(delay.shape, generator=gen, device=delay.device, dtype=delay.dtype)
+            delay = (delay + cfg.perception.delay_jitter_steps * jitter).clamp(max=1.0)
+        seen = perceive(cfg.perception, out.transition.obs_base, out.prev_base, delay, gen)
         if cfg.bounce_features:
             bounce = update_bounce_memory(bounce, state.seen, seen, cfg.control_dt, cfg.sim.quad.gravity,
                                           apex=cfg.apex_features)
     new = TaskState(sim=sim, tracker=out.tracker, prev_action=action, episode_step=out.episode_step,
-                    bounce=bounce, seen=seen, obs_delay=state.obs_delay)
+                    bounce=bounce, seen=seen, obs_delay=state.obs_delay, action_delay=state.action_delay)
     return new, out.transition
+
+
+def tilt_rebounds(sim: SimState, prev: SimState, contacts: ContactEvents, tilt_deg: float, control_dt: float,
+                  gravity: float, gen: torch.Generator | None) -> SimState:
+    """``sim`` with each rebound of this control step deflected by a random racket-normal tilt.
+
+    A normal tilted by the small angle ``theta`` (2-D, N(0, ``tilt_deg``) per axis, drawn for every env)
+    turns the impulse's vertical velocity change ``dv_n`` (N,) into a horizontal kick ``theta * dv_n`` of
+    the ball (world x, y: the racket is near level at a hit). ``dv_n`` is the ball's vertical velocity
+    change over the step plus the free fall's ``g dt`` (drag neglected). Envs without a contact keep
+    their state; the drone's reaction to the kick (a 47 g ball on a ~1 kg drone) is neglected.
+    """
+    n = sim.ball_vel.shape[0]
+    theta = torch.randn((n, 2), generator=gen, device=sim.ball_vel.device, dtype=sim.ball_vel.dtype)
+    theta = theta * math.radians(tilt_deg)
+    dv_n = (sim.ball_vel[:, 2] - prev.ball_vel[:, 2] + gravity * control_dt).clamp(min=0.0)
+    kick = theta * (dv_n * contacts.any.to(dv_n.dtype)).unsqueeze(-1)
+    ball_vel = sim.ball_vel.clone()  # keeps the simulator's memory layout
+    ball_vel[:, :2] += kick
+    return sim.replace(ball_vel=ball_vel)
 
 
 def reset_done(cfg: TaskConfig, state: TaskState, done: torch.Tensor, gen: torch.Generator,

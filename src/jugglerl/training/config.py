@@ -102,12 +102,14 @@ class TrainConfig:
     """Multiplier on the task reward fed to PPO (logged episode terms stay unscaled)."""
     init_thrust_at_hover: bool = True
     """Initialise the actor's thrust output bias to the hover action."""
-    recipe: str = "adaptive"
-    """Named training recipe (RECIPES): task fields changed for training only. 'paper' trains on the
-    preset exactly as the paper defines it; 'wide-release' widens the ball release x, y to U[-0.12,
-    0.12] m; 'adaptive' (default) adds the bounce-memory observation and the
-    apex-shaping reward (docs/training.md); 'robust' is 'adaptive' trained for the twin: rotor-lag
-    and thrust randomisation, observation latency and noise (docs/training.md, "Robust recipe")."""
+    recipe: str = ""
+    """Named training recipe (RECIPES): task fields changed for training only; "" (default) = the
+    preset's own (PRESET_RECIPES: ``margins`` for ``real`` and ``twin``, ``adaptive`` otherwise).
+    'paper' trains on the preset exactly as the paper defines it; 'wide-release' widens the ball release
+    x, y to U[-0.12, 0.12] m; 'adaptive' adds the bounce-memory observation and the apex-shaping reward
+    (docs/training.md); 'robust' is 'adaptive' trained for the twin: rotor-lag and thrust randomisation,
+    observation latency and noise; 'margins' is 'robust' with the first-catch levers and randomised
+    command latency, latency jitter and racket tilt (docs/training.md, "Recipes")."""
     task_overrides: tuple[str, ...] = ()
     """More task fields changed for training only, as ``FIELD=VALUE``, applied after the recipe's
     (``train --task`` appends to these; evaluation uses the preset as is)."""
@@ -163,6 +165,8 @@ class TrainConfig:
         for name in ("num_envs", "steps_per_env", "num_epochs", "num_minibatches", "threads", "save_interval"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1 (got {getattr(self, name)})")
+        if not self.recipe:
+            object.__setattr__(self, "recipe", PRESET_RECIPES.get(self.preset, "adaptive"))
         if self.recipe not in RECIPES:
             raise ValueError(f"unknown recipe {self.recipe!r}; valid recipes: {', '.join(RECIPES)}")
         if self.schedule not in ("adaptive", "fixed"):
@@ -199,7 +203,7 @@ class TrainConfig:
     def from_profile(name: str, **overrides: object) -> TrainConfig:
         if name not in PROFILES:
             raise ValueError(f"unknown profile {name!r}; valid profiles: {', '.join(PROFILES)}")
-        return replace(TrainConfig(profile=name, **PROFILES[name]), **overrides)
+        return TrainConfig(**{"profile": name, **PROFILES[name], **overrides})  # the preset picks the recipe
 
     def resolved(self, device: str | torch.device = "cpu") -> TrainConfig:
         """This config with machine-dependent choices made for ``device`` ('auto' update precision
@@ -253,8 +257,20 @@ RECIPES: dict[str, tuple[str, ...]] = {
                "dr.motor_time_constant=0.8,1.25", "dr.thrust_scale=0.9,1.04",
                "perception.delay_steps=0,0.75", "perception.quad_pos=0.002", "perception.rot=0.005",
                "perception.quad_vel=0.03", "perception.ball_pos=0.003", "perception.ball_vel=0.05"),
+    "margins": ("bounce_features=true", "apex_features=true", "episode_length=250",
+                "rewards.apex_shaping=25", "rewards.apex_shaping_at=0.3", "rewards.near_miss=50",
+                "dr.ball_xy=-0.16,0.16", "dr.restitution_low=0.50,0.75", "dr.restitution_low_prob=0.2",
+                "dr.ball_z_short=2.0,2.8", "dr.ball_z_short_prob=0.15", "dr.ball_z_short_start=4800",
+                "dr.motor_time_constant=0.72,1.3", "dr.thrust_scale=0.78,1.06", "dr.racket_tilt_deg=2.0",
+                "perception.delay_steps=0,1", "perception.delay_jitter_steps=0.25",
+                "perception.action_delay_steps=0,0.6", "perception.quad_pos=0.002", "perception.rot=0.005",
+                "perception.quad_vel=0.03", "perception.ball_pos=0.004", "perception.ball_vel=0.05"),
 }
 """Recipe name -> task overrides for training (see ``TrainConfig.recipe``)."""
+
+PRESET_RECIPES: dict[str, str] = {"real": "margins", "twin": "margins"}
+"""Preset -> the recipe ``TrainConfig.recipe = ""`` (the default) trains it with; other presets:
+``adaptive``."""
 
 PROFILES: dict[str, dict] = {
     "cpu": {},
