@@ -7,7 +7,8 @@ effect can be ablated from a YAML file or a preset:
   restitution 0.82 inside a 5.5 cm sweet spot and 0.64 in the outer annulus, plus a small random
   tilt of the contact normal per hit (an uneven racket surface).
 * :class:`VehicleEffects` -- one physical drone per experiment: mass, inertia and rotor-lag
-  perturbation and a motor-to-motor thrust spread (the flight controller's mixer does not know it).
+  perturbation and a motor-to-motor thrust spread (the flight controller's mixer does not know it),
+  plus fixed (not random) factors on mass and rotor lag and a fixed per-rotor thrust offset.
 * :class:`BatteryEffects` -- the battery's voltage sag over a trial, as a loss of thrust per command,
   and its flight time, which ends a trial ("battery_empty", as the paper's longest trial ended).
 * :class:`SensingEffects` -- mocap at 120 Hz with noise and dropouts and an IMU at 200 Hz, fed to the
@@ -78,6 +79,11 @@ class RacketEffects:
                self.normal_tilt_deg)
 
 
+THRUST_SPREAD_PATTERN = (1.0, 1.0, -1.0, -1.0)
+"""Sign of each rotor's fixed thrust offset (``VehicleEffects.thrust_spread_pattern``), rotors in
+``physics.consts.ROTOR_ANGLES_DEG`` order (45, 135, 225, 315 deg): +y side up, -y side down."""
+
+
 @dataclass(frozen=True)
 class VehicleEffects:
     """One perturbed airframe per experiment (sampled from the seed; all trials fly the same drone)."""
@@ -93,11 +99,26 @@ class VehicleEffects:
     25-50 ms). The shipped policy is sensitive to it: +9 % already drops trials (docs/twin.md)."""
     thrust_spread_rel_sigma: float = 0.03
     """Relative std of each rotor's thrust coefficient (motor-to-motor spread; the mixer uses nominal)."""
+    motor_time_constant_scale: float = 1.0
+    """Fixed factor on the rotor lag T_m, in [0.5, 2], on top of the sampled perturbation (no random draw)."""
+    mass_scale: float = 1.0
+    """Fixed factor on the mass, in [0.5, 1.5], on top of the sampled perturbation; the runtime's action
+    mapping keeps the nominal mass."""
+    thrust_spread_pattern: float = 0.0
+    """Fixed per-rotor thrust offset s, in [0, 0.3], on top of the sampled spread: rotor j's thrust
+    coefficient x (1 + s * THRUST_SPREAD_PATTERN[j]), i.e. the two rotors on the body +y side stronger,
+    the two on the -y side weaker: the same total thrust and no yaw torque, a pure roll torque the
+    controller must hold against (the worst case of a +-s spread for one axis)."""
 
     def __post_init__(self) -> None:
         for name in ("mass_rel_sigma", "inertia_rel_sigma", "motor_time_constant_rel_sigma",
                      "thrust_spread_rel_sigma"):
             _check(0.0 <= getattr(self, name) <= 0.3, f"VehicleEffects.{name}", "in [0, 0.3]", getattr(self, name))
+        _check(0.5 <= self.motor_time_constant_scale <= 2.0, "VehicleEffects.motor_time_constant_scale",
+               "in [0.5, 2]", self.motor_time_constant_scale)
+        _check(0.5 <= self.mass_scale <= 1.5, "VehicleEffects.mass_scale", "in [0.5, 1.5]", self.mass_scale)
+        _check(0.0 <= self.thrust_spread_pattern <= 0.3, "VehicleEffects.thrust_spread_pattern", "in [0, 0.3]",
+               self.thrust_spread_pattern)
 
 
 @dataclass(frozen=True)
@@ -143,6 +164,10 @@ class SensingEffects:
     """Probability that a ball marker sample is lost (occlusion)."""
     mocap_latency_s: float = 0.0
     """Mocap pipeline latency (sample time -> estimator), s: the true one, the estimators' input is late by it."""
+    mocap_latency_jitter_s: float = 0.0
+    """Mocap latency jitter, s, in [0, 0.1]: each sample's latency is ``mocap_latency_s`` + U[0, this] (drawn
+    per sample from its own stream, only when > 0). Samples reach the estimators in arrival order; one
+    taken before a sample of the same kind already delivered is dropped (``SensorSuite.reordered``)."""
     estimator_mocap_delay_s: float = 0.0
     """Mocap delay the estimators are told, s, in [0, 0.2] (``measurement_delay_s`` of the drone filter and
     the ball tracker, ``estimation.delay``): each sample is fused at its receive time minus this; set it
@@ -165,6 +190,8 @@ class SensingEffects:
             _check(getattr(self, name) >= 0, f"SensingEffects.{name}", ">= 0", getattr(self, name))
         for name in ("mocap_dropout", "ball_dropout"):
             _check(0.0 <= getattr(self, name) < 1.0, f"SensingEffects.{name}", "in [0, 1)", getattr(self, name))
+        _check(0.0 <= self.mocap_latency_jitter_s <= 0.1, "SensingEffects.mocap_latency_jitter_s", "in [0, 0.1] s",
+               self.mocap_latency_jitter_s)
         _check(0.0 <= self.estimator_mocap_delay_s <= 0.2, "SensingEffects.estimator_mocap_delay_s",
                "a finite delay in [0, 0.2] s", self.estimator_mocap_delay_s)  # NaN and inf fail the comparison
 
@@ -189,6 +216,9 @@ class TransportEffects:
     """Runtime cycle compute before the command leaves, s (in-loop median 0.7-0.9 ms, docs/twin.md)."""
     command_latency_s: float = 82e-6
     """Command latency runtime -> flight controller, s (LCP p50)."""
+    compute_jitter_s: float = 0.0
+    """Compute-time jitter, s, in [0, 0.015]: each cycle's compute is ``compute_s`` + U[0, this] (drawn per
+    cycle from its own stream, only when > 0; below the 20 ms period, so commands stay in order)."""
 
     def __post_init__(self) -> None:
         _check(self.kind in TRANSPORTS, "TransportEffects.kind", f"one of {TRANSPORTS}", self.kind)
@@ -199,6 +229,8 @@ class TransportEffects:
                "increasing (quantile, latency > 0) pairs from quantile 0 to 1", self.latency_quantiles_s)
         _check(self.compute_s >= 0 and self.command_latency_s >= 0, "TransportEffects.compute_s/command_latency_s",
                ">= 0", (self.compute_s, self.command_latency_s))
+        _check(0.0 <= self.compute_jitter_s <= 0.015, "TransportEffects.compute_jitter_s", "in [0, 0.015] s",
+               self.compute_jitter_s)
 
     def quantiles(self) -> tuple[tuple[float, float], ...]:
         """The latency quantile table in use."""

@@ -10,7 +10,8 @@ MBPP) are called trial by trial. Timing per trial:
 
 * physics and IMU every 5 ms sub-step; mocap at 120 Hz; the estimator publishes every sub-step;
 * the runtime ticks every 20 ms at a random clock phase, on the newest state that has arrived;
-* its command reaches the flight controller after ``compute_s + command_latency_s`` and is flown from
+* its command reaches the flight controller after ``compute_s + command_latency_s`` (plus U[0,
+  ``compute_jitter_s``] per cycle, drawn only when the jitter is > 0) and is flown from
   the next sub-step boundary (``twin.plant.flight_controller_command``; hover mode holds attitude).
   With the transport off, ticks lie on the sub-step grid and commands are flown at once (the
   simulator env's timing, so the ``ideal`` twin is the simulator behind the runtime).
@@ -37,7 +38,7 @@ from jugglerl.deploy.runtime import ControlBank, RuntimeConfig, check_action_map
 from jugglerl.task.config import TaskConfig
 from jugglerl.twin.config import TwinConfig
 from jugglerl.twin.plant import Plant, hover_rates
-from jugglerl.twin.sensing import ChannelBank, SensorSuite
+from jugglerl.twin.sensing import ChannelBank, SensorSuite, VehicleStreams
 
 CONTROL_PERIOD_S = 0.02
 """The runtime's period (50 Hz)."""
@@ -144,8 +145,11 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
     warm = int(round(cfg.sensing.warmup_s / dt)) if cfg.sensing.enabled else 0
     sensors = SensorSuite(cfg.sensing, n, seeds, dt, task.sim.quad.gravity, t_start=-warm * dt)
     phases = rng.uniform(0.0, CONTROL_PERIOD_S, n)
+    compute_jitter = None
     if cfg.transport.enabled:
         delay = cfg.transport.compute_s + cfg.transport.command_latency_s
+        if cfg.transport.compute_jitter_s > 0:  # its own stream: runs without jitter draw nothing new
+            compute_jitter = VehicleStreams(seeds, 0xC0DE, 1, normal=False)
     else:  # no transport: ticks on the sub-step grid and commands flown at once, as in the simulator's env
         delay, phases = 0.0, np.zeros(n)
     next_tick = -warm * dt + phases
@@ -173,7 +177,10 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
                                   channels.latest_stamp_ns[ticking] * 1e-9)
             d = core.decide(ticking, np.round(tick * 1e9).astype(np.int64), seq, channels.latest_rx_ns[ticking],
                             channels.latest_stamp_ns[ticking], values, no_rejects[: ticking.size])
-            due = np.ceil((tick + delay) / dt - 1e-9).astype(np.int64)
+            late = delay
+            if compute_jitter is not None:
+                late = delay + cfg.transport.compute_jitter_s * compute_jitter.take(ticking)[:, 0]
+            due = np.ceil((tick + late) / dt - 1e-9).astype(np.int64)
             for k, i in enumerate(ticking.tolist()):
                 if seq[k] >= 0:
                     ages[i].append(float(d.age_s[k]))

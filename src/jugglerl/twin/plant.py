@@ -14,7 +14,8 @@ Effects applied here (see ``twin.config``):
   kicks the ball by dv_n * t, dv_n = (1 + e) u_n the ball's normal velocity change of a drop-test e
   (first-order change of reflecting about the tilted normal; the drone's share of that tangential
   impulse, ~4 %, is neglected).
-* vehicle: one airframe per experiment, ``perturbed_vehicle`` (mass, inertia, T_m, per-rotor k_f);
+* vehicle: one airframe per experiment, ``perturbed_vehicle`` (mass, inertia, T_m, per-rotor k_f, random
+  and fixed offsets);
   the policy's action mapping keeps the nominal mass (the runtime does not know the true one).
 * battery: the commanded collective thrust is scaled by ``BatteryEffects.thrust_scale(t)``.
 """
@@ -36,14 +37,15 @@ from jugglerl.task.config import TaskConfig
 from jugglerl.task.env import sample_initial_state
 from jugglerl.task.events import HitTracker, StepEvents, update_events
 from jugglerl.task.terminations import termination_causes as task_termination_causes
-from jugglerl.twin.config import TwinConfig
+from jugglerl.twin.config import THRUST_SPREAD_PATTERN, TwinConfig
 
 END_REASONS = ("ball_dropped", "ball_out", "drone_out", "wrong_hit", "non_finite", "battery_empty", "trial_cap")
 """Why a trial ended: the task's termination causes, the battery, or the trial cap."""
 
 
 def perturbed_vehicle(cfg: TwinConfig, quad: QuadParams, seed: int) -> QuadParams:
-    """The experiment's airframe: ``quad`` with mass, inertia, T_m and per-rotor k_f drawn from ``seed``."""
+    """The experiment's airframe: ``quad`` with mass, inertia, T_m and per-rotor k_f drawn from ``seed``, then
+    the fixed factors (``mass_scale``, ``motor_time_constant_scale``, ``thrust_spread_pattern``) applied."""
     v = cfg.vehicle
     if not v.enabled:
         return quad
@@ -53,11 +55,19 @@ def perturbed_vehicle(cfg: TwinConfig, quad: QuadParams, seed: int) -> QuadParam
         return np.clip(1.0 + sigma * rng.standard_normal(size), 0.5, 1.5)
 
     spread = factor(v.thrust_spread_rel_sigma, 4)
-    return replace(quad, mass=quad.mass * float(factor(v.mass_rel_sigma)),
-                   inertia=tuple(float(j * f) for j, f in zip(quad.inertia, factor(v.inertia_rel_sigma, 3),
-                                                              strict=True)),
-                   motor_time_constant=quad.motor_time_constant * float(factor(v.motor_time_constant_rel_sigma)),
-                   rotor_thrust_scale=tuple(float(f) for f in spread))
+    mass = quad.mass * float(factor(v.mass_rel_sigma))
+    inertia = tuple(float(j * f) for j, f in zip(quad.inertia, factor(v.inertia_rel_sigma, 3), strict=True))
+    t_m = quad.motor_time_constant * float(factor(v.motor_time_constant_rel_sigma))
+    rotors = tuple(float(f) for f in spread)
+    # the fixed offsets (VehicleEffects): applied only when set, so the default airframe is untouched
+    if v.mass_scale != 1.0:
+        mass *= v.mass_scale
+    if v.motor_time_constant_scale != 1.0:
+        t_m *= v.motor_time_constant_scale
+    if v.thrust_spread_pattern:
+        rotors = tuple(f * (1.0 + v.thrust_spread_pattern * p) for f, p in zip(rotors, THRUST_SPREAD_PATTERN,
+                                                                                 strict=True))
+    return replace(quad, mass=mass, inertia=inertia, motor_time_constant=t_m, rotor_thrust_scale=rotors)
 
 
 def twin_sim(cfg: TwinConfig, task: TaskConfig, seed: int) -> SimParams:

@@ -7,7 +7,9 @@ Everything is batched over the trials (vehicle i = trial i): per physics sub-ste
   sub-step, interpolating the true state linearly between the sub-step's ends (quaternions by
   normalised lerp), adds noise, drops samples with the dropout probabilities, and feeds the drone pose
   and the ball marker, when received (sample time + ``mocap_latency_s``, in the sub-step of that time,
-  before its IMU sample; stamped with it, the filters told ``estimator_mocap_delay_s``), to the
+  before its IMU sample; stamped with it, the filters told ``estimator_mocap_delay_s``; with
+  ``mocap_latency_jitter_s`` each sample's latency adds U[0, jitter] and samples are fed in arrival
+  order, one older than a delivered sample of its kind dropped and counted in ``reordered``), to the
   deployment's filters (``estimation.drone_filter.DroneFilterBank`` and
   ``estimation.ball_tracker.BallTrackerBank``: per vehicle the code ``deploy.state_estimator`` runs for
   one vehicle);
@@ -121,14 +123,23 @@ class SensorSuite:
         self.imu_noise = VehicleStreams(seeds, 0x1A0, 6, normal=True)
         self.mocap_noise = VehicleStreams(seeds, 0x3C0, 9, normal=True)  # pose position, attitude, ball marker
         self.mocap_drop = VehicleStreams(seeds, 0xD20, 2, normal=False)  # pose, ball marker
-        self.in_transit: list[tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        self.latency_jitter = (VehicleStreams(seeds, 0x717E, 2, normal=False)  # pose, ball marker
+                               if cfg.mocap_latency_jitter_s > 0 else None)
+        self.last_taken = np.full((n, 2), -np.inf)
+        """(N, 2) sample time of the newest drone pose / ball marker fed (with latency jitter only)."""
+        self.reordered = np.zeros(n, dtype=np.int64)
+        """(N,) mocap samples dropped because a newer one of their kind had arrived first (jitter only)."""
+        self.in_transit: list[tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]] = []
         """Mocap samples taken, not yet received (oldest first): (drone pose?, vehicles (k,), receive times
-        (k,), positions (k, 3), attitudes (k, 4) or None for ball markers)."""
+        (k,), positions (k, 3), attitudes (k, 4) or None for ball markers, sample times (k,))."""
 
     def _receive(self, t1: float) -> None:
         """Feed the filters, in the order taken, the mocap samples received by ``t1`` (before its IMU sample)."""
+        if self.latency_jitter is not None:
+            self._receive_in_arrival_order(t1)
+            return
         left = []
-        for is_pose, rows, t, pos, q in self.in_transit:
+        for is_pose, rows, t, pos, q, ts in self.in_transit:
             due = t <= t1
             if due.any():
                 if is_pose:
@@ -136,8 +147,46 @@ class SensorSuite:
                 else:
                     self.ball.marker(rows[due], t[due], pos[due])
             if not due.all():
-                left.append((is_pose, rows[~due], t[~due], pos[~due], None if q is None else q[~due]))
+                left.append((is_pose, rows[~due], t[~due], pos[~due], None if q is None else q[~due], ts[~due]))
         self.in_transit = left
+
+    def _receive_in_arrival_order(self, t1: float) -> None:
+        """As ``_receive`` with jittered latencies: the samples received by ``t1`` are fed in arrival order,
+        and one taken before the newest sample of its kind already fed is dropped (``reordered``)."""
+        left, due_parts = [], {True: [], False: []}
+        for is_pose, rows, t, pos, q, ts in self.in_transit:
+            due = t <= t1
+            if due.any():
+                due_parts[is_pose].append((rows[due], t[due], pos[due], None if q is None else q[due], ts[due]))
+            if not due.all():
+                left.append((is_pose, rows[~due], t[~due], pos[~due], None if q is None else q[~due], ts[~due]))
+        self.in_transit = left
+        for is_pose, parts in due_parts.items():
+            if not parts:
+                continue
+            rows, t, pos, ts = (np.concatenate([p[i] for p in parts]) for i in (0, 1, 2, 4))
+            q = np.concatenate([p[3] for p in parts]) if is_pose else None
+            order = np.lexsort((ts, t))  # by arrival, then by sample time
+            rows, t, pos, ts = rows[order], t[order], pos[order], ts[order]
+            q = None if q is None else q[order]
+            rank = np.zeros(rows.size, dtype=np.int64)  # the filters take distinct rows per call
+            seen: dict[int, int] = {}
+            for k, r in enumerate(rows.tolist()):
+                rank[k] = seen.get(r, 0)
+                seen[r] = rank[k] + 1
+            col = 0 if is_pose else 1
+            for r in range(int(rank.max()) + 1):
+                sel = np.flatnonzero(rank == r)
+                fresh = ts[sel] > self.last_taken[rows[sel], col]
+                self.reordered[rows[sel[~fresh]]] += 1
+                sel = sel[fresh]
+                if sel.size == 0:
+                    continue
+                self.last_taken[rows[sel], col] = ts[sel]
+                if is_pose:
+                    self.drone.mocap(rows[sel], t[sel], pos[sel], q[sel])
+                else:
+                    self.ball.marker(rows[sel], t[sel], pos[sel])
 
     def read(self, values: np.ndarray, ball_t: np.ndarray, t: np.ndarray) -> np.ndarray:
         """(k, 19) published states read at times ``t`` (k,): the ball flown from ``ball_t`` to ``t``."""
@@ -165,16 +214,20 @@ class SensorSuite:
             w = ((ts - t0) / self.dt)[:, None]
             true = a[sampled] + w * (b[sampled] - a[sampled])
             z, u = self.mocap_noise.take(sampled), self.mocap_drop.take(sampled)
+            lat = np.full((sampled.size, 2), c.mocap_latency_s)
+            if self.latency_jitter is not None:
+                lat = lat + c.mocap_latency_jitter_s * self.latency_jitter.take(sampled)
             pose = u[:, 0] >= c.mocap_dropout
             if pose.any():
                 q = true[pose, _QUAT] / np.linalg.norm(true[pose, _QUAT], axis=-1, keepdims=True)
                 q = quat_mul(q, quat_exp(c.mocap_att_sigma * z[pose, 3:6]))
-                self.in_transit.append((True, sampled[pose], ts[pose] + c.mocap_latency_s,
-                                        true[pose, _POS] + c.mocap_pos_sigma * z[pose, 0:3], q))
+                self.in_transit.append((True, sampled[pose], ts[pose] + lat[pose, 0],
+                                        true[pose, _POS] + c.mocap_pos_sigma * z[pose, 0:3], q, ts[pose]))
             marker = u[:, 1] >= c.ball_dropout
             if marker.any():
-                self.in_transit.append((False, sampled[marker], ts[marker] + c.mocap_latency_s,
-                                        true[marker, _BALL_POS] + c.ball_marker_sigma * z[marker, 6:9], None))
+                self.in_transit.append((False, sampled[marker], ts[marker] + lat[marker, 1],
+                                        true[marker, _BALL_POS] + c.ball_marker_sigma * z[marker, 6:9], None,
+                                        ts[marker]))
             self.next_mocap[sampled] = ts + self.period
             tm = self.next_mocap[active]
             due = tm <= t1
