@@ -145,12 +145,27 @@ def _batches(settings: list[Setting]) -> list[list[Setting]]:
     return out
 
 
+def _with(settings: list[Setting], controller: str, ball_mass_kg: float | None) -> list[Setting]:
+    """``settings`` flown by MBPP (``controller == "mbpp"``) and with a ``ball_mass_kg`` ball (None: as they are)."""
+    if controller not in ("policy", "mbpp"):
+        raise ValueError(f"unknown controller {controller!r}; valid: policy, mbpp")
+    out = []
+    for name, tw, task, mbpp in settings:
+        if ball_mass_kg is not None:
+            task = replace(task, sim=replace(task.sim, ball=replace(task.sim.ball, mass=ball_mass_kg)))
+        out.append((name, tw, task, mbpp or controller == "mbpp"))
+    return out
+
+
 def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = None,
-                   progress: Callable[[str, dict], None] | None = None) -> tuple[dict, dict[str, list[TrialResult]]]:
+                   progress: Callable[[str, dict], None] | None = None, controller: str = "policy",
+                   ball_mass_kg: float | None = None) -> tuple[dict, dict[str, list[TrialResult]]]:
     """Run experiment ``name``; returns (the JSON-able result, trial results per setting).
 
     Settings that differ only in the release height run as one lockstep batch (``_batches``): their
-    ``wall_s`` is the batch's, and ``batch`` names the settings that shared it."""
+    ``wall_s`` is the batch's, and ``batch`` names the settings that shared it. ``controller``: who flies
+    the policy's settings, ``policy`` or ``mbpp`` (MBPP through the same twin, as in ``baseline``);
+    ``ball_mass_kg``: the ball of every setting, kg, the way ``light-ball`` sets it (None: the task's)."""
     from jugglerl.baseline import MBPPConfig, MBPPController
     from jugglerl.deploy.export import OnnxPolicy
 
@@ -161,7 +176,7 @@ def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = N
     m = cfg.trials
     with tempfile.TemporaryDirectory() as tmp:
         onnx = None
-        for group in _batches(_settings(name, twin)):
+        for group in _batches(_with(_settings(name, twin), controller, ball_mass_kg)):
             _, tw, task, mbpp = group[0]
             names = [g[0] for g in group]
             if mbpp:

@@ -4,6 +4,8 @@
 * ``plot_behaviour``: for one (the longest) trial, like the paper's Fig. 6-8: x/y/z of drone and ball
   over the first ``window_s`` seconds, z over the whole trial, the contact heat map on the racket with
   the sweet spot and the racket edge drawn, and the apex histogram against the apex window.
+* ``plot_stress``: the stress sweep, per axis mean successful hits per trial vs the point for each
+  controller, the 75 % of nominal line, and crash markers; the envelope's ratios to nominal.
 """
 
 from __future__ import annotations
@@ -140,3 +142,58 @@ def plot_behaviour(trial: TrialResult, folder: Path, sweet_radius: float, outer_
     paths.append(folder / "behaviour_apex.png")
     fig.savefig(paths[-1])
     return paths
+
+
+CONTROLLER_COLORS = {"policy": DRONE, "mbpp": BALL}
+"""Line colour per controller of ``plot_stress``."""
+
+
+def plot_stress(result: dict, path: Path) -> Path:
+    """``stress.json``'s result: a panel per axis (and one for the envelope), mean successful hits per trial
+    vs the point per controller, dashed at ``nominal_target`` x the nominal mean, red x where trials crashed
+    (``drone_out``; the count beside it)."""
+    axes = list(result["axes"].items())
+    panels = len(axes) + (1 if result["envelope"] else 0)
+    cols = min(4, max(1, panels))
+    rows = max(1, -(-panels // cols))
+    fig = _fig(3.4 * cols, 2.8 * rows)
+    grid = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    target = result["protocol"]["nominal_target"]
+    for ax, (name, a) in zip(grid, axes, strict=False):
+        for c, recs in a["results"].items():
+            color = CONTROLLER_COLORS.get(c, PAPER_C)
+            x = [r["value"] for r in recs]
+            ax.plot(x, [r["mean"] for r in recs], "o-", color=color, ms=4, label=c)
+            nominal = result["nominal"][c]["mean"]
+            ax.axhline(target * nominal, color=color, ls="--", lw=0.8, alpha=0.7)
+            for r in recs:
+                if r["crashes"]:
+                    ax.scatter([r["value"]], [r["mean"]], marker="x", color="red", s=40, zorder=4)
+                    ax.annotate(str(r["crashes"]), (r["value"], r["mean"]), textcoords="offset points",
+                                xytext=(4, 4), fontsize=7, color="red")
+        ax.set_xlabel(a["label"], fontsize=8)
+        ax.set_ylabel("successful hits / trial", fontsize=8)
+        ax.set_title(name, fontsize=9)
+        ax.set_ylim(bottom=0)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7, loc="best")
+    if result["envelope"]:
+        ax = grid[len(axes)]
+        for c in result["protocol"]["controllers"]:
+            ratios = [e["results"][c]["ratio"] for e in result["envelope"] if c in e["results"]]
+            ys = [np.nan if r is None else r for r in ratios]
+            ax.plot(range(len(ys)), ys, "o", color=CONTROLLER_COLORS.get(c, PAPER_C), ms=4, label=c)
+        ax.axhline(target, color="k", ls="--", lw=0.8)
+        ax.set_xticks(range(len(result["envelope"])))
+        ax.set_xlabel("envelope twin #", fontsize=8)
+        ax.set_ylabel("ratio to nominal", fontsize=8)
+        ax.set_title("envelope (every effect at once)", fontsize=9)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7, loc="best")
+    for ax in grid[panels:]:
+        ax.set_visible(False)
+    fig.suptitle(f"jugglerl experiment stress (dashed: {100 * target:.0f} % of nominal; x: crashes)", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
