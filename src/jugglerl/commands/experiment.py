@@ -1,4 +1,5 @@
-"""``jugglerl experiment NAME``: the paper's real-world experiments in the lockstep twin."""
+"""``jugglerl experiment NAME``: the paper's real-world experiments in the lockstep twin, and ``jugglerl
+experiment stress``, the real-world protocol rerun while one twin effect moves along a range."""
 
 from __future__ import annotations
 
@@ -28,6 +29,13 @@ EXPERIMENT_NAMES = ("real-world", "baseline", "light-ball", "lcp", "behaviour")
 """= jugglerl.twin.experiments.EXPERIMENTS (not imported: that loads torch, and --help stays fast; a test
 keeps the two equal)."""
 
+STRESS = "stress"
+"""The stress sweep's name among the experiment names (``jugglerl.twin.stress``)."""
+STRESS_FLAGS = {"axes": "--axes", "points": "--points", "controllers": "--controllers", "envelope": "--envelope"}
+"""dest -> flag of the options only ``experiment stress`` takes."""
+MAX_ENVELOPE = 1000
+"""Most envelope twins of one stress sweep."""
+
 MAX_TRIALS = 10_000
 """= jugglerl.twin.experiments.MAX_TRIALS, most trials per setting (checked before the twin loads; a test
 keeps the two equal)."""
@@ -39,27 +47,45 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                        description="Run NAME's settings in the lockstep twin (trials until failure through the "
                                    "deployment runtime, estimators and transport model); write NAME.json, NAME.md "
                                    "and plots to --out. See docs/twin.md.")
-    p.add_argument("name", choices=EXPERIMENT_NAMES,
+    p.add_argument("name", choices=(*EXPERIMENT_NAMES, STRESS),
                    help="real-world (fixed 1.65 m / varying U[1.5, 1.95] m), baseline (MBPP), light-ball (5 g), "
-                        "lcp (LCP vs baseline transport), behaviour (plots of the longest trial)")
-    p.add_argument("--trials", type=int, default=10, help="trials per setting (default 10, as the paper)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same trials")
+                        "lcp (LCP vs baseline transport), behaviour (plots of the longest trial), stress (real-world "
+                        "rerun along one twin effect at a time, policy and MBPP; docs/twin.md, 'Stress sweep')")
+    p.add_argument("--trials", type=int, default=None,
+                   help="trials per setting (default 10, as the paper; stress: 3)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default 0; stress: 41): same seed, same trials")
     p.add_argument("--checkpoint", "--policy", dest="policy", default="default",
                    help="'default' (the shipped policy), a policy.pt / model_*.pt (24-, 26- or 28-d observation: the "
                         "twin builds what the policy needs), or a policy.onnx (default: default)")
     p.add_argument("--twin", default="paper",
-                   help=f"twin preset ({', '.join(sorted(TWIN_PRESETS))}) or a YAML twin config file (default paper)")
+                   help=f"twin preset ({', '.join(sorted(TWIN_PRESETS))}) or a YAML twin config file (default paper; "
+                        "stress: the base twin every axis changes)")
     p.add_argument("--cap", type=float, default=None,
                    help="trial cap in s of simulated flight (default: the twin config's, 600 s; the battery "
-                        "ends trials at 360 s)")
+                        "ends trials at 360 s; stress: 60 s)")
     p.add_argument("--out", type=path_arg, default=None,
-                   help="output FOLDER for NAME.json, NAME.md and the plots (default runs/experiments/NAME)")
+                   help="output FOLDER for NAME.json, NAME.md and the plots (default runs/experiments/NAME; "
+                        "stress: runs/stress, with the per-point cache in FOLDER/cache)")
+    p.add_argument("--axes", default=None, metavar="A,B",
+                   help="stress only: comma list of axes (default: all; docs/twin.md lists them)")
+    p.add_argument("--points", action="append", default=None, metavar="AXIS=V1,V2",
+                   help="stress only: the points of one axis, e.g. mocap_latency_ms=0,10 (repeatable; default: "
+                        "each axis' own points)")
+    p.add_argument("--controllers", default=None, metavar="policy,mbpp",
+                   help="stress only: who flies, policy and/or mbpp (default: policy,mbpp)")
+    p.add_argument("--envelope", type=int, default=None, metavar="K",
+                   help="stress only: also K random twins with every effect inside the envelope at once (default 0)")
     add_json_arg(p, "the result (also written to --out)")
     add_no_progress_arg(p)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
+    for dest, flag in STRESS_FLAGS.items():
+        if args.name != STRESS and getattr(args, dest) is not None:
+            raise ValueError(f"{flag} is only for 'jugglerl experiment stress'")
+    if args.name == STRESS:
+        return run_stress_command(args)
     from dataclasses import replace
 
     import torch
@@ -72,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs/experiments") / args.name
     check_output_dir(out, "--out")
     check_output_file(args.json, "--json", stdout_ok=True)
+    args.trials = 10 if args.trials is None else args.trials
+    args.seed = 0 if args.seed is None else args.seed
     check_count(args.trials, "--trials", 1, MAX_TRIALS)
     check_seed(args.seed)
     check_range(args.cap, "--cap", 0.0, MAX_SECONDS, low_open=True, unit="s")
@@ -110,4 +138,80 @@ def run(args: argparse.Namespace) -> int:
     (out / f"{args.name}.md").write_text(md)
     print(md)
     print(f"wrote {out / (args.name + '.json')}, {out / (args.name + '.md')}, " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def parse_points(items: list[str] | None, valid: dict) -> dict[str, list[float]]:
+    """``--points AXIS=V1,V2`` items -> {axis: [values]}; ValueError naming the flag for a bad item."""
+    out: dict[str, list[float]] = {}
+    for item in items or []:
+        name, sep, values = item.partition("=")
+        name = name.strip()
+        if not sep or not values.strip():
+            raise ValueError(f"--points {item!r}: give AXIS=V1,V2 (e.g. mocap_latency_ms=0,10)")
+        if name not in valid:
+            raise ValueError(f"--points: unknown stress axis {name!r}; valid: {', '.join(valid)}")
+        try:
+            vals = [float(v) for v in values.split(",")]
+        except ValueError:
+            raise ValueError(f"--points {item!r}: the values must be numbers") from None
+        for v in vals:
+            check_range(v, f"--points {name}", -1e6, 1e6)
+        out[name] = vals
+    return out
+
+
+def run_stress_command(args: argparse.Namespace) -> int:
+    """``jugglerl experiment stress``: the checks, the sweep (``twin.stress.run_stress``) and its files."""
+    from jugglerl.twin.config import load_twin
+    from jugglerl.twin.stress import AXES, CONTROLLERS, check_axes, run_stress, write_outputs
+
+    out = args.out or Path("runs/stress")
+    check_output_dir(out, "--out")
+    check_output_file(args.json, "--json", stdout_ok=True)
+    trials = 3 if args.trials is None else args.trials
+    seed = 41 if args.seed is None else args.seed
+    check_count(trials, "--trials", 1, MAX_TRIALS)
+    check_seed(seed)
+    cap = 60.0 if args.cap is None else check_range(args.cap, "--cap", 0.0, MAX_SECONDS, low_open=True, unit="s")
+    check_count(args.envelope, "--envelope", 0, MAX_ENVELOPE)
+    check_checkpoint(args.policy)
+    check_text(args.twin, "--twin")
+    axes = None
+    if args.axes is not None:
+        names = [a.strip() for a in args.axes.split(",") if a.strip()]
+        if not names:
+            raise ValueError(f"--axes must name at least one axis; valid: {', '.join(AXES)}")
+        try:
+            axes = check_axes(names)
+        except ValueError as exc:
+            raise ValueError(f"--axes: {exc}") from None
+    points = parse_points(args.points, AXES)
+    controllers = tuple(c.strip() for c in (args.controllers or ",".join(CONTROLLERS)).split(",") if c.strip())
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        raise ValueError(f"--controllers: unknown {bad[0]!r}; valid: {', '.join(CONTROLLERS)}" if bad else
+                         f"--controllers must name at least one of {', '.join(CONTROLLERS)}")
+    base = load_twin(args.twin)
+    for name, vals in points.items():
+        if axes is not None and name not in axes:
+            raise ValueError(f"--points {name}: not among --axes ({', '.join(axes)})")
+        for v in vals:  # the twin's own checks, before any trial runs
+            try:
+                AXES[name].apply((base, None), v)
+            except ValueError as exc:
+                raise ValueError(f"--points {name}={v:g}: {exc}") from None
+    import torch
+
+    torch.set_num_threads(1)
+
+    def progress(msg: str) -> None:
+        if progress_enabled(args):
+            print(msg, file=sys.stderr, flush=True)
+
+    result = run_stress(args.policy, axes, controllers, trials, cap, seed, out, points, args.envelope or 0,
+                        base, progress)
+    files = write_outputs(result, out)
+    write_json(args.json, result)
+    print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
