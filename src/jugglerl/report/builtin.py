@@ -364,6 +364,35 @@ def twin_experiment(name: str) -> Experiment:
         description=f"`jugglerl experiment {name}`.", fingerprint=lambda c: _policies(["real"]))
 
 
+# --- the stress sweep (`jugglerl experiment stress`) -----------------------------------------------
+def run_stress_sweep(cfg: dict, ctx: RunContext) -> dict:
+    argv = ["experiment", "stress", "--trials", str(cfg["trials"]), "--cap", str(cfg["cap"]), "--seed",
+            str(cfg["seed"]), "--controllers", ",".join(cfg["controllers"])]
+    if cfg.get("axes"):
+        argv += ["--axes", ",".join(cfg["axes"])]
+    for name, values in (cfg.get("points") or {}).items():
+        argv += ["--points", f"{name}={','.join(f'{v:g}' for v in values)}"]
+    run_cli([*argv, "--out", str(ctx.folder), "--no-progress"])
+    ctx.tick("done")
+    md = ctx.folder / "stress.md"
+    return {"command": _cmd(argv), "seed": cfg["seed"],
+            "summary": "The real-world protocol (fixed and varying release) rerun while one twin effect moves along "
+                       "a range, for the policy and MBPP; ratio = the point's mean successful hits per trial over "
+                       "the nominal twin's (docs/twin.md, 'Stress sweep').",
+            "markdown": md.read_text() if md.is_file() else "",
+            "figures": [{"title": "Mean successful hits per trial along each axis", "file": "stress.png"}]}
+
+
+STRESS = Experiment(
+    name="twin-stress", title="Twin stress sweep: one effect at a time", run=run_stress_sweep,
+    full={"axes": None, "points": None, "trials": 3, "cap": 60.0, "seed": 41, "controllers": ["policy", "mbpp"]},
+    quick={"axes": ["mocap_latency_ms", "racket_tilt_deg", "dropout_pct"],
+           "points": {"mocap_latency_ms": [0, 10], "racket_tilt_deg": [1, 3], "dropout_pct": [0, 10]},
+           "trials": 1, "cap": 10.0, "seed": 41, "controllers": ["policy", "mbpp"]},
+    description="`jugglerl experiment stress`: every axis of `twin.stress.AXES` (full) or three axes at two "
+                "points (--quick).", fingerprint=lambda c: _policies(["real"]))
+
+
 EXPERIMENTS: tuple[Experiment, ...] = (EVAL, REPLAYS, HEIGHTS, RESTITUTION, CURVES, BENCH, DEPLOY, SYSID,
-                                       *(twin_experiment(n) for n in TWIN_EXPERIMENTS))
+                                       *(twin_experiment(n) for n in TWIN_EXPERIMENTS), STRESS)
 """The built-in experiments, in report order."""
