@@ -83,3 +83,26 @@ def test_baseline_channel_delivers_in_order_lcp_newest_wins():
             assert ch.latest_rx_ns[0] == round((0.005 + 1e-4) * 1e9) and ch.latest_stamp_ns[0] == 5_000_000
             ch.deliver(vehicles, np.array([0.031]))
             assert ch.latest_seq[0] == 2 and ch.rejected_stale[0] == 1 and ch.accepted[0] == 1
+
+
+def test_fixed_vehicle_offsets_in_closed_form():
+    """mass_scale and motor_time_constant_scale multiply the parameter; thrust_spread_pattern s gives rotor
+    factors 1 +- s by side (+y up): the same total thrust, no yaw and no pitch torque, a roll torque."""
+    from jugglerl.physics.consts import ROTOR_ANGLES_DEG, ROTOR_SPIN
+
+    q = QuadParams()
+    still = with_changes(twin_preset("paper"), vehicle={"mass_rel_sigma": 0.0, "inertia_rel_sigma": 0.0,
+                                                        "motor_time_constant_rel_sigma": 0.0,
+                                                        "thrust_spread_rel_sigma": 0.0})
+    v = perturbed_vehicle(with_changes(still, vehicle={"mass_scale": 1.05, "motor_time_constant_scale": 0.75,
+                                                       "thrust_spread_pattern": 0.08}), q, 0)
+    assert v.mass == pytest.approx(1.05 * q.mass)
+    assert v.motor_time_constant == pytest.approx(0.75 * q.motor_time_constant)
+    f = np.asarray(v.rotor_thrust_scale)
+    assert f == pytest.approx([1.08, 1.08, 0.92, 0.92])
+    ang = np.radians(ROTOR_ANGLES_DEG)
+    assert f.sum() == pytest.approx(4.0) and (np.asarray(ROTOR_SPIN) * f).sum() == pytest.approx(0.0)
+    assert (np.cos(ang) * f).sum() == pytest.approx(0.0) and (np.sin(ang) * f).sum() > 0.2
+    # the defaults change nothing: the same airframe as without the fields
+    assert perturbed_vehicle(twin_preset("paper"), q, 3) == perturbed_vehicle(
+        with_changes(twin_preset("paper"), vehicle={"mass_scale": 1.0}), q, 3)
