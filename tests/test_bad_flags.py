@@ -70,6 +70,7 @@ TRIPWIRES = (
     ("jugglerl.deploy.export", "export_onnx"),
     ("jugglerl.evaluation.compare", "compare_sweep"),
     ("jugglerl.twin.experiments", "run_experiment"),
+    ("jugglerl.twin.stress", "run_stress"),
     ("jugglerl.report.runner", "run_experiments"),
     ("jugglerl.viz.html_viewer", "write_viewer"),
     ("matplotlib.figure", "Figure"),
