@@ -32,7 +32,7 @@ import math
 import select
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +48,7 @@ from jugglerl.deploy.lcp import (
     CommandMsg,
     StateMsg,
 )
+from jugglerl.deploy.safety import SafetyBank, SafetyConfig
 from jugglerl.deploy.telemetry import TelemetryWriter
 from jugglerl.task.bounce_memory import StreamObservation
 from jugglerl.task.config import TaskConfig
@@ -85,6 +86,8 @@ class RuntimeConfig:
     """Drone body rate above this (rad/s, any axis; 2000 deg/s, a gyro's range) is implausible."""
     max_ball_speed: float = 30.0
     """Ball speed above this (m/s) is implausible."""
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    """The fail-safe that stops the policy, holds and lands (``deploy.safety``)."""
 
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 1000:
@@ -179,6 +182,9 @@ class Decisions:
     """(k, 3) body rates, rad/s."""
     quat: np.ndarray
     """(k, 4) attitude target (hover: the last attitude seen; CTBR: identity)."""
+    safety: list[str | None]
+    """The fail-safe trigger (``deploy.safety.SAFETY_TRIGGERS``) each vehicle is latched on, None where
+    the policy flies; a latched vehicle with a valid state flies the hold/land controller (CTBR)."""
 
     def command(self, j: int) -> CommandMsg:
         """Vehicle ``j`` (of the k) as the command message the sink sends."""
@@ -206,6 +212,7 @@ class ControlBank:
         self.in_failsafe = np.zeros(n, dtype=bool)
         self.last_quat = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
         self.seq_seen = np.full(n, -1, dtype=np.int64)
+        self.safety = SafetyBank(cfg.safety, task, n)
         self._delays: list[deque[tuple[int, int]]] = [deque() for _ in range(n)]
         # the policy's observation: the 24-d one, + the bounce memory if it was trained with it (the same
         # code as training, task/bounce_memory.py), updated once per control cycle
@@ -238,11 +245,13 @@ class ControlBank:
                 win.popleft()
         return max(0, sample - win[0][1]) if win else 0
 
-    def decide(self, vehicles, now_ns, seq, rx_ns, stamp_ns, values: np.ndarray, new_rejects) -> Decisions:
+    def decide(self, vehicles, now_ns, seq, rx_ns, stamp_ns, values: np.ndarray, new_rejects,
+               ball_age_s: np.ndarray | None = None) -> Decisions:
         """One cycle of distinct ``vehicles`` (k,) (indices) at ``now_ns`` (k,) (receiver clock, ns) on their
         newest states: ``seq`` (k,) sequence numbers (-1: no state yet), ``rx_ns`` / ``stamp_ns`` (k,) arrival
         and sender times, ns, ``values`` (k, 19) the states (``lcp.STATE_SLICES`` layout), ``new_rejects`` (k,)
-        datagrams rejected as malformed since the vehicle's last cycle."""
+        datagrams rejected as malformed since the vehicle's last cycle, ``ball_age_s`` (k,) time since each
+        state's last ball sample, s (None: unknown; the fail-safe's ``ball_timeout`` is then not checked)."""
         vehicles = np.asarray(vehicles, np.int64)
         k = vehicles.size
         seq = np.asarray(seq, np.int64)
@@ -270,6 +279,20 @@ class ControlBank:
                 if w is not None:
                     reasons[j], why[j] = "implausible", w
             live = np.array([r is None for r in reasons], dtype=bool)
+        latched = self.safety.latched[vehicles]
+        if live.any() and self.safety.cfg.enabled:  # the fail-safe's triggers, on valid states of flying vehicles
+            new = live & ~latched
+            if new.any():
+                age_new = None if ball_age_s is None else np.asarray(ball_age_s, np.float64)[new]
+                fired = self.safety.check(vehicles[new], np.asarray(now_ns, np.int64)[new],
+                                          np.asarray(values, np.float64)[new], age_new)
+                for j, w in zip(np.flatnonzero(new), fired, strict=True):
+                    if w is not None:
+                        log.warning("fail-safe latched: %s; policy stopped, holding at (%.2f, %.2f, %.2f) m, then "
+                                    "landing", w, *self.safety.hold_xy[vehicles[j]], self.safety.cfg.hold_z)
+                latched = self.safety.latched[vehicles]
+        hold = live & latched
+        live = live & ~latched
         if live.any():
             flying = vehicles[live]
             vals = np.asarray(values, np.float64)[live]
@@ -287,9 +310,15 @@ class ControlBank:
         thrust = np.full(k, self.hover_thrust)
         rates = np.zeros((k, 3))
         quat = self.last_quat[vehicles].copy()
-        if ok.any():
-            ctbr = action_to_ctbr(torch.from_numpy(actions[ok]), self.task).double().numpy()
-            thrust[ok], rates[ok], quat[ok] = ctbr[:, 0], ctbr[:, 1:4], (1.0, 0.0, 0.0, 0.0)
+        fly = ok & ~hold
+        if fly.any():
+            ctbr = action_to_ctbr(torch.from_numpy(actions[fly]), self.task).double().numpy()
+            thrust[fly], rates[fly], quat[fly] = ctbr[:, 0], ctbr[:, 1:4], (1.0, 0.0, 0.0, 0.0)
+        if hold.any():  # the fail-safe's position hold / landing, CTBR on the valid state
+            vals = np.asarray(values, np.float64)[hold]
+            self.last_quat[vehicles[hold]] = vals[:, STATE_SLICES["quat"]]
+            thrust[hold], rates[hold] = self.safety.command(vehicles[hold], np.asarray(now_ns, np.int64)[hold], vals)
+            quat[hold] = (1.0, 0.0, 0.0, 0.0)
         for j in np.flatnonzero(~ok):
             self.failsafe[vehicles[j], FAILSAFE_REASONS.index(reasons[j])] += 1
         for j in np.flatnonzero(~ok != self.in_failsafe[vehicles]):
@@ -299,7 +328,8 @@ class ControlBank:
             else:
                 log.info("failsafe cleared: fresh state (age %.3f s)", age[j])
         self.in_failsafe[vehicles] = ~ok
-        return Decisions(reasons, age, actions, mode, thrust, rates, quat)
+        return Decisions(reasons, age, actions, mode, thrust, rates, quat,
+                         [self.safety.trigger[int(v)] for v in vehicles])
 
 
 _VEHICLE0 = np.zeros(1, dtype=np.int64)
@@ -329,6 +359,7 @@ class Runtime:
         self.overruns = 0
         self._stop = False
         self._rejected_seen = 0
+        self._t0_ns: int | None = None
         self._errors_logged: set[str] = set()
         # warm up onnxruntime so the first cycle is not slow
         self.policy(np.zeros((1, self.observation.width), dtype=np.float32))
@@ -371,11 +402,13 @@ class Runtime:
         action = d.actions[0]
         link = None if dg is None or not dg.stamp_ns else (time.time_ns() - (now_ns - dg.rx_ns) - dg.stamp_ns) * 1e-9
         reason = d.reasons[0]
+        latched = d.safety[0]
+        phase = "" if latched is None or dg is None else self.core.safety.phase(0, now_ns, dg.msg.pos[2])
         row = {"state_age_s": age, "link_delay_s": link, "state_seq": None if dg is None else dg.seq,
                "failsafe": int(reason is not None),
                "reason": reason or "", "a0": action[0], "a1": action[1], "a2": action[2], "a3": action[3],
                "mode": cmd.mode, "thrust_n": cmd.thrust, "rate_x": cmd.rates[0], "rate_y": cmd.rates[1],
-               "rate_z": cmd.rates[2]}
+               "rate_z": cmd.rates[2], "safety": latched or "", "safety_phase": phase}
         return cmd, row
 
     def _wait_until(self, deadline: float) -> None:
@@ -393,6 +426,7 @@ class Runtime:
         t0 = time.monotonic() + self.period
         end = t0 + self.cfg.duration if self.cfg.duration is not None else math.inf
         k, last_wake = 0, None
+        self._t0_ns = int(t0 * 1e9)
         while not self._stop:
             deadline = t0 + k * self.period
             if deadline >= end:
@@ -421,8 +455,12 @@ class Runtime:
 
     def summary(self) -> dict:
         src = self.source.filter
+        bank = self.core.safety
+        trigger = bank.trigger[0]
+        at = None if trigger is None or self._t0_ns is None else (int(bank.latch_ns[0]) - self._t0_ns) * 1e-9
         return {"cycles": self.cycles, "overruns": self.overruns, "failsafe": dict(self.failsafe_counts),
-                "states_accepted": src.accepted, "states_rejected": dict((k, v) for k, v in src.rejected.items() if v)}
+                "states_accepted": src.accepted, "states_rejected": dict((k, v) for k, v in src.rejected.items() if v),
+                "safety": {"trigger": trigger, "at_s": at, "cycles": int(bank.cycles[0])}}
 
     def close(self) -> None:
         """Close the telemetry file, the sink and the state socket."""

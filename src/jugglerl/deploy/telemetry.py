@@ -4,7 +4,8 @@ Columns (``COLUMNS``): cycle index; deadline and wake-up time (monotonic, s); pe
 cycle and lateness after the deadline (s); state age (s, now - arrival time on the receiver's
 clock; empty when no state yet), link delay (s, arrival - sender timestamp: latency plus the clock
 offset between the hosts) and its sequence number; failsafe flag and reason; the four actions in [-1, 1]; the
-command sent (mode, thrust N, body rates rad/s); compute time of the cycle (s).
+command sent (mode, thrust N, body rates rad/s); compute time of the cycle (s); the fail-safe trigger the
+runtime is latched on (``deploy.safety``; empty while the policy flies) and its phase (hold, land, landed).
 """
 
 from __future__ import annotations
@@ -15,8 +16,13 @@ from pathlib import Path
 import numpy as np
 
 COLUMNS = ("cycle", "deadline_s", "wake_s", "period_s", "late_s", "state_age_s", "link_delay_s", "state_seq",
-           "failsafe", "reason", "a0", "a1", "a2", "a3", "mode", "thrust_n", "rate_x", "rate_y", "rate_z", "compute_s")
+           "failsafe", "reason", "a0", "a1", "a2", "a3", "mode", "thrust_n", "rate_x", "rate_y", "rate_z", "compute_s",
+           "safety", "safety_phase")
 """Telemetry CSV columns, in order."""
+TEXT_COLUMNS = ("reason", "safety", "safety_phase")
+"""Columns read back as strings."""
+OPTIONAL_COLUMNS = ("safety", "safety_phase")
+"""Columns a CSV written before the fail-safe existed lacks (read back as empty strings)."""
 
 
 class TelemetryWriter:
@@ -48,19 +54,20 @@ class TelemetryWriter:
 
 
 def read_telemetry(path: Path) -> dict[str, np.ndarray]:
-    """Telemetry CSV -> column name -> array (float, NaN for empty cells; ``reason`` as strings); ValueError if
+    """Telemetry CSV -> column name -> array (float, NaN for empty cells; ``TEXT_COLUMNS`` as strings); ValueError if
     ``path`` is not a telemetry CSV (missing columns, non-numbers, not UTF-8 text)."""
     try:
         with Path(path).open(newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
-            missing = [c for c in COLUMNS if c not in (reader.fieldnames or ())]
+            have = reader.fieldnames or ()
+            missing = [c for c in COLUMNS if c not in have and c not in OPTIONAL_COLUMNS]
             if missing:
                 raise ValueError(f"no column {missing[0]!r}")
             rows = list(reader)
         out: dict[str, np.ndarray] = {}
         for c in COLUMNS:
-            vals = [r[c] for r in rows]
-            if c == "reason":
+            vals = [r.get(c) or "" for r in rows]
+            if c in TEXT_COLUMNS:
                 out[c] = np.array(vals, dtype=object)
             else:
                 out[c] = np.array([float(v) if v not in ("", None) else np.nan for v in vals], dtype=float)

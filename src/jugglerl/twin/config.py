@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from jugglerl.deploy.safety import SafetyConfig
 from jugglerl.params import from_dict, to_dict
 from jugglerl.yaml_file import read_yaml_mapping
 
@@ -231,6 +232,10 @@ class TwinConfig:
     """Runtime failsafe: state older than this sends a level hover (RuntimeConfig.stale_after)."""
     hover_gain: float = 4.0
     """Flight controller attitude gain in the runtime's hover (failsafe) mode, 1/s."""
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    """The runtime's fail-safe (``deploy.safety``: soft box, tilt, speed, ball lost -> hold, then land). A
+    trial whose fail-safe latched ends as ``ball_dropped`` when its hold ends (``hold_s`` after the latch:
+    the juggling has stopped, and the twin has no floor to land on) unless the task's rules end it first."""
 
     def __post_init__(self) -> None:
         _check(self.trial_cap_s > 0, "TwinConfig.trial_cap_s", "> 0", self.trial_cap_s)
@@ -276,6 +281,8 @@ def twin_config_from_dict(data: dict[str, Any]) -> TwinConfig:
     data = dict(data or {})
     base = twin_preset(str(data.pop("preset", "paper")))
     merged = _merge(to_dict(base), data, "")
+    if isinstance(merged["safety"].get("box_z"), list):
+        merged["safety"]["box_z"] = tuple(float(x) for x in merged["safety"]["box_z"])
     for group in ("transport",):
         q = merged[group].get("latency_quantiles_s")
         if q:

@@ -197,10 +197,27 @@ def run_experiment(name: str, twin: TwinConfig, cfg: ExperimentConfig | None = N
                     "ball_mass_kg": stask.sim.ball.mass, "wall_s": wall, "batch": names,
                     "trial_seconds": [r.seconds for r in mine], "ends": [r.end for r in mine],
                     "mean_ball_xy_m": float(np.mean([r.mean_ball_xy_m for r in mine])),
-                    "details": [r.summary() for r in mine]}
+                    "details": [r.summary() for r in mine], **outcome_counts(mine)}
     out["protocol"] = protocol(twin, cfg)
     out["wall_s"] = time.time() - t_start
     return out, trials_by_setting
+
+
+CRASH_ENDS = ("drone_out",)
+"""Trial ends that are crashes: the drone left the arena."""
+DROP_ENDS = ("ball_dropped", "ball_out")
+"""Trial ends that are dropped balls (the drone stayed in the arena)."""
+
+
+def outcome_counts(trials: list[TrialResult]) -> dict:
+    """``crashes`` (trials ended by ``CRASH_ENDS``), ``balls_dropped`` (by ``DROP_ENDS``) and
+    ``safety_triggers`` (trigger -> trials whose runtime fail-safe latched on it) of a setting's trials."""
+    triggers: dict[str, int] = {}
+    for r in trials:
+        if r.safety_trigger is not None:
+            triggers[r.safety_trigger] = triggers.get(r.safety_trigger, 0) + 1
+    return {"crashes": sum(r.end in CRASH_ENDS for r in trials),
+            "balls_dropped": sum(r.end in DROP_ENDS for r in trials), "safety_triggers": triggers}
 
 
 def protocol(twin: TwinConfig, cfg: ExperimentConfig) -> dict:
@@ -242,15 +259,18 @@ def markdown(result: dict) -> str:
                      f"{theirs} | "
                      f"{paper} |")
     lines += ["", "| setting | controller | transport | trial ends | mean trial length (s) | mean ball horizontal "
-              "distance (m) | wall (s) |", "|---|---|---|---|---|---|---|"]
+              "distance (m) | wall (s) | crashes (drone out) | balls dropped | fail-safe latched |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for s, r in result["settings"].items():
         ends: dict[str, int] = {}
         for e in r["ends"]:
             ends[e] = ends.get(e, 0) + 1
         ends_text = ", ".join(f"{k} {v}" for k, v in ends.items())
         length = np.mean(r["trial_seconds"])
+        latched = ", ".join(f"{k} {v}" for k, v in r.get("safety_triggers", {}).items()) or "0"
         lines.append(f"| {s} | {r['controller']} | {r['transport']} | {ends_text} | {length:.1f} | "
-                     f"{r['mean_ball_xy_m']:.3f} | {r['wall_s']:.0f} |")
+                     f"{r['mean_ball_xy_m']:.3f} | {r['wall_s']:.0f} | {r.get('crashes', '—')} | "
+                     f"{r.get('balls_dropped', '—')} | {latched} |")
     if name == "behaviour":
         b = result.get("behaviour", {})
         lines += ["", f"Longest trial: {b.get('hits')} successful hits over {b.get('seconds', 0):.1f} s (paper: 462); "

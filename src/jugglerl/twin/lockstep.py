@@ -17,7 +17,8 @@ MBPP) are called trial by trial. Timing per trial:
 
 Before the ball is released the world is frozen for ``sensing.warmup_s`` (ball held, drone hovering)
 while the filters settle and the runtime starts, as the real-time twin does. A trial ends on the
-task's termination rules, an empty battery, or the trial cap.
+task's termination rules, an empty battery, or the trial cap; a trial whose runtime fail-safe latched
+(``deploy.safety``) also ends, as ``ball_dropped``, when the fail-safe's hold ends (``hold_s`` later).
 """
 
 from __future__ import annotations
@@ -73,6 +74,10 @@ class TrialResult:
     """99th percentile of that age, ms."""
     trajectory: dict[str, list] | None = None
     """With ``record``: t (s), drone and ball positions (T, 3) at 50 Hz, true state."""
+    safety_trigger: str | None = None
+    """The runtime fail-safe's trigger (``deploy.safety.SAFETY_TRIGGERS``) if it latched, else None."""
+    safety_t_s: float | None = None
+    """When it latched, s after the release (None: it did not)."""
 
     def summary(self) -> dict:
         """The record without the long lists."""
@@ -132,7 +137,7 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
             check_action_mapping(pol, task)
         if hasattr(pol, "reset"):
             pol.reset()
-    core = ControlBank(policies[0], task, RuntimeConfig(stale_after=cfg.stale_after_s), n,
+    core = ControlBank(policies[0], task, RuntimeConfig(stale_after=cfg.stale_after_s, safety=cfg.safety), n,
                        vehicle_policies=None if shared else policies)
     hover = task.sim.quad.mass * task.sim.quad.gravity
     command = np.tile(np.array([hover, 0.0, 0.0, 0.0]), (n, 1))
@@ -157,6 +162,8 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
     frames: list[tuple[float, torch.Tensor, torch.Tensor, np.ndarray]] = []
     rate_max = task.rate_max
     no_rejects = np.zeros(n, dtype=np.int64)
+    latch_t = np.full(n, math.inf)  # when each trial's fail-safe latched, s (inf: not)
+    hold_s = cfg.safety.hold_s
     j = -warm
     active = np.arange(n)
     if not cfg.sensing.enabled:  # the true initial state is there at once
@@ -172,7 +179,11 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
             values = sensors.read(channels.latest_values[ticking], channels.latest_ball_t[ticking],
                                   channels.latest_stamp_ns[ticking] * 1e-9)
             d = core.decide(ticking, np.round(tick * 1e9).astype(np.int64), seq, channels.latest_rx_ns[ticking],
-                            channels.latest_stamp_ns[ticking], values, no_rejects[: ticking.size])
+                            channels.latest_stamp_ns[ticking], values, no_rejects[: ticking.size],
+                            ball_age_s=tick - channels.latest_ball_t[ticking])
+            for k, i in enumerate(ticking.tolist()):
+                if d.safety[k] is not None and not math.isfinite(latch_t[i]):
+                    latch_t[i] = core.safety.latch_ns[i] * 1e-9
             due = np.ceil((tick + delay) / dt - 1e-9).astype(np.int64)
             for k, i in enumerate(ticking.tolist()):
                 if seq[k] >= 0:
@@ -193,7 +204,10 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
             command[held, 1:] = hover_rates(quats, fl_target[held], cfg.hover_gain, rate_max)
         prev = plant.state
         if j >= 0:
-            ended = plant.step(torch.from_numpy(command).float())
+            end_now = None
+            if np.isfinite(latch_t).any():  # the fail-safe's hold is over: the trial's juggling ended
+                end_now = torch.from_numpy(t0 + dt >= latch_t + hold_s - 1e-9)
+            ended = plant.step(torch.from_numpy(command).float(), end_now)
             state = plant.state
             ev, con = plant.last_events, plant.last_contacts
             marks = ev.scored_apex | ev.hit
@@ -243,5 +257,6 @@ def _run(cfg: TwinConfig, task: TaskConfig, make_policy: PolicyFactory, n: int, 
             failsafe={k: v for k, v in core.failsafe_counts(i).items() if v},
             state_age_ms_p50=float(np.percentile(a, 50)) if a.size else math.nan,
             state_age_ms_p99=float(np.percentile(a, 99)) if a.size else math.nan,
-            trajectory=traj))
+            trajectory=traj, safety_trigger=core.safety.trigger[i],
+            safety_t_s=float(latch_t[i]) if math.isfinite(latch_t[i]) else None))
     return out

@@ -152,8 +152,11 @@ class Plant:
         self.last_contacts = None
         self.last_events: StepEvents | None = None
 
-    def step(self, command: torch.Tensor) -> torch.Tensor:
-        """Advance every trial by one sub-step with (N, 4) CTBR ``command``; returns (N,) bool newly ended."""
+    def step(self, command: torch.Tensor, end_now: torch.Tensor | None = None,
+             end_reason: str = "ball_dropped") -> torch.Tensor:
+        """Advance every trial by one sub-step with (N, 4) CTBR ``command``; returns (N,) bool newly ended.
+        ``end_now`` (N,) bool: trials that end after this sub-step as ``end_reason`` unless the task's rules
+        end them first (the runtime's fail-safe finished its hold)."""
         scale = self.cfg.battery.thrust_scale(self.t)
         cmd = command if scale == 1.0 else command * torch.tensor([scale, 1.0, 1.0, 1.0])
         prev = self.state
@@ -173,6 +176,10 @@ class Plant:
                 for i in (m & ~new).nonzero().flatten().tolist():
                     self.end[i], self.end_t[i] = name, self.t
                 new |= m
+        if end_now is not None and bool(end_now.any()):
+            for i in (end_now & live & ~new).nonzero().flatten().tolist():
+                self.end[i], self.end_t[i] = end_reason, self.t
+            new |= end_now & live
         if self.cfg.battery.enabled and self.t >= self.cfg.battery.flight_time_s - 1e-9:
             new = self._end_all(new, live, "battery_empty")
         if self.t >= self.cfg.trial_cap_s - 1e-9:
