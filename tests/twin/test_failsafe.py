@@ -12,6 +12,7 @@ from jugglerl.twin.config import twin_config_from_dict, twin_preset, with_change
 from jugglerl.twin.experiments import FIXED_RELEASE_M, ExperimentConfig, _task, markdown, run_experiment
 from jugglerl.twin.lockstep import run_lockstep
 
+
 @pytest.fixture(scope="module")
 def onnx_policy(tmp_path_factory):
     from jugglerl.deploy.export import OnnxPolicy

@@ -65,6 +65,17 @@ def test_ideal_twin_is_the_simulator_env(onnx_policy):
         assert abs(t.successful_hits - h) <= 1 and h >= 3
 
 
+def _as_reference(results) -> list[dict]:
+    """Trial summaries without the fields the reference implementation predates (the fail-safe's, which
+    must not have latched)."""
+    out = []
+    for r in results:
+        d = r.summary()
+        assert d.pop("safety_trigger") is None and d.pop("safety_t_s") is None
+        out.append(d)
+    return out
+
+
 def _reference_run(cfg, task, policy, n, seed):
     from tests.reference.lockstep_v1 import run_lockstep as per_trial
 
@@ -77,7 +88,7 @@ def test_batched_run_is_the_per_trial_path_without_noise(onnx_policy):
     cfg = replace(twin_preset("ideal"), trial_cap_s=3.0)
     new = run_lockstep(cfg, _task(), lambda i: onnx_policy, 3, seed=5)
     old = _reference_run(cfg, _task(), onnx_policy, 3, seed=5)
-    assert [r.summary() for r in new] == [r.summary() for r in old]
+    assert _as_reference(new) == [r.summary() for r in old]
     assert [len(r.apex_z) for r in new] == [len(r.apex_z) for r in old]
     assert sum((r.apex_z for r in new), []) == pytest.approx(sum((r.apex_z for r in old), []))
 
@@ -142,7 +153,7 @@ def test_batched_run_is_the_per_trial_path_with_the_same_draws(onnx_policy, monk
     old = _reference_run(cfg, _task(), onnx_policy, 4, seed=1)
     _OldDrawOrder.install(monkeypatch)
     new = run_lockstep(cfg, _task(), lambda i: onnx_policy, 4, seed=1)
-    assert [r.summary() for r in new] == [r.summary() for r in old]
+    assert _as_reference(new) == [r.summary() for r in old]
     assert sum(r.successful_hits for r in new) >= 8
 
 
