@@ -153,3 +153,22 @@ def test_landing_descends_monotonically_at_the_configured_rate_then_idles():
     assert rate == pytest.approx(cfg.land_speed, rel=0.05)
     assert np.abs(p[:, :2] - np.array([0.2, 0.1])).max() < 0.02  # stays over the hold point
     assert p[-1, 2] < cfg.land_z + cfg.idle_below_m  # reached the floor's set-point, motors idle
+
+
+def test_cli_flags_tune_or_disable_the_failsafe_and_state_its_defaults():
+    from jugglerl.cli import build_parser
+    from jugglerl.commands.options import FAILSAFE_BOX_Z, FAILSAFE_FLAGS, failsafe_config
+
+    for _, (name, _, default, _) in FAILSAFE_FLAGS.items():
+        assert getattr(CFG, name) == default
+    assert CFG.box_z == FAILSAFE_BOX_Z
+    base = ["deploy", "run", "--policy", "p.onnx", "--state", "lcp://127.0.0.1:9000", "--command",
+            "lcp://127.0.0.1:9001"]
+    args = build_parser().parse_args(base)
+    assert failsafe_config(args, CFG) == CFG
+    args = build_parser().parse_args([*base, "--no-failsafe", "--failsafe-box-xy", "1.5", "--failsafe-box-z", "0.6",
+                                      "2.0", "--failsafe-max-speed", "3"])
+    assert failsafe_config(args, CFG) == replace(CFG, enabled=False, box_xy=1.5, box_z=(0.6, 2.0), max_speed=3.0)
+    args = build_parser().parse_args(["experiment", "real-world", "--failsafe-hold-z", "5"])
+    with pytest.raises(ValueError, match="hold_z"):
+        failsafe_config(args, CFG)

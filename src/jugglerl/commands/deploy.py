@@ -7,12 +7,14 @@ import json
 from pathlib import Path
 
 from jugglerl.commands.options import (
+    add_failsafe_args,
     add_json_arg,
     add_preset_arg,
     check_count,
     check_input_file,
     check_output_file,
     check_range,
+    failsafe_config,
     path_arg,
     write_json,
 )
@@ -120,6 +122,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "finite and put the hover thrust m g at 0.15-0.8 of it")
     r.add_argument("--realtime", type=int, default=0, metavar="PRIO",
                    help="run under SCHED_FIFO at this priority (1-99; needs root/CAP_SYS_NICE; default 0: off)")
+    add_failsafe_args(r)
     _add_security(r)
     r.set_defaults(_deploy=_run)
 
@@ -230,7 +233,10 @@ def _run(args: argparse.Namespace) -> int:
     check_output_file(args.telemetry, "--telemetry")
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds)
+    from jugglerl.deploy.safety import SafetyConfig
+
+    cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds,
+                        safety=failsafe_config(args, SafetyConfig()))
     policy = OnnxPolicy(policy_path)
     task = TaskConfig.preset(args.preset or policy.preset)
     hover = task.sim.quad.mass * task.sim.quad.gravity

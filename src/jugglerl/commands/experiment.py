@@ -9,6 +9,7 @@ from pathlib import Path
 
 from jugglerl.commands.options import (
     MAX_SECONDS,
+    add_failsafe_args,
     add_json_arg,
     add_no_progress_arg,
     check_checkpoint,
@@ -18,6 +19,7 @@ from jugglerl.commands.options import (
     check_range,
     check_seed,
     check_text,
+    failsafe_config,
     json_safe,
     path_arg,
     progress_enabled,
@@ -54,6 +56,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "ends trials at 360 s)")
     p.add_argument("--out", type=path_arg, default=None,
                    help="output FOLDER for NAME.json, NAME.md and the plots (default runs/experiments/NAME)")
+    add_failsafe_args(p)
     add_json_arg(p, "the result (also written to --out)")
     add_no_progress_arg(p)
     return p
@@ -81,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     twin = load_twin(args.twin)
     if args.cap is not None:
         twin = replace(twin, trial_cap_s=args.cap)
+    twin = replace(twin, safety=failsafe_config(args, twin.safety))
     cfg = ExperimentConfig(trials=args.trials, seed=args.seed, policy=args.policy)
     out.mkdir(parents=True, exist_ok=True)
 

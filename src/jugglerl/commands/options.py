@@ -130,6 +130,59 @@ def controller_options(args: argparse.Namespace) -> ControllerOptions:
                              mbpp_target_apex=args.mbpp_target_apex)
 
 
+FAILSAFE_FLAGS = {"--failsafe-box-xy": ("box_xy", "M", 1.2, "soft box: |x| or |y| of the drone above this fires the "
+                                                        "fail-safe, m"),
+                  "--failsafe-max-tilt": ("max_tilt_deg", "DEG", 60.0, "a tilt above this fires the fail-safe, deg"),
+                  "--failsafe-max-speed": ("max_speed", "M/S", 4.0,
+                                           "a drone speed above this fires the fail-safe, m/s"),
+                  "--failsafe-ball-below": ("ball_below_m", "M", 0.3, "the ball this far below the racket fires "
+                                                                      "the fail-safe, m"),
+                  "--failsafe-hold-z": ("hold_z", "M", 1.0, "the fail-safe's hold height, m"),
+                  "--failsafe-hold-s": ("hold_s", "S", 2.0, "the fail-safe's hold before it lands, s"),
+                  "--failsafe-land-speed": ("land_speed", "M/S", 0.3, "the fail-safe's descent rate, m/s")}
+"""Fail-safe flag -> (``deploy.safety.SafetyConfig`` field, metavar, its default, help); a test keeps the
+defaults equal to the dataclass's (not imported here: --help stays light)."""
+FAILSAFE_BOX_Z = (0.5, 2.6)
+"""= ``SafetyConfig.box_z``, the default of ``--failsafe-box-z``."""
+
+
+def add_failsafe_args(p: argparse.ArgumentParser) -> None:
+    """--no-failsafe and the fail-safe's tuning flags (docs/deploy.md, "Fail-safe")."""
+    p.add_argument("--no-failsafe", action="store_true",
+                   help="disable the fail-safe (soft box, tilt, speed, ball lost -> hold, then land; "
+                        "default: on)")
+    p.add_argument("--failsafe-box-z", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="soft box: drone height outside [LO, HI] m fires the fail-safe (default "
+                        f"{FAILSAFE_BOX_Z[0]:g} {FAILSAFE_BOX_Z[1]:g}); the box must lie inside the task's drone_out "
+                        "bounds")
+    for flag, (_, metavar, default, what) in FAILSAFE_FLAGS.items():
+        p.add_argument(flag, type=float, default=None, metavar=metavar, help=f"{what} (default {default:g})")
+
+
+def failsafe_config(args: argparse.Namespace, base):
+    """``base`` (a ``deploy.safety.SafetyConfig``) with the fail-safe flags given in ``args``; ValueError naming
+    the flag for a bad value."""
+    from dataclasses import replace
+
+    changes: dict = {}
+    for flag, (name, *_) in FAILSAFE_FLAGS.items():
+        value = getattr(args, flag[2:].replace("-", "_"), None)
+        if value is not None:
+            check_range(value, flag, 0.0, 1e3, low_open=True)
+            changes[name] = value
+    if getattr(args, "failsafe_box_z", None) is not None:
+        lo, hi = args.failsafe_box_z
+        check_range(lo, "--failsafe-box-z", 0.0, 1e3)
+        check_range(hi, "--failsafe-box-z", 0.0, 1e3)
+        changes["box_z"] = (lo, hi)
+    if getattr(args, "no_failsafe", False):
+        changes["enabled"] = False
+    try:
+        return replace(base, **changes)
+    except ValueError as exc:
+        raise ValueError(f"fail-safe flags: {exc}") from None
+
+
 def add_json_arg(p: argparse.ArgumentParser, what: str = "the result") -> None:
     """--json FILE|-: write ``what`` as JSON to a file, or to stdout with '-'."""
     p.add_argument("--json", default=None, metavar="FILE",
