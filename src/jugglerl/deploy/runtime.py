@@ -19,9 +19,12 @@ last cycle was malformed (``malformed``), the state is physically implausible (`
 outside the task's workspace by more than ``workspace_margin``, or faster than ``max_speed`` /
 ``max_rate`` / ``max_ball_speed``), or the policy output is non-finite (``non_finite_action``).
 Fresh valid state ends the failsafe on the next cycle. Transitions are logged (``logging``).
-Replayed, duplicated and reordered datagrams never reach this loop (the receivers' replay guard,
-``lcp.NewestFilter``). Telemetry ``link_delay_s`` = receive time - sender time, which includes the two
-clocks' offset when sender and receiver are different hosts.
+The fail-safe (``deploy.safety``, ``RuntimeConfig.safety``) is the other guard: on a valid state, a
+drone outside the soft box, too tilted or too fast, or a lost ball latches the vehicle into a position
+hold and landing flown by the runtime (CTBR) until a new trial. Replayed, duplicated and reordered
+datagrams never reach this loop (the receivers' replay guard, ``lcp.NewestFilter``). Telemetry
+``link_delay_s`` = receive time - sender time, which includes the two clocks' offset when sender and
+receiver are different hosts.
 """
 
 from __future__ import annotations
