@@ -172,3 +172,20 @@ def test_cli_flags_tune_or_disable_the_failsafe_and_state_its_defaults():
     args = build_parser().parse_args(["experiment", "real-world", "--failsafe-hold-z", "5"])
     with pytest.raises(ValueError, match="hold_z"):
         failsafe_config(args, CFG)
+
+
+def test_runtime_telemetry_and_summary_name_the_trigger(onnx_path):
+    from jugglerl.deploy.export import OnnxPolicy
+    from jugglerl.deploy.lcp import StateMsg, pack
+    from jugglerl.deploy.runtime import Runtime
+
+    from .fakes import FakeSource, ListSink
+
+    src = FakeSource()
+    rt = Runtime(OnnxPolicy(onnx_path), src, ListSink(), TASK, RuntimeConfig())
+    t = 10**15
+    v = state(ball_pos=(0.0, 0.0, 0.4))[0]
+    src.offer(pack(StateMsg.from_values(tuple(float(x) for x in v)), 1, stamp_ns=t), rx_ns=t)
+    cmd, row = rt.cycle(now_ns=t)
+    assert row["safety"] == "ball_below" and row["safety_phase"] == "hold" and row["failsafe"] == 0
+    assert cmd.mode == MODE_CTBR and rt.summary()["safety"] == {"trigger": "ball_below", "at_s": None, "cycles": 1}
