@@ -10,6 +10,7 @@ from pathlib import Path
 
 from jugglerl.commands.options import (
     MAX_SECONDS,
+    add_failsafe_args,
     add_json_arg,
     add_no_progress_arg,
     check_checkpoint,
@@ -19,6 +20,7 @@ from jugglerl.commands.options import (
     check_range,
     check_seed,
     check_text,
+    failsafe_config,
     json_safe,
     path_arg,
     progress_enabled,
@@ -75,6 +77,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="stress only: who flies, policy and/or mbpp (default: policy,mbpp)")
     p.add_argument("--envelope", type=int, default=None, metavar="K",
                    help="stress only: also K random twins with every effect inside the envelope at once (default 0)")
+    add_failsafe_args(p)
     add_json_arg(p, "the result (also written to --out)")
     add_no_progress_arg(p)
     return p
@@ -109,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     twin = load_twin(args.twin)
     if args.cap is not None:
         twin = replace(twin, trial_cap_s=args.cap)
+    twin = replace(twin, safety=failsafe_config(args, twin.safety))
     cfg = ExperimentConfig(trials=args.trials, seed=args.seed, policy=args.policy)
     out.mkdir(parents=True, exist_ok=True)
 
