@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from importlib import resources
 
 import pytest
@@ -75,29 +76,39 @@ def test_settings_match_the_twin_experiments():
 
 
 def test_shipped_ablation_grid_validates(tmp_path):
+    """The shipped grid is the real preset's default (margins) recipe, each row turning off what it names."""
     from jugglerl.sweep.cells import plan_cells
+    from jugglerl.training.config import PRESET_RECIPES
 
     path = resources.files("jugglerl") / "sweep" / "grids" / "ablations.yaml"
     grid = load_grid(path)
-    assert grid.seeds == (6, 7, 8) and grid.base.iterations == 840 and grid.base.recipe == "robust"
-    papers = {r.name: r.paper for r in rows(grid)}
-    assert papers == {"full recipe": 311.0, "w/o r_xy": "fail", "w/o r_yaw": "fail", "w/o r_rpos": 58.7,
-                      "w/o r_contact": 55.3, "w/o r_smooth": 21.3, "w/o H-Pos DR": 0.5, "w/o Rest. DR": 6.8,
-                      "w/o Hgt. DR": 20.3, "w/o LCP": 200.2}
+    assert grid.seeds == (21, 22, 23) and grid.base.iterations == 840 and grid.base.recipe is None
+    assert grid.base.task == () and grid.base.set == ("update_precision=float32",) and grid.base.threads == 1
+    papers = {r.name: (r.paper, r.paper_std) for r in rows(grid)}
+    assert papers == {"full recipe": (311.0, 86.7), "w/o r_xy": ("fail", None), "w/o r_yaw": ("fail", None),
+                      "w/o r_rpos": (58.7, 52.2), "w/o r_contact": (55.3, 56.0), "w/o r_smooth": (21.3, 19.6),
+                      "w/o H-Pos DR": (0.5, 0.6), "w/o Rest. DR": (6.8, 5.2), "w/o Hgt. DR": (20.3, 18.6),
+                      "w/o LCP": (200.2, 186.8)}
     cells = expand(grid)
     assert len(cells) == 30
-    task = {c.row.name: c.training.task for c in cells if c.seed == 6}
+    assert {c.training.train.recipe for c in cells} == {PRESET_RECIPES["real"]} == {"margins"}
+    task = {c.row.name: c.training.task for c in cells if c.seed == 21}
     full = task["full recipe"]
     assert full.dr.ball_xy == (-0.16, 0.16) and full.apex_features and full.episode_length == 250
-    assert task["w/o r_xy"].rewards.xy == 0 and task["w/o r_yaw"].rewards.spin == 0
-    assert task["w/o r_rpos"].rewards.rpos == 0 and task["w/o r_contact"].rewards.contact == 0
-    assert task["w/o r_smooth"].rewards.smooth == 0
-    assert task["w/o H-Pos DR"].dr.ball_xy == () and task["w/o H-Pos DR"].dr.quad_xy == ()
-    assert task["w/o Rest. DR"].dr.restitution == () and task["w/o Rest. DR"].dr.restitution_low_prob == 0
-    assert task["w/o Hgt. DR"].dr.ball_z == () and task["w/o Hgt. DR"].dr.ball_z_short_prob == 0
+    assert full.dr.restitution_low_prob == 0.2 and full.dr.ball_z_short_prob == 0.15
+    for name, term in (("w/o r_xy", "xy"), ("w/o r_yaw", "spin"), ("w/o r_rpos", "rpos"),
+                       ("w/o r_contact", "contact"), ("w/o r_smooth", "smooth")):
+        assert getattr(task[name].rewards, term) == 0 and getattr(full.rewards, term) > 0, name
+        assert task[name] == replace(full, rewards=replace(full.rewards, **{term: 0.0})), name  # nothing else
+    dr = {name: task[name].dr for name in ("w/o H-Pos DR", "w/o Rest. DR", "w/o Hgt. DR")}
+    assert dr["w/o H-Pos DR"] == replace(full.dr, ball_xy=(), quad_xy=())
+    assert dr["w/o Rest. DR"] == replace(full.dr, restitution=(), restitution_low=(), restitution_low_prob=0.0)
+    assert dr["w/o Hgt. DR"] == replace(full.dr, ball_z=(), ball_z_short=(), ball_z_short_prob=0.0)
+    for name in dr:
+        assert task[name] == replace(full, dr=dr[name]), name
     assert task["w/o LCP"] == full
     plans = {(p.row, p.seed): p for p in plan_cells(grid, cells, tmp_path)}
-    lcp, base = plans[("w/o LCP", 6)], plans[("full recipe", 6)]
+    lcp, base = plans[("w/o LCP", 21)], plans[("full recipe", 21)]
     assert lcp.train_key == base.train_key and lcp.key != base.key  # one training run, two cells
     assert "transport:\n  enabled: true\n  kind: baseline" in lcp.twin_yaml and base.twin_yaml is None
     assert len({p.key for p in plans.values()}) == 30
@@ -119,5 +130,6 @@ def test_planned_commands_parse_with_the_cli(tmp_path):
             args = parser.parse_args(argv[1:])
             assert args.command in ("train", "eval", "experiment")
     train = parser.parse_args(shlex.split(plan.commands()[0])[1:])
-    assert train.iterations == 840 and train.seed == 8 and train.recipe == "robust"
-    assert train.set == ["update_precision=float32"] and train.task[-1] == "dr.ball_z_short_start=4800"
+    # the base is `jugglerl train --preset real --iterations 840 --seed S`, the float32 update pinned
+    assert train.iterations == 840 and train.seed == 23 and train.recipe is None and train.preset == "real"
+    assert train.set == ["update_precision=float32"] and not train.task  # the w/o LCP row: no --task

@@ -154,6 +154,8 @@ class AxisValue:
     """Twin config fields (a mapping, or a twin YAML file) merged into the base twin's."""
     paper: float | str | None = None
     """The paper's number for this row (a number or text such as 'fail'), printed beside ours."""
+    paper_std: float | None = None
+    """The paper's std beside that number (over its trials), if it gives one."""
 
 
 @dataclass(frozen=True)
@@ -195,6 +197,8 @@ class Row:
     """Twin config mapping (``twin_config_from_dict``)."""
     paper: float | str | None
     """The paper's number (the first value that gives one)."""
+    paper_std: float | None = None
+    """The paper's std beside it (of the same value)."""
 
 
 @dataclass(frozen=True)
@@ -360,10 +364,12 @@ def rows(grid: GridSpec) -> list[Row]:
         twin = base_twin
         for v in combo:
             twin = _merge(twin, _twin_mapping(v.twin, grid, f"value {v.name!r}"))
-        paper = next((v.paper for v in combo if v.paper is not None), None)
+        source = next((v for v in combo if v.paper is not None), None)
         out.append(Row(name=", ".join(v.name for v in combo) or "base",
                        task=(*grid.base.task, *(i for v in combo for i in v.task)),
-                       set=(*grid.base.set, *(i for v in combo for i in v.set)), twin=twin, paper=paper))
+                       set=(*grid.base.set, *(i for v in combo for i in v.set)), twin=twin,
+                       paper=None if source is None else source.paper,
+                       paper_std=None if source is None else source.paper_std))
     return out
 
 

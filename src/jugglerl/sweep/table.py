@@ -6,7 +6,7 @@ JSON (``OUT/NAME.json``)::
      "columns": ["row", "seeds", "sim hits", "sim survival", "twin hits", "paper"],
      "rows": [{"row": "w/o r_smooth", "seeds": [0, 1, 2], "done": 3, "failed": 0,
                "sim_hits": {"mean": .., "std": .., "values": [..]}, "sim_survival": {..},
-               "twin_hits": {..}, "paper": 21.3}]}
+               "twin_hits": {..}, "paper": 21.3, "paper_std": 19.6}]}
 
 ``sim hits``: ``jugglerl eval``'s mean successful hits per episode; ``sim survival``: its survival rate;
 ``twin hits``: the experiment setting's mean successful hits per trial. std is the sample std (ddof 1)
@@ -39,7 +39,7 @@ def results_table(grid: GridSpec, plans: Sequence[CellPlan], results: Mapping[st
     order: dict[str, list[CellPlan]] = {}
     for p in plans:
         order.setdefault(p.row, []).append(p)
-    papers = {r.name: r.paper for r in rows(grid)}
+    papers = {r.name: (r.paper, r.paper_std) for r in rows(grid)}
     out_rows = []
     for name, cells in order.items():
         done = [results[p.key] for p in cells if p.key in results and "error" not in results[p.key]]
@@ -50,7 +50,7 @@ def results_table(grid: GridSpec, plans: Sequence[CellPlan], results: Mapping[st
             "sim_survival": _stat([float(r["eval"]["survival_rate"]) for r in done]),
             "twin_hits": _stat([float(r["experiment"][setting]["mean"]) for r in done
                                 if setting in r.get("experiment", {})]),
-            "paper": papers.get(name)})
+            "paper": papers.get(name, (None, None))[0], "paper_std": papers.get(name, (None, None))[1]})
     return {"grid": grid.name, "experiment": grid.experiment.name, "setting": setting, "columns": list(COLUMNS),
             "rows": out_rows}
 
@@ -64,6 +64,15 @@ def _fmt(stat: dict | None, digits: int = 1, scale: float = 1.0) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
+def paper_text(paper: float | str | None, std: float | None = None) -> str:
+    """The paper's number as the tables print it: '311 ± 86.7', 'fail', '' for none."""
+    if paper is None:
+        return ""
+    if not isinstance(paper, (int, float)):
+        return str(paper)
+    return f"{paper:g}" + ("" if std is None else f" ± {std:g}")
+
+
 def markdown(table: dict) -> str:
     """The table as Markdown (survival in %)."""
     head = list(table["columns"])
@@ -72,7 +81,7 @@ def markdown(table: dict) -> str:
     for r in table["rows"]:
         n = len(r["seeds"])
         seeds = f"{r['done']}/{n}" + (f" ({r['failed']} failed)" if r["failed"] else "")
-        paper = "" if r["paper"] is None else (f"{r['paper']:g}" if isinstance(r["paper"], float) else str(r["paper"]))
+        paper = paper_text(r["paper"], r.get("paper_std"))
         cells = [r["row"], seeds, _fmt(r["sim_hits"]), _fmt(r["sim_survival"], 0, 100.0) + (" %" * bool(r["done"])),
                  _fmt(r["twin_hits"]), paper]
         lines.append("| " + " | ".join(cells) + " |")
