@@ -1,5 +1,6 @@
-"""``jugglerl experiment NAME``: the paper's real-world experiments in the lockstep twin, and ``jugglerl
-experiment stress``, the real-world protocol rerun while one twin effect moves along a range."""
+"""``jugglerl experiment NAME``: the paper's real-world experiments in the lockstep twin; ``jugglerl
+experiment stress``, the real-world protocol rerun while one twin effect moves along a range; and ``jugglerl
+experiment ablations``, the paper's ablation table from the shipped sweep grid."""
 
 from __future__ import annotations
 
@@ -38,6 +39,13 @@ STRESS_FLAGS = {"axes": "--axes", "points": "--points", "controllers": "--contro
 MAX_ENVELOPE = 1000
 """Most envelope twins of one stress sweep."""
 
+ABLATIONS = "ablations"
+"""The ablation table's name among the experiment names (``jugglerl.sweep.ablations``)."""
+ABLATION_FLAGS = {"workers": "--workers", "ray": "--ray", "results": "--results", "quick": "--quick"}
+"""dest -> flag of the options only ``experiment ablations`` takes."""
+NOT_FOR_ABLATIONS = {"trials": "--trials", "seed": "--seed", "cap": "--cap", **STRESS_FLAGS}
+"""dest -> flag of the options ``experiment ablations`` refuses (the grid file sets its cells' settings)."""
+
 MAX_TRIALS = 10_000
 """= jugglerl.twin.experiments.MAX_TRIALS, most trials per setting (checked before the twin loads; a test
 keeps the two equal)."""
@@ -49,10 +57,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                        description="Run NAME's settings in the lockstep twin (trials until failure through the "
                                    "deployment runtime, estimators and transport model); write NAME.json, NAME.md "
                                    "and plots to --out. See docs/twin.md.")
-    p.add_argument("name", choices=(*EXPERIMENT_NAMES, STRESS),
+    p.add_argument("name", choices=(*EXPERIMENT_NAMES, STRESS, ABLATIONS),
                    help="real-world (fixed 1.65 m / varying U[1.5, 1.95] m), baseline (MBPP), light-ball (5 g), "
                         "lcp (LCP vs baseline transport), behaviour (plots of the longest trial), stress (real-world "
-                        "rerun along one twin effect at a time, policy and MBPP; docs/twin.md, 'Stress sweep')")
+                        "rerun along one twin effect at a time, policy and MBPP; docs/twin.md, 'Stress sweep'), "
+                        "ablations (the paper's ablation table: the shipped sweep grid trained, evaluated and "
+                        "flown; docs/sweep.md, 'Ablations')")
     p.add_argument("--trials", type=int, default=None,
                    help="trials per setting (default 10, as the paper; stress: 3)")
     p.add_argument("--seed", type=int, default=None, help="seed (default 0; stress: 41): same seed, same trials")
@@ -67,7 +77,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "ends trials at 360 s; stress: 60 s)")
     p.add_argument("--out", type=path_arg, default=None,
                    help="output FOLDER for NAME.json, NAME.md and the plots (default runs/experiments/NAME; "
-                        "stress: runs/stress, with the per-point cache in FOLDER/cache)")
+                        "stress: runs/stress, with the per-point cache in FOLDER/cache; ablations: runs/ablations, "
+                        "--quick runs/ablations-quick, the sweep cache in FOLDER/cells and FOLDER/runs; with "
+                        "--results: the results file's folder)")
     p.add_argument("--axes", default=None, metavar="A,B",
                    help="stress only: comma list of axes (default: all; docs/twin.md lists them)")
     p.add_argument("--points", action="append", default=None, metavar="AXIS=V1,V2",
@@ -77,6 +89,16 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="stress only: who flies, policy and/or mbpp (default: policy,mbpp)")
     p.add_argument("--envelope", type=int, default=None, metavar="K",
                    help="stress only: also K random twins with every effect inside the envelope at once (default 0)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="ablations only: cells at once on this machine, 1 to 1024 (default: its CPUs // the grid's "
+                        "cpus per cell)")
+    p.add_argument("--ray", default=None, metavar="auto|ADDRESS",
+                   help="ablations only: run the cells as Ray tasks on a running cluster (as 'jugglerl sweep --ray')")
+    p.add_argument("--results", type=path_arg, default=None, metavar="FILE",
+                   help="ablations only: render the table and figures from this ablations.json; run nothing")
+    p.add_argument("--quick", action="store_true",
+                   help="ablations only: a tiny grid from the same file (the full recipe and one reward ablation, "
+                        "1 seed, 3 iterations, a tiny evaluation and twin run): checks the pipeline in ~2 minutes")
     add_failsafe_args(p)
     add_json_arg(p, "the result (also written to --out)")
     add_no_progress_arg(p)
@@ -85,8 +107,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     for dest, flag in STRESS_FLAGS.items():
-        if args.name != STRESS and getattr(args, dest) is not None:
+        if args.name not in (STRESS, ABLATIONS) and getattr(args, dest) is not None:
             raise ValueError(f"{flag} is only for 'jugglerl experiment stress'")
+    for dest, flag in ABLATION_FLAGS.items():
+        if args.name != ABLATIONS and getattr(args, dest) not in (None, False):
+            raise ValueError(f"{flag} is only for 'jugglerl experiment ablations'")
+    if args.name == ABLATIONS:
+        return run_ablations_command(args)
     if args.name == STRESS:
         return run_stress_command(args)
     from dataclasses import replace
@@ -217,5 +244,85 @@ def run_stress_command(args: argparse.Namespace) -> int:
                         base, progress)
     files = write_outputs(result, out)
     write_json(args.json, result)
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def run_ablations_command(args: argparse.Namespace) -> int:
+    """``jugglerl experiment ablations``: the checks, the sweep of the shipped grid (or ``--results`` only),
+    ablations.json, ablations.md and the figures."""
+    from jugglerl.commands.options import FAILSAFE_FLAGS, check_input_file
+    from jugglerl.commands.sweep import RAY_ADDRESS
+
+    for dest, flag in NOT_FOR_ABLATIONS.items():
+        if getattr(args, dest) is not None:
+            raise ValueError(f"{flag} is not for 'jugglerl experiment ablations' (the grid file "
+                             "src/jugglerl/sweep/grids/ablations.yaml sets its cells' settings)")
+    failsafe = [f for f in ("--no-failsafe", "--failsafe-box-z", *FAILSAFE_FLAGS)
+                if getattr(args, f[2:].replace("-", "_"), None) not in (None, False)]
+    given = [f for f, dest, default in (("--checkpoint", "policy", "default"), ("--twin", "twin", "paper"))
+             if getattr(args, dest) != default] + failsafe
+    if given:
+        raise ValueError(f"{given[0]} is not for 'jugglerl experiment ablations' (each cell trains its own policy "
+                         "and flies it in the grid's twin)")
+    check_output_file(args.json, "--json", stdout_ok=True)
+    if args.results is not None:
+        if args.quick or args.workers is not None or args.ray is not None:
+            flag = "--quick" if args.quick else "--workers" if args.workers is not None else "--ray"
+            raise ValueError(f"--results renders a results file and runs nothing; leave out {flag}")
+        check_input_file(args.results, "--results", "results file")
+        out = args.out or args.results.parent
+        check_output_dir(out, "--out")
+        return _render_ablations(_read_results(args.results), out, args, source=args.results)
+    out = args.out or Path("runs/ablations-quick" if args.quick else "runs/ablations")
+    check_output_dir(out, "--out")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ValueError(f"--workers must be 1 to 1024 cells at once (got {args.workers})")
+    if args.ray is not None and args.ray != "auto" and not RAY_ADDRESS.fullmatch(args.ray):
+        raise ValueError(f"--ray must be 'auto' or a cluster address HOST:PORT or ray://HOST:PORT (got {args.ray!r})")
+    from jugglerl.sweep.ablations import ablation_results, quick_grid, shipped_grid_path
+    from jugglerl.sweep.grid import load_grid
+    from jugglerl.sweep.runners import SweepConfig, run_sweep
+
+    path = shipped_grid_path()
+    grid = load_grid(path)
+    if args.quick:
+        grid = quick_grid(grid)
+    cfg = SweepConfig(grid=path, out=out, workers=args.workers, ray=args.ray, show_progress=progress_enabled(args))
+    outcome = run_sweep(cfg, grid)
+    code = _render_ablations(ablation_results(outcome, quick=args.quick), out, args)
+    for r in outcome.failed:
+        print(f"failed: {r['row']}, seed {r['seed']}: {r['error']}", file=sys.stderr)
+    n, ran = len(outcome.plans), len(outcome.results) - outcome.cached
+    print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed")
+    return 1 if outcome.failed else code
+
+
+def _read_results(path: Path) -> dict:
+    from jugglerl.sweep.ablations import check_results
+
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(f"--results {path}: not a JSON file ({type(exc).__name__})") from None
+    return check_results(doc, f"--results {path}")
+
+
+def _render_ablations(doc: dict, out: Path, args: argparse.Namespace, source: Path | None = None) -> int:
+    from jugglerl.sweep.ablation_plots import write_figures
+    from jugglerl.sweep.ablations import markdown, ordering
+
+    doc = {**doc, "ordering": ordering(doc)}
+    out.mkdir(parents=True, exist_ok=True)
+    js = out / "ablations.json"
+    files = []
+    if source is None or js.resolve() != source.resolve():
+        write_json(js, doc)
+        files.append(js)
+    md = markdown(doc)
+    (out / "ablations.md").write_text(md)
+    files += [out / "ablations.md", *write_figures(doc, out)]
+    write_json(args.json, doc)
+    print(md)
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0

@@ -67,9 +67,10 @@ class SweepOutcome:
         return [r for r in self.results.values() if "error" in r]
 
 
-def prepare(cfg: SweepConfig) -> tuple[GridSpec, list[CellPlan]]:
-    """Read, validate and plan the grid (nothing runs; every error is one ValueError line)."""
-    grid = load_grid(cfg.grid)
+def prepare(cfg: SweepConfig, grid: GridSpec | None = None) -> tuple[GridSpec, list[CellPlan]]:
+    """Read, validate and plan the grid (nothing runs; every error is one ValueError line); ``grid``: an
+    already parsed grid to plan instead of reading ``cfg.grid`` (e.g. one derived from a grid file)."""
+    grid = load_grid(cfg.grid) if grid is None else grid
     if cfg.workers is not None and cfg.workers < 1:
         raise ValueError(f"--workers must be >= 1 (got {cfg.workers})")
     return grid, plan_cells(grid, expand(grid), cfg.out)
@@ -123,11 +124,12 @@ def run_ray(jobs: Sequence[Job], address: str, launcher: Sequence[str],
             on_results(refs[ref], ray.get(ref))
 
 
-def run_sweep(cfg: SweepConfig) -> SweepOutcome:
-    """Run every unfinished cell of ``cfg.grid`` and aggregate all of them into the results table."""
+def run_sweep(cfg: SweepConfig, grid: GridSpec | None = None) -> SweepOutcome:
+    """Run every unfinished cell of ``cfg.grid`` (or of ``grid``, already parsed) and aggregate all of them
+    into the results table."""
     if cfg.ray is not None:
         _ray()  # a missing Ray is an error before anything runs
-    grid, plans = prepare(cfg)
+    grid, plans = prepare(cfg, grid)
     results: dict[str, dict] = {}
     todo = []
     for plan in plans:
