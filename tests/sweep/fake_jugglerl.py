@@ -1,5 +1,6 @@
 """A stand-in for the jugglerl CLI in sweep tests: train/eval/experiment write the files the real commands
-write, with numbers that depend only on the training flags, in a fraction of a second.
+write (a training run's policy.pt and curve.csv), with numbers that depend only on the training flags, in a
+fraction of a second.
 
 Each call appends 'COMMAND FOLDER-NAME' to the file named by $FAKE_JUGGLERL_LOG; $FAKE_JUGGLERL_SLEEP
 seconds of sleep per training run (default 0)."""
@@ -37,6 +38,10 @@ def main(argv: list[str]) -> int:
         score = int(hashlib.sha256(" ".join(flags).encode()).hexdigest()[:6], 16) % 1000 / 10.0
         out.mkdir(parents=True, exist_ok=True)
         (out / "policy.pt").write_text(json.dumps({"score": score}))
+        (out / "curve.csv").write_text("iteration,env_steps,wall_s,env_steps_per_s,mean_successful_hits,"
+                                       "smoothed_successful_hits,action_std\n"
+                                       + "".join(f"{i},{64 * i},{i},64,{'nan' if i == 1 else score * i / 3},0,0.5\n"
+                                                 for i in (1, 2, 3)))
         return 0
     score = json.loads(Path(_flag(argv, "--checkpoint")).read_text())["score"]
     if command == "eval":

@@ -100,7 +100,7 @@ def quick_grid(grid: GridSpec, spec: QuickSpec = QuickSpec()) -> GridSpec:
     reward = next((v for v in values if value_kind(v) == "reward"), None)
     if full is None or reward is None:
         raise ValueError(f"{grid.path}: --quick needs a row without overrides and a reward ablation row")
-    base = replace(grid.base, iterations=spec.iterations, minutes=None, envs=spec.envs)
+    base = replace(grid.base, iterations=spec.iterations, minutes=None, envs=spec.envs, cpus=None)
     return replace(grid, name=f"{grid.name}-quick", base=base, seeds=grid.seeds[:spec.seeds],
                    eval=EvalSpec(episodes=spec.episodes, seconds=spec.seconds, seed=grid.eval.seed),
                    experiment=ExperimentSpec(name=grid.experiment.name, trials=spec.trials, cap=spec.cap,
@@ -303,13 +303,17 @@ COLUMNS = ("row", "turned off", "seeds", "twin hits (ours)", "paper (real world)
 def markdown(doc: dict) -> str:
     """The ablation table, its ordering line and what the columns mean, as Markdown."""
     order = ordering(doc)
-    what = "the quick grid (a pipeline check, not a result)" if doc.get("quick") else "the shipped grid"
-    head = [f"# Ablations ({what}: {doc['iterations']} iterations, seeds {', '.join(map(str, doc['seeds']))})", "",
+    seeds = ", ".join(map(str, doc["seeds"]))
+    what = (f"the quick grid, {doc['iterations']} iterations, seed{'s' * (len(doc['seeds']) != 1)} {seeds} (a "
+            "pipeline check, not a result)" if doc.get("quick") else
+            f"the shipped grid, {doc['iterations']} iterations, seeds {seeds}")
+    head = [f"# Ablations: {what}", "",
             "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines = head + ["| " + " | ".join(cells) + " |" for cells in table_rows(doc)]
     lines += ["", f"**Ordering (computed from the numbers).** {order['line']}", "",
               f"`twin hits`: each seed's mean successful hits per trial in the twin (`jugglerl experiment "
-              f"{doc['experiment']}`, setting {doc['setting']}, {doc['trials']} trials), mean ± std over the "
+              f"{doc['experiment']}`, setting {doc['setting']}, {doc['trials']} trial{'s' * (doc['trials'] != 1)}), "
+              "mean ± std over the "
               f"seeds; '(fail)' below {FAIL_HITS:g}. `paper`: the paper's mean real-world hits ± its std over "
               f"trials ('fail': did not juggle). `sim hits`, `sim survival`: `jugglerl eval`'s mean successful "
               "hits per episode and survival rate, mean ± std over the seeds. Figures: ablations_curves.png "
