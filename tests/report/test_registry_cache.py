@@ -158,7 +158,8 @@ def test_builtin_experiments_are_listed_in_report_order():
 
     assert builtin.TWIN_EXPERIMENTS == EXPERIMENTS
     assert list(registry.experiments()) == ["eval", "replays", "heights", "restitution", "curves", "bench", "deploy",
-                                            "sysid", *(f"twin-{n}" for n in EXPERIMENTS), "twin-stress"]
+                                            "sysid", *(f"twin-{n}" for n in EXPERIMENTS), "twin-stress",
+                                            "ablations"]
     assert registry.experiments() == registry.experiments()  # the same list every call
 
 

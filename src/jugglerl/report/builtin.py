@@ -393,6 +393,52 @@ STRESS = Experiment(
                 "points (--quick).", fingerprint=lambda c: _policies(["real"]))
 
 
+# --- the paper's ablation table (`jugglerl experiment ablations`) -----------------------------------
+def _ablation_results(cfg: dict) -> Path | None:
+    """The first results file of ``cfg['results']`` that exists (the full report never runs the grid)."""
+    return next((Path(p) for p in cfg.get("results", []) if Path(p).is_file()), None)
+
+
+def run_ablations(cfg: dict, ctx: RunContext) -> dict:
+    if cfg.get("quick"):
+        argv = ["experiment", "ablations", "--quick"]
+        run_cli([*argv, "--out", str(ctx.folder), "--no-progress"])
+        summary = ("The tiny grid of `--quick` (the full recipe and one reward ablation, 1 seed, 3 iterations, a "
+                   "tiny evaluation and twin run): a check of the pipeline, not a result.")
+    else:
+        src = _ablation_results(cfg)
+        if src is None:
+            return {"missing": f"no ablation results at {' or '.join(cfg.get('results', []))}; produce them with "
+                               "`jugglerl experiment ablations` (the shipped grid, 27 training runs: about 8 "
+                               "CPU-hours, resumable; docs/sweep.md, 'Ablations'). The report never runs it."}
+        argv = ["experiment", "ablations", "--results", str(src)]
+        run_cli([*argv, "--out", str(ctx.folder), "--no-progress"])
+        summary = (f"Rendered from {src} (made by `jugglerl experiment ablations`: the shipped grid "
+                   "src/jugglerl/sweep/grids/ablations.yaml trained, evaluated and flown in the twin per seed).")
+    ctx.tick("done")
+    md = ctx.folder / "ablations.md"
+    return {"command": _cmd(argv), "seed": None,
+            "summary": summary + " Each row turns off one component of the shipped recipe; ours beside the "
+                                 "paper's real-world numbers (Sec. IV-F), and an ordering line computed from them.",
+            "markdown": md.read_text() if md.is_file() else "",
+            "figures": [{"title": "Learning curves per row (one line per seed)", "file": "ablations_curves.png"},
+                        {"title": "Twin trials per row (ours: dots and mean; the paper's mean)",
+                         "file": "ablations_trials.png"}]}
+
+
+def _ablations_fingerprint(cfg: dict) -> object:
+    src = None if cfg.get("quick") else _ablation_results(cfg)
+    return None if src is None else (str(src), src.stat().st_size, int(src.stat().st_mtime))
+
+
+ABLATIONS = Experiment(
+    name="ablations", title="Ablations: the paper's ablation table (Sec. IV-F)", run=run_ablations,
+    full={"results": ["runs/ablations/ablations.json", "docs/ablations/ablations.json"]},
+    quick={"quick": True},
+    description="`jugglerl experiment ablations`: the full report renders the results of a finished run (it never "
+                "starts the ~8 CPU-hour grid); --quick runs the tiny grid.", fingerprint=_ablations_fingerprint)
+
+
 EXPERIMENTS: tuple[Experiment, ...] = (EVAL, REPLAYS, HEIGHTS, RESTITUTION, CURVES, BENCH, DEPLOY, SYSID,
-                                       *(twin_experiment(n) for n in TWIN_EXPERIMENTS), STRESS)
+                                       *(twin_experiment(n) for n in TWIN_EXPERIMENTS), STRESS, ABLATIONS)
 """The built-in experiments, in report order."""
