@@ -93,9 +93,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="ablations only: cells at once on this machine, 1 to 1024 (default: its CPUs // the grid's "
                         "cpus per cell)")
     p.add_argument("--ray", default=None, metavar="auto|ADDRESS",
-                   help="ablations only: run the cells as Ray tasks on a running cluster (as 'jugglerl sweep --ray')")
+                   help="ablations only: run the cells as Ray tasks on a running cluster: 'auto' or its address, as "
+                        "'jugglerl sweep --ray' (default: none, the local pool)")
     p.add_argument("--results", type=path_arg, default=None, metavar="FILE",
-                   help="ablations only: render the table and figures from this ablations.json; run nothing")
+                   help="ablations only: render the table and figures from this ablations.json and run nothing "
+                        "(default: none, run the grid)")
     p.add_argument("--quick", action="store_true",
                    help="ablations only: a tiny grid from the same file (the full recipe and one reward ablation, "
                         "1 seed, 3 iterations, a tiny evaluation and twin run): checks the pipeline in ~2 minutes")
@@ -105,12 +107,17 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
+def _given(value: object) -> bool:
+    """An option was given: not its None / False default (0 is a given value)."""
+    return value is not None and value is not False
+
+
 def run(args: argparse.Namespace) -> int:
     for dest, flag in STRESS_FLAGS.items():
         if args.name not in (STRESS, ABLATIONS) and getattr(args, dest) is not None:
             raise ValueError(f"{flag} is only for 'jugglerl experiment stress'")
     for dest, flag in ABLATION_FLAGS.items():
-        if args.name != ABLATIONS and getattr(args, dest) not in (None, False):
+        if args.name != ABLATIONS and _given(getattr(args, dest)):
             raise ValueError(f"{flag} is only for 'jugglerl experiment ablations'")
     if args.name == ABLATIONS:
         return run_ablations_command(args)
@@ -259,7 +266,7 @@ def run_ablations_command(args: argparse.Namespace) -> int:
             raise ValueError(f"{flag} is not for 'jugglerl experiment ablations' (the grid file "
                              "src/jugglerl/sweep/grids/ablations.yaml sets its cells' settings)")
     failsafe = [f for f in ("--no-failsafe", "--failsafe-box-z", *FAILSAFE_FLAGS)
-                if getattr(args, f[2:].replace("-", "_"), None) not in (None, False)]
+                if _given(getattr(args, f[2:].replace("-", "_"), None))]
     given = [f for f, dest, default in (("--checkpoint", "policy", "default"), ("--twin", "twin", "paper"))
              if getattr(args, dest) != default] + failsafe
     if given:
