@@ -75,7 +75,7 @@ def plot_curves(doc: dict, path: Path) -> Path:
 def plot_trials(doc: dict, path: Path) -> Path:
     """Every twin trial's hits per row (dots by seed), our mean (bar), the paper's mean (diamond)."""
     rows = doc["rows"]
-    fig = _fig(3.2 + 0.95 * len(rows), 4.4)
+    fig = _fig(max(7.0, 3.2 + 0.95 * len(rows)), 4.4)
     ax = fig.subplots()
     labelled: set[str] = set()
 
@@ -109,7 +109,8 @@ def plot_trials(doc: dict, path: Path) -> Path:
     ax.set_ylim(bottom=-0.3)
     ax.set_xticks(range(len(rows)), [r["row"] for r in rows], rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("successful hits until failure (symlog)")
-    ax.set_title(f"Ablations in the twin: jugglerl experiment {doc['experiment']}, {doc['setting']} release")
+    ax.set_title(f"Ablations in the twin: jugglerl experiment {doc['experiment']}, {doc['setting']} release",
+                 fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path)
