@@ -258,8 +258,7 @@ def run_stress_command(args: argparse.Namespace) -> int:
 def run_ablations_command(args: argparse.Namespace) -> int:
     """``jugglerl experiment ablations``: the checks, the sweep of the shipped grid (or ``--results`` only),
     ablations.json, ablations.md and the figures."""
-    from jugglerl.commands.options import FAILSAFE_FLAGS, check_input_file
-    from jugglerl.commands.sweep import RAY_ADDRESS
+    from jugglerl.commands.options import FAILSAFE_FLAGS, RAY_ADDRESS, check_input_file
 
     for dest, flag in NOT_FOR_ABLATIONS.items():
         if getattr(args, dest) is not None:

@@ -12,6 +12,7 @@ import errno
 import json
 import math
 import os
+import re
 import stat
 import sys
 import tempfile
@@ -472,3 +473,7 @@ def json_safe(data: object) -> object:
     if isinstance(data, (list, tuple)):
         return [json_safe(v) for v in data]
     return data
+
+
+RAY_ADDRESS = re.compile(r"(ray://)?[A-Za-z0-9][A-Za-z0-9.-]*:[0-9]{1,5}")
+"""What ``--ray`` takes besides 'auto': a cluster's HOST:PORT (``ray start --head`` prints it) or ray://HOST:PORT."""

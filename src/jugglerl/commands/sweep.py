@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import re
 import shlex
 import shutil
 import sys
 from pathlib import Path
 
 from jugglerl.commands.options import (
+    RAY_ADDRESS,
     add_json_arg,
     add_no_progress_arg,
     check_output_dir,
@@ -18,9 +18,6 @@ from jugglerl.commands.options import (
     progress_enabled,
     write_json,
 )
-
-RAY_ADDRESS = re.compile(r"(ray://)?[A-Za-z0-9][A-Za-z0-9.-]*:[0-9]{1,5}")
-"""What ``--ray`` takes besides 'auto': a cluster's HOST:PORT (``ray start --head`` prints it) or ray://HOST:PORT."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -12,7 +12,8 @@ envelope (:data:`ENVELOPE`).
 release) with one seed, and caches each point's record in ``OUT/cache/<key>/result.json`` (the report's
 atomic write and cache key, ``report.runner``): the key hashes the resolved twin, ball mass, controller,
 trials, seed and the policy file, so a rerun or a crash redoes only missing points, and a point equal to
-the base shares the nominal run.
+the base shares the nominal run. Each point is looked up again just before it runs, so several sweeps on
+one ``--out`` (e.g. the same axes in another order, on another core) share the work.
 """
 
 from __future__ import annotations
@@ -318,6 +319,11 @@ def run_stress(checkpoint: str = "default", axes: Sequence[str] | None = None,
 
         for n, key in enumerate(todo, 1):
             jb = jobs[key]
+            f = cache / key / "result.json"
+            rec = read_cached_result(f) if f.is_file() else None  # another run on the same --out did it
+            if rec is not None:
+                records[key] = rec
+                continue
             rec = run_point(jb.twin, jb.ball, jb.controller, trials, seed,
                             policy_file() if jb.controller == "policy" else checkpoint)
             rec = {**rec, "key": key, "controller": jb.controller}
