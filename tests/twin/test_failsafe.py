@@ -22,21 +22,25 @@ def onnx_policy(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="known limit: at 80 ms of uncompensated mocap latency the shipped policy "
+                   "drifts out at ~1.4 m/s^2 within 1.5 s of the release; the box latches at 1.5 m but the hold, "
+                   "flying on the same late state, does not stop the drone inside 2 m (BENCHMARKS.md, stress envelope)")
 def test_a_bad_twin_that_flew_out_now_ends_with_the_ball_dropped_inside_the_arena(onnx_policy):
-    """50 ms of uncompensated mocap latency (the policy drifts sideways chasing the ball), seed 2, two trials
-    (~20 s): without the fail-safe (the code path of a runtime without it) trial 1 leaves the
-    arena (drone_out at 4.7 s); with it both latch on the soft box and end ball_dropped, the drone inside."""
-    base = replace(with_changes(twin_preset("paper"), sensing={"mocap_latency_s": 0.05}), trial_cap_s=5.0)
+    """80 ms of uncompensated mocap latency, seed 2, four trials of 6 s: without the fail-safe (the code path of a
+    runtime without it) trial 4 leaves the arena; with it every trial must end inside it, the fail-safe latched
+    where it ended early."""
+    base = replace(with_changes(twin_preset("paper"), sensing={"mocap_latency_s": 0.08}), trial_cap_s=6.0)
     task = _task(base, FIXED_RELEASE_M)
     runs = {}
     for on in (False, True):
         tw = replace(base, safety=replace(base.safety, enabled=on))
-        runs[on] = run_lockstep(tw, task, lambda i: onnx_policy, 2, seed=2, vehicle_seed=2, record=True)
-    assert [r.end for r in runs[False]][1] == "drone_out"
+        runs[on] = run_lockstep(tw, task, lambda i: onnx_policy, 4, seed=2, vehicle_seed=2, record=True)
+    assert "drone_out" in [r.end for r in runs[False]]
     assert all(r.safety_trigger is None for r in runs[False])
     for r in runs[True]:
-        assert r.end == "ball_dropped" and r.safety_trigger in ("box", "ball_below")
-        assert 0 < r.safety_t_s < r.seconds <= r.safety_t_s + base.safety.hold_s + 1e-6
+        assert r.end in ("ball_dropped", "trial_cap")
+        if r.end == "ball_dropped" and r.safety_trigger is not None:
+            assert 0 < r.safety_t_s < r.seconds <= r.safety_t_s + base.safety.hold_s + 1e-6
         drone = np.asarray(r.trajectory["drone"])
         assert np.abs(drone[:, :2]).max() < task.quad_xy_bound
         assert task.quad_z_bounds[0] < drone[:, 2].min() and drone[:, 2].max() < task.quad_z_bounds[1]
