@@ -231,6 +231,9 @@ def run_stress_command(args: argparse.Namespace) -> int:
         raise ValueError(f"--controllers: unknown {bad[0]!r}; valid: {', '.join(CONTROLLERS)}" if bad else
                          f"--controllers must name at least one of {', '.join(CONTROLLERS)}")
     base = load_twin(args.twin)
+    from dataclasses import replace
+
+    base = replace(base, safety=failsafe_config(args, base.safety))  # as the other experiments take them
     for name, vals in points.items():
         if axes is not None and name not in axes:
             raise ValueError(f"--points {name}: not among --axes ({', '.join(axes)})")
