@@ -11,7 +11,7 @@ import torch
 
 from jugglerl.deploy.lcp import MODE_CTBR, STATE_DIM, STATE_SLICES
 from jugglerl.deploy.runtime import ControlBank, RuntimeConfig
-from jugglerl.deploy.safety import SafetyBank, SafetyConfig, hold_command, setpoint, triggers
+from jugglerl.deploy.safety import SafetyBank, SafetyConfig, hold_command, setpoint, stopping_point, triggers
 from jugglerl.physics.sim import reset, step
 from jugglerl.task.config import TaskConfig
 
@@ -43,7 +43,12 @@ def tilted(deg: float) -> tuple[float, float, float, float]:
     ({"pos": (0.0, 0.0, 0.45), "ball_pos": (0.0, 0.0, 1.0)}, None, "box"),
     ({"pos": (0.0, 0.0, 2.7), "ball_pos": (0.0, 0.0, 3.0)}, None, "box"),
     ({"quat": tilted(65.0)}, None, "tilt"),
-    ({"vel": (3.0, 3.0, 0.0)}, None, "speed"),
+    ({"vel": (0.5, 0.5, 4.1)}, None, "speed"),
+    ({"pos": (1.0, 0.0, 1.0), "vel": (2.0, 0.0, 0.0)}, None, "box_ahead"),  # stops at 1.87 m
+    ({"pos": (0.3, -1.3, 1.0), "vel": (0.0, -1.5, 0.0)}, None, "box_ahead"),  # 1.825 m
+    ({"pos": (0.3, -1.1, 1.0), "vel": (0.0, -1.4, 0.0)}, None, None),  # 1.57 m: inside ahead_xy
+    ({"pos": (1.0, 0.0, 1.0), "vel": (-2.0, 0.0, 0.0)}, None, None),  # moving in
+    ({"pos": (1.2, 0.0, 1.0), "vel": (0.8, 0.0, 0.0)}, None, None),  # stops at 1.39 m
     ({"ball_pos": (0.0, 0.0, 1.055 - 0.31)}, None, "ball_below"),
     ({}, 0.6, "ball_timeout"),
     ({}, float("nan"), None),
@@ -53,13 +58,31 @@ def test_each_trigger_fires_on_its_state_and_not_on_a_nominal_one(kw, age, want)
     assert triggers(state(**kw), ages, TASK, CFG) == [want]
 
 
+def test_stopping_point_is_the_coast_then_the_constant_deceleration_distance():
+    xy, v = np.array([[0.5, -0.2]]), np.array([[2.0, -1.0]])
+    cfg = replace(CFG, brake_acc=4.0, brake_delay_s=0.05)
+    want = [0.5 + 2.0 * 0.05 + 4.0 / 8.0, -0.2 - 1.0 * 0.05 - 1.0 / 8.0]
+    assert stopping_point(xy, v, cfg)[0] == pytest.approx(want)
+    assert stopping_point(xy, v, replace(CFG, brake_acc=math.inf)).tolist() == xy.tolist()
+    fast_out = state(pos=(1.0, 0.0, 1.0), vel=(2.0, 0.0, 0.0))
+    assert triggers(fast_out, None, TASK, replace(CFG, brake_acc=math.inf, brake_delay_s=0.0)) == [None]
+    # the look-ahead limit is never inside the box
+    assert triggers(state(pos=(1.4, 0.0, 1.0), vel=(0.1, 0.0, 0.0)), None, TASK, replace(CFG, ahead_xy=1.0)) == [None]
+    assert triggers(state(pos=(1.6, 0.0, 1.0), vel=(0.0, 0.0, 0.0)), None, TASK, replace(CFG, box_xy=1.9)) == [None]
+
+
 def test_config_errors_and_the_box_inside_the_arena():
     with pytest.raises(ValueError, match="SafetyConfig.hold_z"):
         SafetyConfig(hold_z=3.0)
     with pytest.raises(ValueError, match="SafetyConfig.max_speed"):
         SafetyConfig(max_speed=float("nan"))
+    for bad in ({"brake_acc": 0.0}, {"brake_acc": float("nan")}, {"brake_delay_s": -0.1}, {"brake_delay_s": 2.0}):
+        with pytest.raises(ValueError, match=f"SafetyConfig.{next(iter(bad))}"):
+            SafetyConfig(**bad)
     with pytest.raises(ValueError, match="strictly inside"):
         SafetyConfig(box_xy=2.0).check_task(TASK)
+    with pytest.raises(ValueError, match="ahead_xy must lie below"):
+        SafetyConfig(ahead_xy=2.0).check_task(TASK)
     with pytest.raises(ValueError, match="strictly inside"):
         SafetyConfig(box_z=(0.2, 2.6), hold_z=1.0, land_z=0.0).check_task(TASK)
     lo, hi = TASK.quad_z_bounds
@@ -140,6 +163,21 @@ def test_hold_brings_a_moving_displaced_drone_to_rest_at_the_hold_point_inside_t
     lo, hi = CFG.box_z
     assert (np.abs(p[:, :2]) <= CFG.box_xy).all() and (p[:, 2] >= lo).all() and (p[:, 2] <= hi).all()
     assert np.abs(p[:, 0] - hold_xy[0]).max() < 0.5  # the overshoot of a 1 m/s start stays small
+
+
+def test_a_fast_drift_latched_by_the_look_ahead_stops_inside_the_arena_and_at_the_box_edge_would_not():
+    """2.5 m/s outward: latched where the stopping point first passes ``ahead_xy`` (x = 0.55 m: 0.55 + 0.25 +
+    6.25 / 6 = 1.84 > 1.8), the hold stops the drone inside the box; latched at the box edge itself (the
+    position-only box, x = 1.5 m) the same hold leaves the arena (2 m): it needs ~0.45 m to brake at
+    g tan 35 deg plus the turn."""
+    v0 = (2.5, 0.0, 0.0)
+    latch = state(pos=(0.55, 0.0, 1.0), vel=v0)
+    assert triggers(latch, None, TASK, CFG) == ["box_ahead"]
+    assert triggers(state(pos=(0.5, 0.0, 1.0), vel=v0), None, TASK, CFG) == [None]
+    p, _, _ = fly(latch, 2.0, (0.55, 0.0), replace(CFG, hold_s=10.0))
+    assert np.abs(p[:, 0]).max() < CFG.box_xy
+    p_edge, _, _ = fly(state(pos=(1.5, 0.0, 1.0), vel=v0), 2.0, (1.5, 0.0), replace(CFG, hold_s=10.0))
+    assert np.abs(p_edge[:, 0]).max() > TASK.quad_xy_bound
 
 
 def test_landing_descends_monotonically_at_the_configured_rate_then_idles():

@@ -3,13 +3,14 @@ arena; results count crashes apart from dropped balls."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from jugglerl.twin.config import twin_config_from_dict, twin_preset, with_changes
-from jugglerl.twin.experiments import FIXED_RELEASE_M, ExperimentConfig, _task, markdown, run_experiment
+from jugglerl.twin.experiments import DROP_ENDS, FIXED_RELEASE_M, ExperimentConfig, _task, markdown, run_experiment
 from jugglerl.twin.lockstep import run_lockstep
 
 
@@ -22,24 +23,26 @@ def onnx_policy(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known limit: at 80 ms of uncompensated mocap latency the shipped policy "
-                   "drifts out at ~1.4 m/s^2 within 1.5 s of the release; the box latches at 1.5 m but the hold, "
-                   "flying on the same late state, does not stop the drone inside 2 m (BENCHMARKS.md, stress envelope)")
 def test_a_bad_twin_that_flew_out_now_ends_with_the_ball_dropped_inside_the_arena(onnx_policy):
     """80 ms of uncompensated mocap latency, seed 2, four trials of 6 s: without the fail-safe (the code path of a
-    runtime without it) trial 4 leaves the arena; with it every trial must end inside it, the fail-safe latched
-    where it ended early."""
+    runtime without it) trial 4 leaves the arena; with it every trial must end inside it (a dropped ball or one
+    that left the arena, the trial cap), the fail-safe latched where it ended early. The drift is fast (~2 m/s):
+    the box's look-ahead (``box_ahead``) latches it; a position-only box (``brake_acc`` inf) latches it at 1.5 m,
+    too late for the hold to stop it inside 2 m."""
     base = replace(with_changes(twin_preset("paper"), sensing={"mocap_latency_s": 0.08}), trial_cap_s=6.0)
     task = _task(base, FIXED_RELEASE_M)
     runs = {}
-    for on in (False, True):
-        tw = replace(base, safety=replace(base.safety, enabled=on))
-        runs[on] = run_lockstep(tw, task, lambda i: onnx_policy, 4, seed=2, vehicle_seed=2, record=True)
-    assert "drone_out" in [r.end for r in runs[False]]
-    assert all(r.safety_trigger is None for r in runs[False])
-    for r in runs[True]:
-        assert r.end in ("ball_dropped", "trial_cap")
-        if r.end == "ball_dropped" and r.safety_trigger is not None:
+    for name, safety in (("off", replace(base.safety, enabled=False)), ("on", base.safety),
+                         ("position only", replace(base.safety, brake_acc=math.inf, brake_delay_s=0.0))):
+        tw = replace(base, safety=safety)
+        runs[name] = run_lockstep(tw, task, lambda i: onnx_policy, 4, seed=2, vehicle_seed=2, record=True)
+    assert "drone_out" in [r.end for r in runs["off"]]
+    assert all(r.safety_trigger is None for r in runs["off"])
+    assert "drone_out" in [r.end for r in runs["position only"]]
+    assert "box_ahead" in [r.safety_trigger for r in runs["on"]]
+    for r in runs["on"]:
+        assert r.end in (*DROP_ENDS, "trial_cap")
+        if r.end in DROP_ENDS and r.safety_trigger is not None:
             assert 0 < r.safety_t_s < r.seconds <= r.safety_t_s + base.safety.hold_s + 1e-6
         drone = np.asarray(r.trajectory["drone"])
         assert np.abs(drone[:, :2]).max() < task.quad_xy_bound

@@ -106,8 +106,10 @@ def _fake_point(calls):
         calls.append((twin.racket.normal_tilt_deg, controller))
         hits = [int(10 - 2 * twin.racket.normal_tilt_deg) + (controller == "mbpp")] * trials
         ends = ["drone_out" if twin.racket.normal_tilt_deg > 2 else "trial_cap"] * trials
+        latched = {"box": trials} if twin.racket.normal_tilt_deg > 2 else {}
         result = {"settings": {s: {"trials": hits, "mean": float(np.mean(hits)), "min": min(hits), "max": max(hits),
-                                   "ends": ends} for s in ("fixed", "varying")}, "wall_s": 0.0}
+                                   "ends": ends, "safety_triggers": latched} for s in ("fixed", "varying")},
+                  "wall_s": 0.0}
         return stress.summarise(result)
     return run_point
 
@@ -129,6 +131,8 @@ def test_the_cache_resumes_only_the_missing_points(tmp_path, monkeypatch):
     assert sorted(calls) == [(2.0, "policy"), (3.0, "mbpp"), (3.0, "policy")]
     three = r2["axes"]["racket_tilt_deg"]["results"]["mbpp"][2]
     assert three["crashes"] == 4 and three["causes"]["drone_out"] == 4 and three["drops"] == 0
+    assert three["latched"] == {"box": 4} and pol[0]["latched"] == {}
+    assert "| 3 deg | mbpp | 5.0 | 5.0 | 0.56 | 4 | 0 | box 4 | drone_out 4 |" in stress.markdown(r2)
     assert r2["axes"]["racket_tilt_deg"]["results"]["policy"][:2] == pol
     calls.clear()
     assert run_stress(points={"racket_tilt_deg": [1, 2, 3]}, **kw) == r2 and calls == []

@@ -1,6 +1,8 @@
 """``jugglerl bench``: simulator throughput (env-steps/s) and peak memory, eager and compiled;
 ``--mbpp``: the MBPP baseline's batched planning time; ``--train``: end-to-end training throughput;
-``--sb3``: Stable-Baselines3 PPO throughput on the batched VecEnv against a ``DummyVecEnv`` of single envs.
+``--sb3``: Stable-Baselines3 PPO throughput on the batched VecEnv against a ``DummyVecEnv`` of single envs;
+``--sweep GRID``: the sweep's local pool against running the grid's jobs one at a time
+(:mod:`jugglerl.sweep.bench`).
 
 ``--train``: the real training loop (``JuggleRunner.learn_for``, the default recipe plus ``--set``
 overrides) for ``--iterations`` PPO iterations per round, ``--repeats`` rounds (default 3) after
@@ -27,6 +29,7 @@ from jugglerl.commands.options import (
     check_output_file,
     check_seed,
     check_threads,
+    path_arg,
     progress_enabled,
     write_json,
 )
@@ -95,6 +98,15 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "and on a DummyVecEnv of single JuggleGymEnv instead (needs stable-baselines3)")
     g.add_argument("--sb3-single", type=int, default=16, metavar="N",
                    help="--sb3: single envs in the DummyVecEnv compared against (default 16; 0: skip it)")
+    w = p.add_argument_group("sweep pool (--sweep)")
+    w.add_argument("--sweep", type=path_arg, default=None, metavar="GRID",
+                   help="run GRID (e.g. src/jugglerl/sweep/grids/bench.yaml, 4 small cells) twice in fresh "
+                        "temporary caches, one job at a time and then in the local pool, and report the pool's "
+                        "wall time over the cells' summed single-run seconds (one round; minutes; default: none, "
+                        "the simulator benchmark)")
+    w.add_argument("--workers", type=int, default=None,
+                   help="--sweep: jobs at once in the pool, 1 to 1024 (default: this machine's CPUs // the grid's "
+                        "cpus per cell)")
     return p
 
 
@@ -117,8 +129,10 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.json, "--json", stdout_ok=True)
     for n in args.envs or []:
         check_count(n, "--envs", 1, MAX_ENVS)
-    if args.train + args.mbpp + args.sb3 > 1:
-        raise ValueError("--train, --mbpp and --sb3 are different benchmarks: give one")
+    if args.train + args.mbpp + args.sb3 + (args.sweep is not None) > 1:
+        raise ValueError("--train, --mbpp, --sb3 and --sweep are different benchmarks: give one")
+    if args.sweep is not None:
+        return _run_sweep(args)
     if args.repeats is None:
         args.repeats = 50 if args.mbpp else 3 if args.train or args.sb3 else 5
     check_count(args.repeats, "--repeats", 1, MAX_REPEATS)
@@ -213,6 +227,26 @@ def _run_mbpp(args: argparse.Namespace, device) -> int:
     for rec in records:
         print(f"{rec['envs']:>7} {rec['plan_ms']:>9.2f} {rec['act_ms']:>9.2f}")
     _write_json(args.json, records)
+    return 0
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from jugglerl.sweep.bench import bench_sweep
+
+    if not args.sweep.is_file():
+        raise FileNotFoundError(f"--sweep: grid file not found: {args.sweep}" if not args.sweep.exists()
+                                else f"--sweep: {args.sweep} is not a file; give a GRID.yaml")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ValueError(f"--workers must be 1 to 1024 jobs at once (got {args.workers})")
+    global _quiet
+    _quiet = not progress_enabled(args)
+    rec = bench_sweep(args.sweep, workers=args.workers, log=_log)
+    print(f"sweep {rec['grid']}: {rec['cells']} cells; one at a time {rec['sequential_wall_s']:.1f} s "
+          f"(cells' own seconds summed {rec['summed_cell_s']:.1f} s); pool of {rec['workers']} "
+          f"{rec['pool_wall_s']:.1f} s = {rec['pool_over_summed']:.2f} x the summed seconds "
+          f"({rec['machine_cpus']} CPUs, {rec['cpus_per_cell']} per cell; tables "
+          f"{'agree' if rec['tables_agree'] else 'differ'})")
+    write_json(args.json, rec)
     return 0
 
 

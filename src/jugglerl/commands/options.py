@@ -133,6 +133,12 @@ def controller_options(args: argparse.Namespace) -> ControllerOptions:
 
 FAILSAFE_FLAGS = {"--failsafe-box-xy": ("box_xy", "M", 1.5, "soft box: |x| or |y| of the drone above this fires the "
                                                         "fail-safe, m"),
+                  "--failsafe-ahead-xy": ("ahead_xy", "M", 1.8,
+                                          "a horizontal stopping point (the drone braking from its velocity) "
+                                          "beyond this fires the fail-safe, m"),
+                  "--failsafe-brake-acc": ("brake_acc", "M/S2", 3.0,
+                                           "the deceleration the box's look-ahead counts on: a drone that cannot "
+                                           "stop inside the box at it fires the fail-safe early, m/s^2"),
                   "--failsafe-max-tilt": ("max_tilt_deg", "DEG", 60.0, "a tilt above this fires the fail-safe, deg"),
                   "--failsafe-max-speed": ("max_speed", "M/S", 4.0,
                                            "a drone speed above this fires the fail-safe, m/s"),

@@ -5,6 +5,10 @@ runtime's freshness and plausibility checks) while the policy flies:
 
 * ``box``: the drone outside the soft box (``box_xy``, ``box_z``), which lies strictly inside the
   task's ``drone_out`` bounds (``task.quad_xy_bound``, ``task.quad_z_bounds``);
+* ``box_ahead``: the drone moving out so fast that it could not stop short of the arena's edge: per
+  horizontal axis its stopping point p + v ``brake_delay_s`` + v|v| / (2 ``brake_acc``) lies beyond
+  ``ahead_xy`` (or ``box_xy`` if larger; below ``task.quad_xy_bound``): a fast drift latches early
+  enough for the hold to stop it inside the arena, a slow one only at the box;
 * ``tilt``: the drone tilted more than ``max_tilt_deg`` (angle between body z and world z);
 * ``speed``: the drone faster than ``max_speed``;
 * ``ball_below``: the ball centre more than ``ball_below_m`` below the racket centre (CoG + ``offset``
@@ -31,7 +35,7 @@ import numpy as np
 from jugglerl.deploy.lcp import STATE_SLICES
 from jugglerl.task.config import TaskConfig
 
-SAFETY_TRIGGERS = ("box", "tilt", "speed", "ball_below", "ball_timeout")
+SAFETY_TRIGGERS = ("box", "box_ahead", "tilt", "speed", "ball_below", "ball_timeout")
 """Why the fail-safe latched, in the order checked (the first that holds names it)."""
 PHASES = ("hold", "land", "landed")
 """What a latched vehicle flies: the position hold, the descent, motors idle."""
@@ -47,6 +51,16 @@ class SafetyConfig:
     """Soft box: |x| or |y| of the drone above this fires ``box``, m (< the task's ``quad_xy_bound``, 2 m)."""
     box_z: tuple[float, float] = (0.5, 2.6)
     """Soft box: drone height outside this range fires ``box``, m (inside the task's ``quad_z_bounds``)."""
+    ahead_xy: float = 1.8
+    """``box_ahead``: a horizontal stopping point beyond this (or ``box_xy`` if larger) fires, m (< the
+    task's ``quad_xy_bound``, 2 m: the margin covers the stopping model's error)."""
+    brake_acc: float = 3.0
+    """Horizontal deceleration ``box_ahead`` counts on, m/s^2; with ``brake_delay_s`` the stopping model
+    matches the hold's overshoot on the simulator latched 20 deg tilted outward (0.43 m from 1 m/s, 0.88 m
+    from 2 m/s; docs/deploy.md); inf: the stopping point is the position (the box checks it only)."""
+    brake_delay_s: float = 0.1
+    """Time ``box_ahead`` lets the drone coast at its velocity before braking, s (the attitude change the
+    hold needs; 0: none)."""
     max_tilt_deg: float = 60.0
     """Tilt of body z from world z above this fires ``tilt``, deg."""
     max_speed: float = 4.0
@@ -88,9 +102,11 @@ class SafetyConfig:
                   (lo <= self.hold_z <= hi, "hold_z", f"inside box_z {self.box_z}", self.hold_z),
                   (0 < self.max_hold_tilt_deg < 80, "max_hold_tilt_deg", "in (0, 80)", self.max_hold_tilt_deg),
                   (0 <= self.land_z < lo, "land_z", f"in [0, box_z low {lo})", self.land_z),
-                  (0 <= self.hold_s < math.inf, "hold_s", "a finite number >= 0 s", self.hold_s)]
-        for name in ("max_speed", "ball_below_m", "ball_timeout_s", "land_speed", "idle_below_m", "kp_xy", "kd_xy",
-                     "kp_z", "kd_z", "attitude_gain", "max_vertical_acc"):
+                  (0 <= self.hold_s < math.inf, "hold_s", "a finite number >= 0 s", self.hold_s),
+                  (0 < self.brake_acc <= math.inf, "brake_acc", "a number > 0 m/s^2 (inf: off)", self.brake_acc),
+                  (0 <= self.brake_delay_s <= 1, "brake_delay_s", "in [0, 1] s", self.brake_delay_s)]
+        for name in ("ahead_xy", "max_speed", "ball_below_m", "ball_timeout_s", "land_speed", "idle_below_m",
+                     "kp_xy", "kd_xy", "kp_z", "kd_z", "attitude_gain", "max_vertical_acc"):
             v = getattr(self, name)
             checks.append((0 < v < math.inf, name, "a finite number > 0", v))
         for ok, name, what, v in checks:
@@ -100,6 +116,9 @@ class SafetyConfig:
     def check_task(self, task: TaskConfig) -> None:
         """ValueError unless the soft box lies strictly inside ``task``'s drone_out bounds."""
         qlo, qhi = task.quad_z_bounds
+        if not self.ahead_xy < task.quad_xy_bound:
+            raise ValueError(f"SafetyConfig.ahead_xy must lie below task {task.name!r}'s quad_xy_bound "
+                             f"{task.quad_xy_bound} (got {self.ahead_xy})")
         if not (self.box_xy < task.quad_xy_bound and qlo < self.box_z[0] and self.box_z[1] < qhi):
             raise ValueError(f"SafetyConfig: the soft box (|x|, |y| <= {self.box_xy}, z in {list(self.box_z)}) must "
                              f"lie strictly inside task {task.name!r}'s drone_out bounds (|x|, |y| <= "
@@ -118,15 +137,17 @@ def triggers(values: np.ndarray, ball_age_s: np.ndarray | None, task: TaskConfig
     ``ball_age_s`` (k,): time since each state's last ball sample, s (None or NaN: unknown, not checked)."""
     v = np.asarray(values, np.float64)
     s = STATE_SLICES
-    pos, quat = v[:, s["pos"]], v[:, s["quat"]]
+    pos, quat, vel = v[:, s["pos"]], v[:, s["quat"]], v[:, s["vel"]]
     bz = _body_z(quat)
+    ahead = stopping_point(pos[:, :2], vel[:, :2], cfg)
     racket_z = pos[:, 2] + task.sim.racket.offset * bz[:, 2]
     lo, hi = cfg.box_z
     cos_tilt = bz[:, 2] / np.maximum(np.linalg.norm(bz, axis=1), 1e-12)
     age = np.full(v.shape[0], np.nan) if ball_age_s is None else np.asarray(ball_age_s, np.float64)
     checks = (("box", (np.abs(pos[:, :2]) > cfg.box_xy).any(1) | (pos[:, 2] < lo) | (pos[:, 2] > hi)),
+              ("box_ahead", (np.abs(ahead) > max(cfg.ahead_xy, cfg.box_xy)).any(1)),
               ("tilt", cos_tilt < math.cos(math.radians(cfg.max_tilt_deg))),
-              ("speed", np.linalg.norm(v[:, s["vel"]], axis=1) > cfg.max_speed),
+              ("speed", np.linalg.norm(vel, axis=1) > cfg.max_speed),
               ("ball_below", v[:, s["ball_pos"]][:, 2] < racket_z - cfg.ball_below_m),
               ("ball_timeout", np.nan_to_num(age, nan=-math.inf) > cfg.ball_timeout_s))
     out: list[str | None] = [None] * v.shape[0]
@@ -134,6 +155,15 @@ def triggers(values: np.ndarray, ball_age_s: np.ndarray | None, task: TaskConfig
         for i in np.flatnonzero(bad):
             out[i] = name
     return out
+
+
+def stopping_point(xy: np.ndarray, vxy: np.ndarray, cfg: SafetyConfig) -> np.ndarray:
+    """(k, 2) horizontal positions and velocities -> (k, 2) where each axis stops: after ``brake_delay_s``
+    at the velocity, then braking at ``brake_acc`` (the position itself where ``brake_acc`` is inf)."""
+    if math.isinf(cfg.brake_acc):
+        return np.asarray(xy, np.float64)
+    vxy = np.asarray(vxy, np.float64)
+    return np.asarray(xy, np.float64) + vxy * cfg.brake_delay_s + vxy * np.abs(vxy) / (2.0 * cfg.brake_acc)
 
 
 def setpoint(cfg: SafetyConfig, hold_xy: np.ndarray, since_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -208,18 +208,21 @@ def changes(base: TwinConfig, v: Variant) -> dict[str, Any]:
 def summarise(result: dict) -> dict:
     """A ``real-world`` result (``run_experiment``) as a point record: per setting mean / min / trials /
     ends, over both the mean and min hits per trial, the trial-end causes counted (``END_REASONS``),
-    crashes (``drone_out``) and drops (``ball_dropped``)."""
+    crashes (``drone_out``), drops (``ball_dropped``) and ``latched`` (fail-safe trigger -> trials it latched)."""
     rec: dict[str, Any] = {}
     hits: list[int] = []
     causes = dict.fromkeys(END_REASONS, 0)
+    latched: dict[str, int] = {}
     for s in ("fixed", "varying"):
         r = result["settings"][s]
+        for k, n in r.get("safety_triggers", {}).items():
+            latched[k] = latched.get(k, 0) + n
         rec[s] = {"mean": r["mean"], "min": r["min"], "max": r["max"], "trials": r["trials"], "ends": r["ends"]}
         hits += r["trials"]
         for e in r["ends"]:
             causes[e] = causes.get(e, 0) + 1
     rec.update(mean=float(np.mean(hits)), min=float(np.min(hits)), causes=causes, crashes=causes["drone_out"],
-               drops=causes["ball_dropped"], wall_s=result.get("wall_s"))
+               drops=causes["ball_dropped"], latched=latched, wall_s=result.get("wall_s"))
     return rec
 
 
@@ -347,6 +350,7 @@ def _where(plan: list, key: str) -> str:
 def _point(rec: dict, nominal: dict, extra: dict) -> dict:
     out = {**extra, **{k: rec[k] for k in ("controller", "mean", "min", "fixed", "varying", "causes", "crashes",
                                            "drops", "key")}}
+    out["latched"] = rec.get("latched")  # None: a point cached before the count was kept
     out["ratio"] = _ratio(rec["mean"], nominal["mean"])
     out["ratio_fixed"] = _ratio(rec["fixed"]["mean"], nominal["fixed"]["mean"])
     out["ratio_varying"] = _ratio(rec["varying"]["mean"], nominal["varying"]["mean"])
@@ -388,6 +392,11 @@ def _causes(c: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in c.items() if v) or "—"
 
 
+def _latched(r: dict) -> str:
+    got = r.get("latched")
+    return "—" if got is None else (", ".join(f"{k} {v}" for k, v in got.items()) or "0")
+
+
 def markdown(result: dict) -> str:
     """``stress.md``: the nominal twin, a table per axis and the envelope's twins."""
     p = result["protocol"]
@@ -395,30 +404,31 @@ def markdown(result: dict) -> str:
              f"`real-world` protocol (fixed 1.65 m and varying U[1.5, 1.95] m release), {p['trials_per_setting']} "
              f"trials per setting, trial cap {p['trial_cap_s']:g} s, seed {p['seed']}, checkpoint `{p['checkpoint']}`. "
              "Hits = mean successful hits per trial; ratio = the point's mean / the nominal twin's (same controller); "
-             "crashes = trials ended `drone_out`, drops = `ball_dropped`.", "",
-             "## Nominal", "", "| controller | fixed | varying | mean | min | crashes | drops | causes |",
-             "|---|---|---|---|---|---|---|---|"]
+             "crashes = trials ended `drone_out`, drops = `ball_dropped`, fail-safe = trials its trigger latched "
+             "(docs/deploy.md, 'Fail-safe').", "",
+             "## Nominal", "", "| controller | fixed | varying | mean | min | crashes | drops | fail-safe | causes |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c, r in result["nominal"].items():
         lines.append(f"| {c} | {r['fixed']['mean']:.1f} | {r['varying']['mean']:.1f} | {r['mean']:.1f} | "
-                     f"{r['min']:.0f} | {r['crashes']} | {r['drops']} | {_causes(r['causes'])} |")
+                     f"{r['min']:.0f} | {r['crashes']} | {r['drops']} | {_latched(r)} | {_causes(r['causes'])} |")
     for name, a in result["axes"].items():
         lines += ["", f"## {name}: {a['label']}", "", f"{a['doc']} ({', '.join(f'`{f}`' for f in a['fields'])}).", "",
-                  "| point | controller | fixed | varying | ratio | crashes | drops | causes |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| point | controller | fixed | varying | ratio | crashes | drops | fail-safe | causes |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for c, recs in a["results"].items():
             for r in recs:
                 lines.append(f"| {r['value']:g} {a['unit']} | {c} | {r['fixed']['mean']:.1f} | "
                              f"{r['varying']['mean']:.1f} | {_fmt(r['ratio'])} | {r['crashes']} | {r['drops']} | "
-                             f"{_causes(r['causes'])} |")
+                             f"{_latched(r)} | {_causes(r['causes'])} |")
     if result["envelope"]:
         lines += ["", "## Envelope", "", "Every effect at once, drawn uniformly inside the envelope.", "",
-                  "| # | controller | fixed | varying | ratio | crashes | drops | values |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| # | controller | fixed | varying | ratio | crashes | drops | fail-safe | values |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for i, e in enumerate(result["envelope"]):
             vals = ", ".join(f"{k} {v:.3g}" for k, v in e["values"].items())
             for c, r in e["results"].items():
                 lines.append(f"| {i} | {c} | {r['fixed']['mean']:.1f} | {r['varying']['mean']:.1f} | "
-                             f"{_fmt(r['ratio'])} | {r['crashes']} | {r['drops']} | {vals} |")
+                             f"{_fmt(r['ratio'])} | {r['crashes']} | {r['drops']} | {_latched(r)} | {vals} |")
     return "\n".join(lines) + "\n"
 
 
