@@ -45,6 +45,8 @@ def test_cli_prints_the_ratio_and_writes_json_and_rejects_bad_input(tmp_path, ca
     assert "--workers must be 1 to 1024" in capsys.readouterr().err
     assert main(["bench", "--sweep", str(grid), "--train"]) == 2
     assert "different benchmarks" in capsys.readouterr().err
+    assert main(["bench", "--workers", "2"]) == 2
+    assert "give --sweep too" in capsys.readouterr().err
 
 
 def test_cli_runs_the_benchmark(tmp_path, capsys, monkeypatch):

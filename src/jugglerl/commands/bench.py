@@ -129,6 +129,11 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.json, "--json", stdout_ok=True)
     for n in args.envs or []:
         check_count(n, "--envs", 1, MAX_ENVS)
+    if args.workers is not None:
+        if not 1 <= args.workers <= 1024:
+            raise ValueError(f"--workers must be 1 to 1024 jobs at once (got {args.workers})")
+        if args.sweep is None:
+            raise ValueError("--workers is the pool size of --sweep GRID: give --sweep too")
     if args.train + args.mbpp + args.sb3 + (args.sweep is not None) > 1:
         raise ValueError("--train, --mbpp, --sb3 and --sweep are different benchmarks: give one")
     if args.sweep is not None:
@@ -236,8 +241,6 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if not args.sweep.is_file():
         raise FileNotFoundError(f"--sweep: grid file not found: {args.sweep}" if not args.sweep.exists()
                                 else f"--sweep: {args.sweep} is not a file; give a GRID.yaml")
-    if args.workers is not None and not 1 <= args.workers <= 1024:
-        raise ValueError(f"--workers must be 1 to 1024 jobs at once (got {args.workers})")
     global _quiet
     _quiet = not progress_enabled(args)
     rec = bench_sweep(args.sweep, workers=args.workers, log=_log)
