@@ -44,6 +44,7 @@ def tilted(deg: float) -> tuple[float, float, float, float]:
     ({"pos": (0.0, 0.0, 2.7), "ball_pos": (0.0, 0.0, 3.0)}, None, "box"),
     ({"quat": tilted(65.0)}, None, "tilt"),
     ({"vel": (0.5, 0.5, 4.1)}, None, "speed"),
+    ({"vel": (3.0, 3.0, 0.0)}, None, "speed"),  # its stopping point is out too: the measured limit names it
     ({"pos": (1.0, 0.0, 1.0), "vel": (2.0, 0.0, 0.0)}, None, "box_ahead"),  # stops at 1.87 m
     ({"pos": (0.3, -1.3, 1.0), "vel": (0.0, -1.5, 0.0)}, None, "box_ahead"),  # 1.825 m
     ({"pos": (0.3, -1.1, 1.0), "vel": (0.0, -1.4, 0.0)}, None, None),  # 1.57 m: inside ahead_xy
@@ -68,7 +69,7 @@ def test_stopping_point_is_the_coast_then_the_constant_deceleration_distance():
     assert triggers(fast_out, None, TASK, replace(CFG, brake_acc=math.inf, brake_delay_s=0.0)) == [None]
     # the look-ahead limit is never inside the box
     assert triggers(state(pos=(1.4, 0.0, 1.0), vel=(0.1, 0.0, 0.0)), None, TASK, replace(CFG, ahead_xy=1.0)) == [None]
-    assert triggers(state(pos=(1.6, 0.0, 1.0), vel=(0.0, 0.0, 0.0)), None, TASK, replace(CFG, box_xy=1.9)) == [None]
+    assert triggers(state(pos=(1.85, 0.0, 1.0), vel=(0.0, 0.0, 0.0)), None, TASK, replace(CFG, box_xy=1.9)) == [None]
 
 
 def test_config_errors_and_the_box_inside_the_arena():

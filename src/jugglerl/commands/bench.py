@@ -103,7 +103,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="run GRID (e.g. src/jugglerl/sweep/grids/bench.yaml, 4 small cells) twice in fresh "
                         "temporary caches, one job at a time and then in the local pool, and report the pool's "
                         "wall time over the cells' summed single-run seconds (one round; minutes; default: none, "
-                        "the simulator benchmark)")
+                        "the simulator benchmark; the simulator's and training's flags do not apply)")
     w.add_argument("--workers", type=int, default=None,
                    help="--sweep: jobs at once in the pool, 1 to 1024 (default: this machine's CPUs // the grid's "
                         "cpus per cell)")
@@ -244,6 +244,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     global _quiet
     _quiet = not progress_enabled(args)
     rec = bench_sweep(args.sweep, workers=args.workers, log=_log)
+    if rec["pool_over_summed"] is None:
+        raise ValueError(f"--sweep: {args.sweep}: its cells took no measurable time; nothing to compare")
     print(f"sweep {rec['grid']}: {rec['cells']} cells; one at a time {rec['sequential_wall_s']:.1f} s "
           f"(cells' own seconds summed {rec['summed_cell_s']:.1f} s); pool of {rec['workers']} "
           f"{rec['pool_wall_s']:.1f} s = {rec['pool_over_summed']:.2f} x the summed seconds "

@@ -137,8 +137,8 @@ FAILSAFE_FLAGS = {"--failsafe-box-xy": ("box_xy", "M", 1.5, "soft box: |x| or |y
                                           "a horizontal stopping point (the drone braking from its velocity) "
                                           "beyond this fires the fail-safe, m"),
                   "--failsafe-brake-acc": ("brake_acc", "M/S2", 3.0,
-                                           "the deceleration the box's look-ahead counts on: a drone that cannot "
-                                           "stop inside the box at it fires the fail-safe early, m/s^2"),
+                                           "the deceleration the box's look-ahead counts on: a drone that could not "
+                                           "stop short of --failsafe-ahead-xy at it fires the fail-safe, m/s^2"),
                   "--failsafe-max-tilt": ("max_tilt_deg", "DEG", 60.0, "a tilt above this fires the fail-safe, deg"),
                   "--failsafe-max-speed": ("max_speed", "M/S", 4.0,
                                            "a drone speed above this fires the fail-safe, m/s"),
@@ -156,8 +156,8 @@ FAILSAFE_BOX_Z = (0.5, 2.6)
 def add_failsafe_args(p: argparse.ArgumentParser) -> None:
     """--no-failsafe and the fail-safe's tuning flags (docs/deploy.md, "Fail-safe")."""
     p.add_argument("--no-failsafe", action="store_true",
-                   help="disable the fail-safe (soft box, tilt, speed, ball lost -> hold, then land; "
-                        "default: on)")
+                   help="disable the fail-safe (soft box and its look-ahead, tilt, speed, ball lost -> hold, then "
+                        "land; default: on)")
     p.add_argument("--failsafe-box-z", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="soft box: drone height outside [LO, HI] m fires the fail-safe (default "
                         f"{FAILSAFE_BOX_Z[0]:g} {FAILSAFE_BOX_Z[1]:g}); the box must lie inside the task's drone_out "

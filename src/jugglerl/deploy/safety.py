@@ -5,17 +5,20 @@ runtime's freshness and plausibility checks) while the policy flies:
 
 * ``box``: the drone outside the soft box (``box_xy``, ``box_z``), which lies strictly inside the
   task's ``drone_out`` bounds (``task.quad_xy_bound``, ``task.quad_z_bounds``);
-* ``box_ahead``: the drone moving out so fast that it could not stop short of the arena's edge: per
-  horizontal axis its stopping point p + v ``brake_delay_s`` + v|v| / (2 ``brake_acc``) lies beyond
-  ``ahead_xy`` (or ``box_xy`` if larger; below ``task.quad_xy_bound``): a fast drift latches early
-  enough for the hold to stop it inside the arena, a slow one only at the box;
 * ``tilt``: the drone tilted more than ``max_tilt_deg`` (angle between body z and world z);
 * ``speed``: the drone faster than ``max_speed``;
 * ``ball_below``: the ball centre more than ``ball_below_m`` below the racket centre (CoG + ``offset``
   along body z);
 * ``ball_timeout``: no ball sample for more than ``ball_timeout_s`` (needs the time of the ball
   state's last sample; the lockstep twin knows it, an LCP STATE does not carry it, so ``deploy run``
-  relies on ``ball_below``: a lost ball's extrapolation falls below the racket).
+  relies on ``ball_below``: a lost ball's extrapolation falls below the racket);
+* ``box_ahead``: the drone moving out so fast that it could not stop short of the arena's edge: per
+  horizontal axis its stopping point p + v ``brake_delay_s`` + v|v| / (2 ``brake_acc``) lies beyond
+  ``ahead_xy`` (or ``box_xy`` if larger; below ``task.quad_xy_bound``): a fast drift latches early
+  enough for the hold to stop it inside the arena, a slow one only at the box. Horizontal only (a fast
+  fall latches at ``box_z``'s low edge); in effect a speed limit that falls with the distance from the
+  centre (about 3 m/s per axis at the centre, 2 m/s at 1 m out) on one cycle's velocity estimate. It is
+  checked last: a state that breaks a measured limit is named by that limit.
 
 When one fires the vehicle latches (until :meth:`SafetyBank.clear`, a new trial or a restart): the
 policy no longer flies; a PD position hold (:func:`hold_command`) flies the drone to the hold point
@@ -35,7 +38,7 @@ import numpy as np
 from jugglerl.deploy.lcp import STATE_SLICES
 from jugglerl.task.config import TaskConfig
 
-SAFETY_TRIGGERS = ("box", "box_ahead", "tilt", "speed", "ball_below", "ball_timeout")
+SAFETY_TRIGGERS = ("box", "tilt", "speed", "ball_below", "ball_timeout", "box_ahead")
 """Why the fail-safe latched, in the order checked (the first that holds names it)."""
 PHASES = ("hold", "land", "landed")
 """What a latched vehicle flies: the position hold, the descent, motors idle."""
@@ -56,7 +59,7 @@ class SafetyConfig:
     task's ``quad_xy_bound``, 2 m: the margin covers the stopping model's error)."""
     brake_acc: float = 3.0
     """Horizontal deceleration ``box_ahead`` counts on, m/s^2; with ``brake_delay_s`` the stopping model
-    matches the hold's overshoot on the simulator latched 20 deg tilted outward (0.43 m from 1 m/s, 0.88 m
+    approximates the hold's overshoot on the simulator latched 20 deg tilted outward (0.43 m from 1 m/s, 0.88 m
     from 2 m/s; docs/deploy.md); inf: the stopping point is the position (the box checks it only)."""
     brake_delay_s: float = 0.1
     """Time ``box_ahead`` lets the drone coast at its velocity before braking, s (the attitude change the
@@ -145,11 +148,11 @@ def triggers(values: np.ndarray, ball_age_s: np.ndarray | None, task: TaskConfig
     cos_tilt = bz[:, 2] / np.maximum(np.linalg.norm(bz, axis=1), 1e-12)
     age = np.full(v.shape[0], np.nan) if ball_age_s is None else np.asarray(ball_age_s, np.float64)
     checks = (("box", (np.abs(pos[:, :2]) > cfg.box_xy).any(1) | (pos[:, 2] < lo) | (pos[:, 2] > hi)),
-              ("box_ahead", (np.abs(ahead) > max(cfg.ahead_xy, cfg.box_xy)).any(1)),
               ("tilt", cos_tilt < math.cos(math.radians(cfg.max_tilt_deg))),
               ("speed", np.linalg.norm(vel, axis=1) > cfg.max_speed),
               ("ball_below", v[:, s["ball_pos"]][:, 2] < racket_z - cfg.ball_below_m),
-              ("ball_timeout", np.nan_to_num(age, nan=-math.inf) > cfg.ball_timeout_s))
+              ("ball_timeout", np.nan_to_num(age, nan=-math.inf) > cfg.ball_timeout_s),
+              ("box_ahead", (np.abs(ahead) > max(cfg.ahead_xy, cfg.box_xy)).any(1)))
     out: list[str | None] = [None] * v.shape[0]
     for name, bad in reversed(checks):  # the first that holds names it
         for i in np.flatnonzero(bad):

@@ -265,8 +265,8 @@ class TwinConfig:
     hover_gain: float = 4.0
     """Flight controller attitude gain in the runtime's hover (failsafe) mode, 1/s."""
     safety: SafetyConfig = field(default_factory=SafetyConfig)
-    """The runtime's fail-safe (``deploy.safety``: soft box, tilt, speed, ball lost -> hold, then land). A
-    trial whose fail-safe latched ends as ``ball_dropped`` when its hold ends (``hold_s`` after the latch:
+    """The runtime's fail-safe (``deploy.safety``: soft box and its look-ahead, tilt, speed, ball lost -> hold,
+    then land). A trial whose fail-safe latched ends as ``ball_dropped`` when its hold ends (``hold_s`` after the latch:
     the juggling has stopped, and the twin has no floor to land on) unless the task's rules end it first."""
 
     def __post_init__(self) -> None:
