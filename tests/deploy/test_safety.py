@@ -11,7 +11,15 @@ import torch
 
 from jugglerl.deploy.lcp import MODE_CTBR, STATE_DIM, STATE_SLICES
 from jugglerl.deploy.runtime import ControlBank, RuntimeConfig
-from jugglerl.deploy.safety import SafetyBank, SafetyConfig, hold_command, setpoint, stopping_point, triggers
+from jugglerl.deploy.safety import (
+    SafetyBank,
+    SafetyConfig,
+    hold_command,
+    setpoint,
+    stopping_point,
+    tilt_acceleration,
+    triggers,
+)
 from jugglerl.physics.sim import reset, step
 from jugglerl.task.config import TaskConfig
 
@@ -65,11 +73,27 @@ def test_stopping_point_is_the_coast_then_the_constant_deceleration_distance():
     want = [0.5 + 2.0 * 0.05 + 4.0 / 8.0, -0.2 - 1.0 * 0.05 - 1.0 / 8.0]
     assert stopping_point(xy, v, cfg)[0] == pytest.approx(want)
     assert stopping_point(xy, v, replace(CFG, brake_acc=math.inf)).tolist() == xy.tolist()
+    a = np.array([[3.0, 0.0]])  # still speeding up along x for d
+    v1 = 2.0 + 3.0 * 0.05
+    want_x = 0.5 + 2.0 * 0.05 + 0.5 * 3.0 * 0.05**2 + v1 * v1 / 8.0
+    assert stopping_point(xy, v, cfg, a)[0, 0] == pytest.approx(want_x)
     fast_out = state(pos=(1.0, 0.0, 1.0), vel=(2.0, 0.0, 0.0))
     assert triggers(fast_out, None, TASK, replace(CFG, brake_acc=math.inf, brake_delay_s=0.0)) == [None]
     # the look-ahead limit is never inside the box
     assert triggers(state(pos=(1.4, 0.0, 1.0), vel=(0.1, 0.0, 0.0)), None, TASK, replace(CFG, ahead_xy=1.0)) == [None]
     assert triggers(state(pos=(1.85, 0.0, 1.0), vel=(0.0, 0.0, 0.0)), None, TASK, replace(CFG, box_xy=1.9)) == [None]
+
+
+def test_tilt_acceleration_is_g_tan_tilt_toward_the_tilt():
+    q = (math.cos(math.radians(20) / 2), 0.0, math.sin(math.radians(20) / 2), 0.0)  # body z toward +x
+    bz = np.array([[math.sin(math.radians(20)), 0.0, math.cos(math.radians(20))], [0.0, 0.0, 1.0]])
+    acc = tilt_acceleration(bz, 9.81)
+    assert acc[0] == pytest.approx([9.81 * math.tan(math.radians(20)), 0.0]) and acc[1].tolist() == [0.0, 0.0]
+    # tilted outward while moving out: the look-ahead fires earlier than for the level drone
+    moving = {"pos": (0.85, 0.0, 1.0), "vel": (1.8, 0.0, 0.0)}  # level: 0.85 + 0.18 + 0.54 = 1.57 m
+    assert triggers(state(**moving), None, TASK, CFG) == [None]
+    assert triggers(state(**moving, quat=q), None, TASK, CFG) == ["box_ahead"]  # 0.85 + 0.198 + 0.775 = 1.82
+    assert triggers(state(**moving, quat=q), None, TASK, replace(CFG, ahead_tilt=False)) == [None]
 
 
 def test_config_errors_and_the_box_inside_the_arena():

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import statistics
+from dataclasses import replace
 
 import pytest
 
@@ -161,6 +162,8 @@ def test_results_renders_only(tmp_path, monkeypatch, capsys):
     (["--results", "{not_json}"], "not a JSON file"),
     (["--results", "{results}", "--quick"], "--results renders a results file and runs nothing; leave out --quick"),
     (["--results", "{results}", "--workers", "2"], "leave out --workers"),
+    (["--results", "{results}", "--cached"], "leave out --cached"),
+    (["--cached", "--workers", "2"], "--cached runs nothing; leave out --workers"),
     (["--trials", "3"], "--trials is not for 'jugglerl experiment ablations'"),
     (["--checkpoint", "x.pt"], "--checkpoint is not for 'jugglerl experiment ablations'"),
     (["--axes", "dropout_pct"], "--axes is not for 'jugglerl experiment ablations'"),
@@ -186,7 +189,8 @@ def test_cli_errors(argv, expected, tmp_path, monkeypatch, capsys):
     assert sorted(tmp_path.iterdir()) == before
 
 
-@pytest.mark.parametrize("flag", [["--quick"], ["--workers", "2"], ["--ray", "auto"], ["--results", "x.json"]])
+@pytest.mark.parametrize("flag", [["--quick"], ["--workers", "2"], ["--ray", "auto"], ["--results", "x.json"],
+                                  ["--cached"]])
 def test_ablation_flags_are_only_for_ablations(flag, capsys):
     assert main(["experiment", "real-world", *flag]) == 2
     assert f"{flag[0]} is only for 'jugglerl experiment ablations'" in capsys.readouterr().err
@@ -212,6 +216,8 @@ def test_results_document_from_a_quick_sweep_with_a_stand_in_cli(tmp_path, fake_
     assert len(fake_log.read_text().splitlines()) == 6  # 2 cells x (train, eval, experiment)
     again = ablation_results(run_sweep(cfg, grid), quick=True)  # all cached now
     assert again == doc and len(fake_log.read_text().splitlines()) == 6
+    empty = ablation_results(run_sweep(replace(cfg, out=tmp_path / "none", cached_only=True), grid), quick=True)
+    assert [r["done"] for r in empty["rows"]] == [0, 0] and len(fake_log.read_text().splitlines()) == 6
 
 
 def test_quick_needs_a_full_and_a_reward_row(tmp_path):

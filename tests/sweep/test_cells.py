@@ -71,3 +71,20 @@ def test_a_failed_cell_is_reported_and_run_again(tmp_path, fake_launcher, fake_l
     assert list((out / "cells").glob("*/error.json")) and not list((out / "cells").glob("*/result.json"))
     assert _sweep(grid, out, fake_launcher) == 0
     assert len(list((out / "cells").glob("*/result.json"))) == 6
+
+
+def test_cached_writes_the_table_so_far_and_runs_nothing(tmp_path, fake_launcher, fake_log, capsys):
+    grid, out = write_grid(tmp_path), tmp_path / "out"
+    assert _sweep(grid, out, fake_launcher) == 0
+    full = json.loads((out / "tiny.json").read_text())
+    plans = run_sweep(SweepConfig(grid=grid, out=out, cached_only=True, show_progress=False)).plans
+    lost = [p for p in plans if p.row == "w/o r_xy" and p.seed == 1][0]
+    (out / "cells" / lost.key / "result.json").unlink()  # as if the grid had not got there yet
+    fake_log.unlink()
+    argv = ["sweep", str(grid), "--out", str(out), "--launcher", fake_launcher, "--cached", "--no-progress"]
+    assert main(argv) == 0
+    assert calls(fake_log) == []
+    assert "6 cells: 5 cached, 0 run, 0 failed, 1 not run (--cached)" in capsys.readouterr().out
+    rows = {r["row"]: r for r in json.loads((out / "tiny.json").read_text())["rows"]}
+    assert rows["w/o r_xy"]["done"] == 1 and rows["full"] == full["rows"][0]
+    assert "| w/o r_xy | 1/2 |" in (out / "tiny.md").read_text()

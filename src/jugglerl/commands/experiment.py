@@ -41,7 +41,8 @@ MAX_ENVELOPE = 1000
 
 ABLATIONS = "ablations"
 """The ablation table's name among the experiment names (``jugglerl.sweep.ablations``)."""
-ABLATION_FLAGS = {"workers": "--workers", "ray": "--ray", "results": "--results", "quick": "--quick"}
+ABLATION_FLAGS = {"workers": "--workers", "ray": "--ray", "results": "--results", "quick": "--quick",
+                  "cached": "--cached"}
 """dest -> flag of the options only ``experiment ablations`` takes."""
 NOT_FOR_ABLATIONS = {"trials": "--trials", "seed": "--seed", "cap": "--cap", **STRESS_FLAGS}
 """dest -> flag of the options ``experiment ablations`` refuses (the grid file sets its cells' settings)."""
@@ -101,6 +102,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="ablations only: a tiny grid from the same file (the full recipe and one reward ablation, "
                         "1 seed, 3 iterations, a tiny evaluation and twin run): checks the pipeline in ~2 minutes")
+    p.add_argument("--cached", action="store_true",
+                   help="ablations only: run nothing, render the cells already finished in --out (the table so "
+                        "far of a grid that takes days; default: run the unfinished cells)")
     add_failsafe_args(p)
     add_json_arg(p, "the result (also written to --out)")
     add_no_progress_arg(p)
@@ -276,8 +280,9 @@ def run_ablations_command(args: argparse.Namespace) -> int:
                          "and flies it in the grid's twin)")
     check_output_file(args.json, "--json", stdout_ok=True)
     if args.results is not None:
-        if args.quick or args.workers is not None or args.ray is not None:
-            flag = "--quick" if args.quick else "--workers" if args.workers is not None else "--ray"
+        if args.quick or args.cached or args.workers is not None or args.ray is not None:
+            flag = ("--quick" if args.quick else "--cached" if args.cached else "--workers" if args.workers is not None
+                    else "--ray")
             raise ValueError(f"--results renders a results file and runs nothing; leave out {flag}")
         check_input_file(args.results, "--results", "results file")
         out = args.out or args.results.parent
@@ -297,13 +302,17 @@ def run_ablations_command(args: argparse.Namespace) -> int:
     grid = load_grid(path)
     if args.quick:
         grid = quick_grid(grid)
-    cfg = SweepConfig(grid=path, out=out, workers=args.workers, ray=args.ray, show_progress=progress_enabled(args))
+    if args.cached and (args.workers is not None or args.ray is not None):
+        raise ValueError(f"--cached runs nothing; leave out {'--workers' if args.workers is not None else '--ray'}")
+    cfg = SweepConfig(grid=path, out=out, workers=args.workers, ray=args.ray, show_progress=progress_enabled(args),
+                      cached_only=args.cached)
     outcome = run_sweep(cfg, grid)
     code = _render_ablations(ablation_results(outcome, quick=args.quick), out, args)
     for r in outcome.failed:
         print(f"failed: {r['row']}, seed {r['seed']}: {r['error']}", file=sys.stderr)
     n, ran = len(outcome.plans), len(outcome.results) - outcome.cached
-    print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed")
+    left = f", {n - len(outcome.results)} not run (--cached)" if args.cached else ""
+    print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed{left}")
     return 1 if outcome.failed else code
 
 

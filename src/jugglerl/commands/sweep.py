@@ -38,6 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--launcher", default=None, metavar="CMD",
                    help="command that runs the jugglerl CLI in a cell, e.g. 'apptainer exec img.sif jugglerl' "
                         "(default: this Python's -m jugglerl.cli)")
+    p.add_argument("--cached", action="store_true",
+                   help="run nothing: write the table of the cells already finished in --out (a long grid's "
+                        "results so far; default: run the unfinished cells)")
     p.add_argument("--dry-run", action="store_true",
                    help="check the grid and print every cell's commands and whether it is cached; run nothing")
     add_json_arg(p, "the results table")
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--launcher must be a command whose program is on PATH (got {args.launcher!r})")
     cfg = SweepConfig(grid=args.grid, out=args.out, workers=args.workers, ray=args.ray,
                       launcher=tuple(shlex.split(args.launcher)) if args.launcher else (),
-                      show_progress=progress_enabled(args))
+                      show_progress=progress_enabled(args), cached_only=args.cached)
     if args.dry_run:
         grid, plans = prepare(cfg)
         for plan in plans:
@@ -85,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
     print(md)
     ran = len(outcome.results) - outcome.cached
     n = len(outcome.plans)
-    print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed; "
+    left = f", {n - len(outcome.results)} not run (--cached)" if args.cached else ""
+    print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed{left}; "
           f"wrote {cfg.out / (name + '.md')}")
     for r in outcome.failed:
         print(f"failed: {r['row']}, seed {r['seed']}: {r['error']}", file=sys.stderr)

@@ -13,12 +13,13 @@ runtime's freshness and plausibility checks) while the policy flies:
   state's last sample; the lockstep twin knows it, an LCP STATE does not carry it, so ``deploy run``
   relies on ``ball_below``: a lost ball's extrapolation falls below the racket);
 * ``box_ahead``: the drone moving out so fast that it could not stop short of the arena's edge: per
-  horizontal axis its stopping point p + v ``brake_delay_s`` + v|v| / (2 ``brake_acc``) lies beyond
-  ``ahead_xy`` (or ``box_xy`` if larger; below ``task.quad_xy_bound``): a fast drift latches early
-  enough for the hold to stop it inside the arena, a slow one only at the box. Horizontal only (a fast
-  fall latches at ``box_z``'s low edge); in effect a speed limit that falls with the distance from the
-  centre (about 3 m/s per axis at the centre, 2 m/s at 1 m out) on one cycle's velocity estimate. It is
-  checked last: a state that breaks a measured limit is named by that limit.
+  horizontal axis its stopping point p + v d + a d^2 / 2 + v'|v'| / (2 ``brake_acc``), v' = v + a d,
+  d = ``brake_delay_s``, a = the horizontal acceleration its tilt gives it (g tan of the tilt, toward
+  it; ``ahead_tilt``), lies beyond ``ahead_xy`` (or ``box_xy`` if larger; below ``task.quad_xy_bound``):
+  a fast drift latches early enough for the hold to stop it inside the arena, a slow one only at the
+  box. Horizontal only (a fast fall latches at ``box_z``'s low edge); level, in effect a speed limit
+  that falls with the distance from the centre (about 3 m/s per axis at the centre, 2 m/s at 1 m out)
+  on one cycle's state estimate. It is checked last: a state that breaks a measured limit is named by that limit.
 
 When one fires the vehicle latches (until :meth:`SafetyBank.clear`, a new trial or a restart): the
 policy no longer flies; a PD position hold (:func:`hold_command`) flies the drone to the hold point
@@ -62,8 +63,12 @@ class SafetyConfig:
     approximates the hold's overshoot on the simulator latched 20 deg tilted outward (0.43 m from 1 m/s, 0.88 m
     from 2 m/s; docs/deploy.md); inf: the stopping point is the position (the box checks it only)."""
     brake_delay_s: float = 0.1
-    """Time ``box_ahead`` lets the drone coast at its velocity before braking, s (the attitude change the
-    hold needs; 0: none)."""
+    """Time ``box_ahead`` lets the drone go on at its velocity and acceleration before braking, s (the
+    attitude change the hold needs; 0: none)."""
+    ahead_tilt: bool = True
+    """``box_ahead`` counts the horizontal acceleration of the drone's tilt, g tan(tilt) toward it, over
+    ``brake_delay_s`` (a drone tilted outward is still speeding up when the hold takes over); False: the
+    velocity alone."""
     max_tilt_deg: float = 60.0
     """Tilt of body z from world z above this fires ``tilt``, deg."""
     max_speed: float = 4.0
@@ -142,7 +147,8 @@ def triggers(values: np.ndarray, ball_age_s: np.ndarray | None, task: TaskConfig
     s = STATE_SLICES
     pos, quat, vel = v[:, s["pos"]], v[:, s["quat"]], v[:, s["vel"]]
     bz = _body_z(quat)
-    ahead = stopping_point(pos[:, :2], vel[:, :2], cfg)
+    acc = tilt_acceleration(bz, task.sim.quad.gravity) if cfg.ahead_tilt else np.zeros((v.shape[0], 2))
+    ahead = stopping_point(pos[:, :2], vel[:, :2], cfg, acc)
     racket_z = pos[:, 2] + task.sim.racket.offset * bz[:, 2]
     lo, hi = cfg.box_z
     cos_tilt = bz[:, 2] / np.maximum(np.linalg.norm(bz, axis=1), 1e-12)
@@ -160,13 +166,24 @@ def triggers(values: np.ndarray, ball_age_s: np.ndarray | None, task: TaskConfig
     return out
 
 
-def stopping_point(xy: np.ndarray, vxy: np.ndarray, cfg: SafetyConfig) -> np.ndarray:
-    """(k, 2) horizontal positions and velocities -> (k, 2) where each axis stops: after ``brake_delay_s``
-    at the velocity, then braking at ``brake_acc`` (the position itself where ``brake_acc`` is inf)."""
+def tilt_acceleration(body_z: np.ndarray, gravity: float) -> np.ndarray:
+    """(k, 3) body z axes in world -> (k, 2) horizontal acceleration of a drone whose thrust carries its
+    weight: g b_xy / b_z (g tan(tilt) toward the tilt), b_z floored at cos 80 deg."""
+    bz = np.asarray(body_z, np.float64)
+    return gravity * bz[:, :2] / np.maximum(bz[:, 2:3], math.cos(math.radians(80.0)))
+
+
+def stopping_point(xy: np.ndarray, vxy: np.ndarray, cfg: SafetyConfig, axy: np.ndarray | None = None) -> np.ndarray:
+    """(k, 2) horizontal positions, velocities and accelerations (default 0) -> (k, 2) where each axis stops:
+    ``brake_delay_s`` d at the velocity and acceleration, then braking at ``brake_acc`` from v' = v + a d
+    (the position itself where ``brake_acc`` is inf)."""
     if math.isinf(cfg.brake_acc):
         return np.asarray(xy, np.float64)
     vxy = np.asarray(vxy, np.float64)
-    return np.asarray(xy, np.float64) + vxy * cfg.brake_delay_s + vxy * np.abs(vxy) / (2.0 * cfg.brake_acc)
+    a = np.zeros_like(vxy) if axy is None else np.asarray(axy, np.float64)
+    d = cfg.brake_delay_s
+    v1 = vxy + a * d
+    return np.asarray(xy, np.float64) + vxy * d + 0.5 * a * d * d + v1 * np.abs(v1) / (2.0 * cfg.brake_acc)
 
 
 def setpoint(cfg: SafetyConfig, hold_xy: np.ndarray, since_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -45,6 +45,9 @@ class SweepConfig:
     empty: the running Python's ``-m jugglerl.cli``."""
     show_progress: bool = True
     """Progress over the grid on stderr."""
+    cached_only: bool = False
+    """Run nothing: the table of the cells already in the cache (a long grid's results so far; the others
+    count as not done)."""
 
 
 @dataclass
@@ -139,8 +142,8 @@ def run_sweep(cfg: SweepConfig, grid: GridSpec | None = None) -> SweepOutcome:
         else:
             todo.append(plan)
     cached = len(results)
-    jobs = group_jobs(todo)
-    bar = progress(total=len(plans), desc=f"sweep {grid.name}", unit="cell", enabled=cfg.show_progress,
+    jobs = [] if cfg.cached_only else group_jobs(todo)
+    bar = progress(total=len(plans), desc=f"sweep {grid.name}", unit="cell", enabled=cfg.show_progress and bool(jobs),
                    file=sys.stderr)
     bar.update(cached)
 
