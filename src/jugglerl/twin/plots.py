@@ -148,10 +148,52 @@ CONTROLLER_COLORS = {"policy": DRONE, "mbpp": BALL}
 """Line colour per controller of ``plot_stress``."""
 
 
+ENVELOPE_LATENCY_MS = ("mocap_latency_ms", "compute_latency_ms", "command_latency_ms")
+"""The envelope values summed into a twin's extra loop latency (the colour of its marker)."""
+
+
+def _envelope_panel(ax, result: dict, target: float, fig) -> None:
+    """The envelope's twins: ratio to nominal against each twin's racket tilt (the effect that decides most),
+    coloured by its extra loop latency, numbered; red x where trials crashed."""
+    env = result["envelope"]
+    tilt = [float(e["values"].get("racket_tilt_deg", np.nan)) for e in env]
+    lat = [float(sum(e["values"].get(k, 0.0) for k in ENVELOPE_LATENCY_MS)) for e in env]
+    top = max([*lat, 1e-9])
+    markers = {"policy": "o", "mbpp": "s"}
+    sc = None
+    for c in result["protocol"]["controllers"]:
+        pts = [(t, l, e["results"][c], i) for i, (t, l, e) in enumerate(zip(tilt, lat, env, strict=True))
+               if c in e["results"]]
+        if not pts:
+            continue
+        xs = [t for t, *_ in pts]
+        ys = [np.nan if r["ratio"] is None else r["ratio"] for _, _, r, _ in pts]
+        sc = ax.scatter(xs, ys, c=[l for _, l, _, _ in pts], cmap="viridis", vmin=0.0, vmax=top,
+                        marker=markers.get(c, "^"), s=28, edgecolors="k", linewidths=0.4, label=c)
+        for x, y, (_, _, r, i) in zip(xs, ys, pts, strict=True):
+            ax.annotate(f"#{i}", (x, y), textcoords="offset points", xytext=(4, -9), fontsize=6)
+            if r["crashes"]:
+                ax.scatter([x], [y], marker="x", color="red", s=50, zorder=4)
+                ax.annotate(str(r["crashes"]), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
+                            color="red")
+    if sc is not None:
+        bar = fig.colorbar(sc, ax=ax, pad=0.02)
+        bar.set_label("extra loop latency (ms)", fontsize=7)
+        bar.ax.tick_params(labelsize=7)
+    ax.axhline(target, color="k", ls="--", lw=0.8)
+    ax.set_xlabel("racket tilt std (deg)", fontsize=8)
+    ax.set_ylabel("ratio to nominal", fontsize=8)
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"envelope: {len(env)} twins, every effect at once", fontsize=9)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, loc="best")
+
+
 def plot_stress(result: dict, path: Path) -> Path:
     """``stress.json``'s result: a panel per axis (and one for the envelope), mean successful hits per trial
     vs the point per controller, dashed at ``nominal_target`` x the nominal mean, red x where trials crashed
-    (``drone_out``; the count beside it)."""
+    (``drone_out``; the count beside it). The envelope's panel: each twin's ratio to nominal against its
+    racket tilt, coloured by its extra loop latency."""
     axes = list(result["axes"].items())
     panels = len(axes) + (1 if result["envelope"] else 0)
     cols = min(4, max(1, panels))
@@ -178,18 +220,7 @@ def plot_stress(result: dict, path: Path) -> Path:
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=7, loc="best")
     if result["envelope"]:
-        ax = grid[len(axes)]
-        for c in result["protocol"]["controllers"]:
-            ratios = [e["results"][c]["ratio"] for e in result["envelope"] if c in e["results"]]
-            ys = [np.nan if r is None else r for r in ratios]
-            ax.plot(range(len(ys)), ys, "o", color=CONTROLLER_COLORS.get(c, PAPER_C), ms=4, label=c)
-        ax.axhline(target, color="k", ls="--", lw=0.8)
-        ax.set_xticks(range(len(result["envelope"])))
-        ax.set_xlabel("envelope twin #", fontsize=8)
-        ax.set_ylabel("ratio to nominal", fontsize=8)
-        ax.set_title("envelope (every effect at once)", fontsize=9)
-        ax.tick_params(labelsize=7)
-        ax.legend(fontsize=7, loc="best")
+        _envelope_panel(grid[len(axes)], result, target, fig)
     for ax in grid[panels:]:
         ax.set_visible(False)
     fig.suptitle(f"jugglerl experiment stress (dashed: {100 * target:.0f} % of nominal; x: crashes)", fontsize=10)
