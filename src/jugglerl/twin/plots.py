@@ -198,7 +198,7 @@ def plot_stress(result: dict, path: Path) -> Path:
     panels = len(axes) + (1 if result["envelope"] else 0)
     cols = min(4, max(1, panels))
     rows = max(1, -(-panels // cols))
-    fig = _fig(3.4 * cols, 2.8 * rows)
+    fig = _fig(max(5.2, 3.4 * cols), 2.8 * rows)  # room for the title over a single panel
     grid = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
     target = result["protocol"]["nominal_target"]
     for ax, (name, a) in zip(grid, axes, strict=False):
