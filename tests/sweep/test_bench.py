@@ -30,7 +30,8 @@ def test_the_pool_of_two_takes_about_half_the_summed_seconds(tmp_path, fake_laun
     assert rec["cells"] == 4 and rec["workers"] == 2 and rec["cpus_per_cell"] == 1 and rec["tables_agree"]
     assert rec["summed_cell_s"] >= 4 * 1.0 and rec["sequential_wall_s"] >= rec["summed_cell_s"] - 0.1
     assert 0.4 < rec["pool_over_summed"] < 0.95 and rec["pool_wall_s"] < rec["sequential_wall_s"]
-    assert rec["pool_over_summed"] == pytest.approx(rec["pool_wall_s"] / rec["summed_cell_s"], abs=0.01)
+    # the two walls are rounded to 0.1 s, the ratio is not
+    assert rec["pool_over_summed"] == pytest.approx(rec["pool_wall_s"] / rec["summed_cell_s"], rel=0.03)
     trains = [c for c in calls(fake_log) if c.startswith("train")]
     assert len(trains) == 1 + 4 + 4  # the warm-up trains the first seed only, then every cell twice
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith("jugglerl-bench-sweep-")] == []
