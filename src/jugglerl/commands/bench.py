@@ -26,6 +26,7 @@ from jugglerl.commands.options import (
     add_json_arg,
     add_no_progress_arg,
     check_count,
+    check_input_file,
     check_output_file,
     check_seed,
     check_threads,
@@ -238,9 +239,7 @@ def _run_mbpp(args: argparse.Namespace, device) -> int:
 def _run_sweep(args: argparse.Namespace) -> int:
     from jugglerl.sweep.bench import bench_sweep
 
-    if not args.sweep.is_file():
-        raise FileNotFoundError(f"--sweep: grid file not found: {args.sweep}" if not args.sweep.exists()
-                                else f"--sweep: {args.sweep} is not a file; give a GRID.yaml")
+    check_input_file(args.sweep, "--sweep", "grid file")
     global _quiet
     _quiet = not progress_enabled(args)
     rec = bench_sweep(args.sweep, workers=args.workers, log=_log)

@@ -311,7 +311,7 @@ def run_ablations_command(args: argparse.Namespace) -> int:
     for r in outcome.failed:
         print(f"failed: {r['row']}, seed {r['seed']}: {r['error']}", file=sys.stderr)
     n, ran = len(outcome.plans), len(outcome.results) - outcome.cached
-    left = f", {n - len(outcome.results)} not run (--cached)" if args.cached else ""
+    left = f", {outcome.not_run} not run (--cached)" if args.cached else ""
     print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed{left}")
     return 1 if outcome.failed else code
 

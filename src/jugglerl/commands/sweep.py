@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     print(md)
     ran = len(outcome.results) - outcome.cached
     n = len(outcome.plans)
-    left = f", {n - len(outcome.results)} not run (--cached)" if args.cached else ""
+    left = f", {outcome.not_run} not run (--cached)" if args.cached else ""
     print(f"{n} cell{'s' * (n != 1)}: {outcome.cached} cached, {ran} run, {len(outcome.failed)} failed{left}; "
           f"wrote {cfg.out / (name + '.md')}")
     for r in outcome.failed:

@@ -147,7 +147,7 @@ def triggers(values: np.ndarray, ball_age_s: np.ndarray | None, task: TaskConfig
     s = STATE_SLICES
     pos, quat, vel = v[:, s["pos"]], v[:, s["quat"]], v[:, s["vel"]]
     bz = _body_z(quat)
-    acc = tilt_acceleration(bz, task.sim.quad.gravity) if cfg.ahead_tilt else np.zeros((v.shape[0], 2))
+    acc = tilt_acceleration(bz, task.sim.quad.gravity) if cfg.ahead_tilt else None
     ahead = stopping_point(pos[:, :2], vel[:, :2], cfg, acc)
     racket_z = pos[:, 2] + task.sim.racket.offset * bz[:, 2]
     lo, hi = cfg.box_z

@@ -66,6 +66,11 @@ class SweepOutcome:
     """The results table (:func:`jugglerl.sweep.table.results_table`)."""
 
     @property
+    def not_run(self) -> int:
+        """Cells with neither a result nor an error (with ``cached_only``: those not finished yet)."""
+        return len(self.plans) - len(self.results)
+
+    @property
     def failed(self) -> list[dict]:
         return [r for r in self.results.values() if "error" in r]
 
