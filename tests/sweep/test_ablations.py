@@ -70,7 +70,7 @@ def test_quick_grid_is_derived_from_the_shipped_file():
     assert quick.base.cell_cpus == 1  # both cells at once on a 2-core machine
     cells = expand(quick)
     assert [c.row.name for c in cells] == ["full recipe", "w/o r_xy"]
-    assert cells[1].training.task.rewards.xy == 0 and cells[0].training.train.recipe == "margins"
+    assert cells[1].training.task.rewards.xy == 0 and cells[0].training.train.recipe == "tilt"
 
 
 def test_value_kinds_of_the_shipped_rows():

@@ -91,7 +91,7 @@ def test_shipped_ablation_grid_validates(tmp_path):
                       "w/o LCP": (200.2, 186.8)}
     cells = expand(grid)
     assert len(cells) == 30
-    assert {c.training.train.recipe for c in cells} == {PRESET_RECIPES["real"]} == {"margins"}
+    assert {c.training.train.recipe for c in cells} == {PRESET_RECIPES["real"]} == {"tilt"}
     task = {c.row.name: c.training.task for c in cells if c.seed == 21}
     full = task["full recipe"]
     assert full.dr.ball_xy == (-0.16, 0.16) and full.apex_features and full.episode_length == 250

@@ -24,12 +24,12 @@ def test_nothing_asked_is_the_cpu_profile_on_the_default_recipe():
     r = resolve_training(TrainingRequest())
     assert isinstance(r, ResolvedTraining) and r.request == TrainingRequest()
     assert r.train == TrainConfig.from_profile("cpu") and r.train.update_precision == "auto"  # stays 'auto'
-    assert r.train.recipe == "margins"  # the real preset's own recipe
-    assert r.task == apply_task_overrides(TaskConfig.preset("real"), list(RECIPES["margins"]))
+    assert r.train.recipe == "tilt"  # the real preset's own recipe
+    assert r.task == apply_task_overrides(TaskConfig.preset("real"), list(RECIPES["tilt"]))
     assert r.task == training_task(r.train) and r.unchanged_task_items == ()
 
 
-@pytest.mark.parametrize(("preset", "recipe"), [("real", "margins"), ("twin", "margins"), ("paper-sim", "adaptive")])
+@pytest.mark.parametrize(("preset", "recipe"), [("real", "tilt"), ("twin", "tilt"), ("paper-sim", "adaptive")])
 def test_each_preset_trains_on_its_own_recipe_unless_one_is_named(preset: str, recipe: str):
     assert resolve_training(TrainingRequest(preset=preset)).train.recipe == recipe
     assert resolve_training(TrainingRequest(preset=preset, recipe="paper")).train.recipe == "paper"

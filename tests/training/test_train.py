@@ -152,9 +152,9 @@ def test_train_cli_saves_task_overrides(tmp_path):
                  str(out), "--task", "episode_length=7", "--task", "rewards.spin=0"]) == 0
     meta = yaml.safe_load((out / "config.yaml").read_text())
     assert meta["task"]["episode_length"] == 7 and meta["task"]["rewards"]["spin"] == 0.0
-    # the recipe's overrides (the real preset's 'margins': wider release x, y, bounce and apex features,
+    # the recipe's overrides (the real preset's 'tilt': wider release x, y, bounce and apex features,
     # apex shaping, ...) come first, --task after them
-    assert meta["train"]["recipe"] == "margins"  # the real preset's own
+    assert meta["train"]["recipe"] == "tilt"  # the real preset's own
     assert meta["train"]["task_overrides"] == ["episode_length=7", "rewards.spin=0"]
     assert meta["task"]["dr"]["ball_xy"] == [-0.16, 0.16] and meta["task"]["bounce_features"] is True
     assert meta["task"]["rewards"]["apex_shaping"] == 25.0
@@ -174,7 +174,7 @@ def test_train_cli_notes_a_task_override_that_changes_nothing(tmp_path, capsys):
     assert main(["train", "--iterations", "1", "--envs", "16", "--threads", "1", "--no-progress", "--out",
                  str(tmp_path / "run"), "--task", "dr.ball_xy=-0.16,0.16", "--task", "rewards.spin=0"]) == 0
     err = capsys.readouterr().err
-    assert "--task dr.ball_xy=-0.16,0.16 changes nothing" in err and "'margins'" in err
+    assert "--task dr.ball_xy=-0.16,0.16 changes nothing" in err and "'tilt'" in err
     assert "rewards.spin" not in err
 
 

@@ -104,12 +104,13 @@ class TrainConfig:
     """Initialise the actor's thrust output bias to the hover action."""
     recipe: str = ""
     """Named training recipe (RECIPES): task fields changed for training only; "" (default) = the
-    preset's own (PRESET_RECIPES: ``margins`` for ``real`` and ``twin``, ``adaptive`` otherwise).
+    preset's own (PRESET_RECIPES: ``tilt`` for ``real`` and ``twin``, ``adaptive`` otherwise).
     'paper' trains on the preset exactly as the paper defines it; 'wide-release' widens the ball release
     x, y to U[-0.12, 0.12] m; 'adaptive' adds the bounce-memory observation and the apex-shaping reward
     (docs/training.md); 'robust' is 'adaptive' trained for the twin: rotor-lag and thrust randomisation,
     observation latency and noise; 'margins' is 'robust' with the first-catch levers and randomised
-    command latency, latency jitter and racket tilt (docs/training.md, "Recipes")."""
+    command latency, latency jitter and racket tilt N(0, 2 deg); 'tilt' is 'margins' with racket tilt
+    N(0, 3.5 deg) (docs/training.md, "Recipes")."""
     task_overrides: tuple[str, ...] = ()
     """More task fields changed for training only, as ``FIELD=VALUE``, applied after the recipe's
     (``train --task`` appends to these; evaluation uses the preset as is)."""
@@ -267,8 +268,10 @@ RECIPES: dict[str, tuple[str, ...]] = {
                 "perception.quad_vel=0.03", "perception.ball_pos=0.004", "perception.ball_vel=0.05"),
 }
 """Recipe name -> task overrides for training (see ``TrainConfig.recipe``)."""
+RECIPES["tilt"] = tuple("dr.racket_tilt_deg=3.5" if o.startswith("dr.racket_tilt_deg=") else o
+                        for o in RECIPES["margins"])  # margins with the racket tilt N(0, 3.5 deg) per hit
 
-PRESET_RECIPES: dict[str, str] = {"real": "margins", "twin": "margins"}
+PRESET_RECIPES: dict[str, str] = {"real": "tilt", "twin": "tilt"}
 """Preset -> the recipe ``TrainConfig.recipe = ""`` (the default) trains it with; other presets:
 ``adaptive``."""
 
