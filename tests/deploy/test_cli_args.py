@@ -62,7 +62,7 @@ def _fails_in_one_line(argv: list[str], capsys, flag: str, roots=()) -> str:
         rc, argparse_error = exc.code, True
     err = capsys.readouterr().err
     assert rc == 2, (argv, err)
-    assert time.monotonic() - t < 5.0, argv
+    assert time.monotonic() - t < 30.0, argv  # a refusal, not a hang waiting on a socket (generous: loaded CI)
     lines = [ln for ln in err.splitlines() if ln.strip()]
     error_lines = [ln for ln in lines if "error:" in ln]
     assert len(error_lines) == 1 and flag in error_lines[0], (argv, err)

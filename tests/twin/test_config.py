@@ -53,7 +53,12 @@ def test_estimator_mocap_delay_round_trip(tmp_path):
                                          ("transport: {kind: tcp}\n", "TransportEffects.kind"),
                                          ("battery: {thrust_sag: 0.9}\n", "thrust_sag"),
                                          ("sensing: {estimator_mocap_delay_s: 0.5}\n",
-                                          "SensingEffects.estimator_mocap_delay_s")])
+                                          "SensingEffects.estimator_mocap_delay_s"),
+                                         ("sensing: {mocap_latency_s: inf}\n",
+                                          r"sensing\.mocap_latency_s must be a number \(got 'inf'; YAML writes "
+                                          r"infinity and not-a-number as \.inf and \.nan\)"),
+                                         ("safety: {brake_acc: fast}\n", r"safety\.brake_acc must be a number"),
+                                         ("racket: {enabled: 1}\n", r"racket\.enabled must be true or false")])
 def test_yaml_errors_name_the_field(tmp_path, text, match):
     f = tmp_path / "bad.yaml"
     f.write_text(text)

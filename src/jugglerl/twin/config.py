@@ -304,8 +304,22 @@ def _merge(base: dict[str, Any], over: dict[str, Any], where: str) -> dict[str, 
     for k, v in over.items():
         if k not in base:
             raise ValueError(f"unknown twin config field {where}{k!r}; valid: {', '.join(sorted(base))}")
-        out[k] = _merge(base[k], v, f"{where}{k}.") if isinstance(base[k], dict) and isinstance(v, dict) else v
+        out[k] = (_merge(base[k], v, f"{where}{k}.") if isinstance(base[k], dict) and isinstance(v, dict)
+                  else _leaf(base[k], v, f"{where}{k}"))
     return out
+
+
+def _leaf(default: Any, value: Any, name: str) -> Any:
+    """``value`` for the field ``name`` whose default is ``default``; ValueError if a number or flag is
+    given as something else (YAML reads ``inf`` as text: infinity is ``.inf``)."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"twin config field {name} must be true or false (got {value!r})")
+    elif isinstance(default, (int, float)) and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        hint = ("; YAML writes infinity and not-a-number as .inf and .nan"
+                if str(value).strip().lower().lstrip("+-") in ("inf", "infinity", "nan") else "")
+        raise ValueError(f"twin config field {name} must be a number (got {value!r}{hint})")
+    return value
 
 
 def twin_config_from_dict(data: dict[str, Any]) -> TwinConfig:
