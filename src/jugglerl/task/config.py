@@ -108,6 +108,14 @@ class DomainRandomization:
     not in the paper: an uneven racket, as the twin's ``racket.normal_tilt_deg``). A contact's rebound
     gets the horizontal kick ``theta * dv_n`` (``theta`` ~ N(0, std) per axis, ``dv_n`` the impulse's
     vertical velocity change), the first-order effect of a normal tilted by ``theta``."""
+    racket_tilt_final_deg: float = 0.0
+    """A curriculum for ``racket_tilt_deg`` (0 = off; not in the paper): the tilt's std grows linearly
+    from ``racket_tilt_deg`` to this, deg, between control steps ``racket_tilt_ramp_start`` and
+    ``racket_tilt_ramp_end`` of the env (:func:`racket_tilt_at`), and stays there."""
+    racket_tilt_ramp_start: int = 0
+    """Control step of the env at which the tilt's std starts to grow (16 per training iteration)."""
+    racket_tilt_ramp_end: int = 0
+    """Control step of the env at which the tilt's std reaches ``racket_tilt_final_deg``."""
 
 
 @dataclass(frozen=True)
@@ -153,7 +161,8 @@ DR_MIXTURES = {"ball_z": ("ball_z_short", "ball_z_short_prob", "ball_z_short_sta
 starts at): the mixtures a reset can draw from (``task.step.sample_initial_state``), each off while its
 probability is 0."""
 
-DR_SCALARS = (*(f for _, prob, start in DR_MIXTURES.values() for f in (prob, start)), "racket_tilt_deg")
+DR_SCALARS = (*(f for _, prob, start in DR_MIXTURES.values() for f in (prob, start)), "racket_tilt_deg",
+              "racket_tilt_final_deg", "racket_tilt_ramp_start", "racket_tilt_ramp_end")
 """DomainRandomization fields that are numbers, not (lo, hi) ranges."""
 
 
@@ -267,8 +276,13 @@ class TaskConfig:
         if pr.delay_jitter_steps > 0 and not pr.delay_steps:
             raise ValueError("Perception.delay_jitter_steps > 0 needs a delay_steps range "
                              "(e.g. --task perception.delay_steps=0,0.75)")
-        if not 0.0 <= self.dr.racket_tilt_deg <= 20.0:  # also rejects nan
-            raise ValueError(f"DomainRandomization.racket_tilt_deg must lie in [0, 20] (got {self.dr.racket_tilt_deg})")
+        for fname in ("racket_tilt_deg", "racket_tilt_final_deg"):
+            if not 0.0 <= getattr(self.dr, fname) <= 20.0:  # also rejects nan
+                raise ValueError(f"DomainRandomization.{fname} must lie in [0, 20] (got {getattr(self.dr, fname)})")
+        ramp = (self.dr.racket_tilt_ramp_start, self.dr.racket_tilt_ramp_end)
+        if any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in ramp) or ramp[1] < ramp[0]:
+            raise ValueError("DomainRandomization.racket_tilt_ramp_start and racket_tilt_ramp_end must be whole "
+                             f"numbers of control steps with 0 <= start <= end (got {ramp})")
         for fname in NOISE_BLOCKS:
             if getattr(pr, fname) < 0:
                 raise ValueError(f"Perception.{fname} must be >= 0 (got {getattr(pr, fname)})")
@@ -355,3 +369,14 @@ def _twin() -> TaskConfig:
 
 PRESETS = {"real": _real, "paper-sim": _paper_sim, "twin": _twin}
 """Preset name -> factory."""
+
+
+def racket_tilt_at(dr: DomainRandomization, control_step: int | None) -> float:
+    """The racket tilt's std, deg, at the env's ``control_step`` (``racket_tilt_deg`` when the curriculum is
+    off or ``control_step`` is None; see ``DomainRandomization.racket_tilt_final_deg``)."""
+    if dr.racket_tilt_final_deg <= 0 or control_step is None or control_step <= dr.racket_tilt_ramp_start:
+        return dr.racket_tilt_deg
+    if control_step >= dr.racket_tilt_ramp_end:
+        return dr.racket_tilt_final_deg
+    frac = (control_step - dr.racket_tilt_ramp_start) / (dr.racket_tilt_ramp_end - dr.racket_tilt_ramp_start)
+    return dr.racket_tilt_deg + frac * (dr.racket_tilt_final_deg - dr.racket_tilt_deg)

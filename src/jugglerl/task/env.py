@@ -18,7 +18,7 @@ from jugglerl.physics import make_step
 from jugglerl.physics.state import ContactEvents, SimState
 from jugglerl.task import step as task_step
 from jugglerl.task.bounce_memory import BounceMemory
-from jugglerl.task.config import REWARD_TERMS, TaskConfig
+from jugglerl.task.config import REWARD_TERMS, TaskConfig, racket_tilt_at
 from jugglerl.task.events import HitTracker, StepEvents
 from jugglerl.task.interface import action_to_ctbr, hover_action
 from jugglerl.task.step import Transition, sample_initial_state
@@ -151,7 +151,8 @@ class JuggleEnv:
     # ----------------------------------------------------------------------------------------------
     def step(self, action: torch.Tensor) -> StepResult:
         """Advance all envs by one 50 Hz control step. action: (N, 4) in [-1, 1] (clipped)."""
-        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action, self.generator, self._outcome)
+        after, tr = task_step.step(self.cfg, self._physics, self.task_state, action, self.generator, self._outcome,
+                                   racket_tilt_at(self.cfg.dr, self.control_steps))
         episode = self._accumulate(tr)
         final_obs, final_critic = task_step.observe(self.cfg, after, tr.obs_base)
         done = tr.done

@@ -228,12 +228,14 @@ def make_outcome(compiled: bool = False) -> OutcomeFn:
 
 
 def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Tensor,
-         gen: torch.Generator | None = None, outcome: OutcomeFn = step_outcome) -> tuple[TaskState, Transition]:
+         gen: torch.Generator | None = None, outcome: OutcomeFn = step_outcome,
+         tilt_deg: float | None = None) -> tuple[TaskState, Transition]:
     """Advance every env by one control step; finished envs are *not* reset (see the module docstring).
 
     action: (N, ACTION_DIM) in [-1, 1] (clipped); ``physics`` from ``physics.make_step(cfg.sim)``;
     ``gen``: where the observation noise is drawn from (``cfg.perception``; unused when it is off);
-    ``outcome``: :func:`step_outcome` or its compiled form (:func:`make_outcome`).
+    ``outcome``: :func:`step_outcome` or its compiled form (:func:`make_outcome`); ``tilt_deg``: the
+    racket tilt's std now (None: ``cfg.dr.racket_tilt_deg``; ``JuggleEnv`` passes its curriculum's value).
     Returns (state after the step, transition).
     """
     prev = state.sim
@@ -241,8 +243,9 @@ def step(cfg: TaskConfig, physics: PhysicsFn, state: TaskState, action: torch.Te
     flown = action if state.action_delay is None else torch.lerp(action, state.prev_action,
                                                                   state.action_delay.unsqueeze(-1))
     sim, contacts = physics(prev, action_to_ctbr(flown, cfg))
-    if cfg.dr.racket_tilt_deg > 0:
-        sim = tilt_rebounds(sim, prev, contacts, cfg.dr.racket_tilt_deg, cfg.control_dt, cfg.sim.quad.gravity, gen)
+    tilt_deg = cfg.dr.racket_tilt_deg if tilt_deg is None else tilt_deg
+    if tilt_deg > 0:
+        sim = tilt_rebounds(sim, prev, contacts, tilt_deg, cfg.control_dt, cfg.sim.quad.gravity, gen)
     out = outcome(cfg, state, action, sim, contacts)
     bounce, seen = state.bounce if out.bounce is None else out.bounce, None
     if state.seen is not None:  # the policy's (and its bounce memory's) stream is the perceived one

@@ -109,8 +109,8 @@ class TrainConfig:
     x, y to U[-0.12, 0.12] m; 'adaptive' adds the bounce-memory observation and the apex-shaping reward
     (docs/training.md); 'robust' is 'adaptive' trained for the twin: rotor-lag and thrust randomisation,
     observation latency and noise; 'margins' is 'robust' with the first-catch levers and randomised
-    command latency, latency jitter and racket tilt N(0, 2 deg); 'tilt' is 'margins' with racket tilt
-    N(0, 3.5 deg) (docs/training.md, "Recipes")."""
+    command latency, latency jitter and racket tilt N(0, 2 deg); 'tilt' is 'margins' with the racket tilt's
+    std grown from 2 to 3.5 deg over iterations 300-700 (docs/training.md, "Recipes")."""
     task_overrides: tuple[str, ...] = ()
     """More task fields changed for training only, as ``FIELD=VALUE``, applied after the recipe's
     (``train --task`` appends to these; evaluation uses the preset as is)."""
@@ -268,8 +268,8 @@ RECIPES: dict[str, tuple[str, ...]] = {
                 "perception.quad_vel=0.03", "perception.ball_pos=0.004", "perception.ball_vel=0.05"),
 }
 """Recipe name -> task overrides for training (see ``TrainConfig.recipe``)."""
-RECIPES["tilt"] = tuple("dr.racket_tilt_deg=3.5" if o.startswith("dr.racket_tilt_deg=") else o
-                        for o in RECIPES["margins"])  # margins with the racket tilt N(0, 3.5 deg) per hit
+RECIPES["tilt"] = (*RECIPES["margins"], "dr.racket_tilt_final_deg=3.5", "dr.racket_tilt_ramp_end=11200",
+                   "dr.racket_tilt_ramp_start=4800")  # margins, the racket tilt's std 2 -> 3.5 deg, iterations 300-700
 
 PRESET_RECIPES: dict[str, str] = {"real": "tilt", "twin": "tilt"}
 """Preset -> the recipe ``TrainConfig.recipe = ""`` (the default) trains it with; other presets:
