@@ -10,7 +10,7 @@ import torch
 
 from jugglerl.physics import make_step, reset
 from jugglerl.task import step as task_step
-from jugglerl.task.config import TaskConfig
+from jugglerl.task.config import TaskConfig, racket_tilt_at
 from jugglerl.task.env import JuggleEnv
 from jugglerl.task.overrides import apply_task_overrides
 
@@ -68,3 +68,37 @@ def test_the_tilt_deflects_real_rebounds_and_is_validated() -> None:
     assert float(kick.median()) > 0.1  # ~3 deg of a (1 + e) 5 m/s impulse is ~0.45 m/s
     with pytest.raises(ValueError, match="racket_tilt_deg"):
         apply_task_overrides(base, ["dr.racket_tilt_deg=-1"])
+
+
+def test_the_tilt_curriculum_ramps_linearly_and_is_validated() -> None:
+    dr = replace(TaskConfig.preset("real").dr, racket_tilt_deg=2.0, racket_tilt_final_deg=3.5,
+                 racket_tilt_ramp_start=100, racket_tilt_ramp_end=400)
+    assert [racket_tilt_at(dr, s) for s in (None, 0, 100, 250, 400, 10_000)] == [2.0, 2.0, 2.0, 2.75, 3.5, 3.5]
+    assert racket_tilt_at(replace(dr, racket_tilt_final_deg=0.0), 10_000) == 2.0  # off: the base std throughout
+    assert racket_tilt_at(replace(dr, racket_tilt_ramp_start=0, racket_tilt_ramp_end=0), 1) == 3.5  # a step up
+    base = TaskConfig.preset("real")
+    for bad, match in ((["dr.racket_tilt_final_deg=25"], "racket_tilt_final_deg must lie in"),
+                       (["dr.racket_tilt_ramp_start=5"], r"0 <= start <= end \(got \(5, 0\)\)"),
+                       (["dr.racket_tilt_ramp_end=-1"], "racket_tilt_ramp_start and racket_tilt_ramp_end")):
+        with pytest.raises(ValueError, match=match):
+            apply_task_overrides(base, bad)
+
+
+def test_the_env_deflects_rebounds_with_the_curriculums_value(monkeypatch) -> None:
+    cfg = apply_task_overrides(TaskConfig.preset("real"), ["dr.racket_tilt_deg=1.0", "dr.racket_tilt_final_deg=3.0",
+                                                           "dr.racket_tilt_ramp_end=3", "dr.racket_tilt_ramp_start=1"])
+    seen = []
+    real = task_step.tilt_rebounds
+
+    def spy(sim, prev, contacts, tilt_deg, *args):
+        seen.append(tilt_deg)
+        return real(sim, prev, contacts, tilt_deg, *args)
+
+    monkeypatch.setattr(task_step, "tilt_rebounds", spy)
+    env = JuggleEnv(cfg, 4, seed=0, compiled=False)
+    for _ in range(5):
+        env.step(env.hover_action.expand(4, 4))
+    assert seen == [1.0, 1.0, 2.0, 3.0, 3.0]  # control steps 0..4: flat, ramp from step 1 to 3, flat
+    env_eval = JuggleEnv(TaskConfig.preset("real"), 4, seed=0, compiled=False)
+    env_eval.step(env_eval.hover_action.expand(4, 4))
+    assert len(seen) == 5  # the preset as evaluated has no tilt at all
