@@ -233,8 +233,24 @@ def test_cli_flags_tune_or_disable_the_failsafe_and_state_its_defaults():
                                       "2.0", "--failsafe-max-speed", "3"])
     assert failsafe_config(args, CFG) == replace(CFG, enabled=False, box_xy=1.5, box_z=(0.6, 2.0), max_speed=3.0)
     args = build_parser().parse_args(["experiment", "real-world", "--failsafe-hold-z", "5"])
-    with pytest.raises(ValueError, match="hold_z"):
+    with pytest.raises(ValueError, match="^--failsafe-hold-z must be inside box_z"):
         failsafe_config(args, CFG)
+
+
+def test_a_failsafe_flag_outside_the_tasks_arena_is_refused_by_its_flag_before_anything_runs():
+    from jugglerl.cli import build_parser
+    from jugglerl.commands.options import failsafe_config
+
+    task = TASK
+    args = build_parser().parse_args(["experiment", "real-world", "--failsafe-ahead-xy", "2.5"])
+    failsafe_config(args, CFG)  # without the task nothing knows the arena yet
+    with pytest.raises(ValueError, match=r"^--failsafe-ahead-xy must lie below the drone_out bound .* 2.0 m of task"):
+        failsafe_config(args, CFG, task)
+    args = build_parser().parse_args(["experiment", "real-world", "--failsafe-box-xy", "2.2"])
+    with pytest.raises(ValueError, match="^fail-safe flags: SafetyConfig: the soft box"):
+        failsafe_config(args, CFG, task)
+    args = build_parser().parse_args(["experiment", "real-world", "--failsafe-ahead-xy", "2.5", "--no-failsafe"])
+    assert not failsafe_config(args, CFG, task).enabled  # off: its box is not checked
 
 
 def test_runtime_telemetry_and_summary_name_the_trigger(onnx_path):

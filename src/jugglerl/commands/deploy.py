@@ -235,10 +235,10 @@ def _run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from jugglerl.deploy.safety import SafetyConfig
 
-    cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds,
-                        safety=failsafe_config(args, SafetyConfig()))
     policy = OnnxPolicy(policy_path)
     task = TaskConfig.preset(args.preset or policy.preset)
+    cfg = RuntimeConfig(rate_hz=rate, stale_after=stale / 1000.0, duration=seconds,
+                        safety=failsafe_config(args, SafetyConfig(), task))
     hover = task.sim.quad.mass * task.sim.quad.gravity
     max_thrust = max_collective_thrust(task.sim.quad) if args.max_thrust is None else args.max_thrust
     if args.max_thrust is not None:

@@ -150,7 +150,9 @@ def run(args: argparse.Namespace) -> int:
     twin = load_twin(args.twin)
     if args.cap is not None:
         twin = replace(twin, trial_cap_s=args.cap)
-    twin = replace(twin, safety=failsafe_config(args, twin.safety))
+    from jugglerl.task.config import TaskConfig
+
+    twin = replace(twin, safety=failsafe_config(args, twin.safety, TaskConfig.preset(twin.task_preset)))
     cfg = ExperimentConfig(trials=args.trials, seed=args.seed, policy=args.policy)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -237,7 +239,9 @@ def run_stress_command(args: argparse.Namespace) -> int:
     base = load_twin(args.twin)
     from dataclasses import replace
 
-    base = replace(base, safety=failsafe_config(args, base.safety))  # as the other experiments take them
+    from jugglerl.task.config import TaskConfig
+
+    base = replace(base, safety=failsafe_config(args, base.safety, TaskConfig.preset(base.task_preset)))
     for name, vals in points.items():
         if axes is not None and name not in axes:
             raise ValueError(f"--points {name}: not among --axes ({', '.join(axes)})")

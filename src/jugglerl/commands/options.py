@@ -166,28 +166,36 @@ def add_failsafe_args(p: argparse.ArgumentParser) -> None:
         p.add_argument(flag, type=float, default=None, metavar=metavar, help=f"{what} (default {default:g})")
 
 
-def failsafe_config(args: argparse.Namespace, base):
+def failsafe_config(args: argparse.Namespace, base, task=None):
     """``base`` (a ``deploy.safety.SafetyConfig``) with the fail-safe flags given in ``args``; ValueError naming
-    the flag for a bad value."""
+    the flag for a bad value. With ``task`` (a ``TaskConfig``) the box is also checked against the task's
+    ``drone_out`` bounds here, before anything is built or flown."""
     from dataclasses import replace
 
     changes: dict = {}
+    flags: dict[str, str] = {}
     for flag, (name, *_) in FAILSAFE_FLAGS.items():
         value = getattr(args, flag[2:].replace("-", "_"), None)
         if value is not None:
             check_range(value, flag, 0.0, 1e3, low_open=True)
-            changes[name] = value
+            changes[name], flags[name] = value, flag
     if getattr(args, "failsafe_box_z", None) is not None:
         lo, hi = args.failsafe_box_z
         check_range(lo, "--failsafe-box-z", 0.0, 1e3)
         check_range(hi, "--failsafe-box-z", 0.0, 1e3)
-        changes["box_z"] = (lo, hi)
+        changes["box_z"], flags["box_z"] = (lo, hi), "--failsafe-box-z"
     if getattr(args, "no_failsafe", False):
         changes["enabled"] = False
     try:
-        return replace(base, **changes)
+        cfg = replace(base, **changes)
+        if task is not None and cfg.enabled:
+            cfg.check_task(task)
     except ValueError as exc:
-        raise ValueError(f"fail-safe flags: {exc}") from None
+        msg = str(exc)
+        for name, flag in flags.items():  # "SafetyConfig.ahead_xy must ..." -> "--failsafe-ahead-xy must ..."
+            msg = msg.replace(f"SafetyConfig.{name} ", f"{flag} ")
+        raise ValueError(msg if msg.startswith("--") else f"fail-safe flags: {msg}") from None
+    return cfg
 
 
 def add_json_arg(p: argparse.ArgumentParser, what: str = "the result") -> None:

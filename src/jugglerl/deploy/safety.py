@@ -125,8 +125,8 @@ class SafetyConfig:
         """ValueError unless the soft box lies strictly inside ``task``'s drone_out bounds."""
         qlo, qhi = task.quad_z_bounds
         if not self.ahead_xy < task.quad_xy_bound:
-            raise ValueError(f"SafetyConfig.ahead_xy must lie below task {task.name!r}'s quad_xy_bound "
-                             f"{task.quad_xy_bound} (got {self.ahead_xy})")
+            raise ValueError(f"SafetyConfig.ahead_xy must lie below the drone_out bound |x|, |y| <= "
+                             f"{task.quad_xy_bound} m of task {task.name!r} (got {self.ahead_xy})")
         if not (self.box_xy < task.quad_xy_bound and qlo < self.box_z[0] and self.box_z[1] < qhi):
             raise ValueError(f"SafetyConfig: the soft box (|x|, |y| <= {self.box_xy}, z in {list(self.box_z)}) must "
                              f"lie strictly inside task {task.name!r}'s drone_out bounds (|x|, |y| <= "
