@@ -85,12 +85,13 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "after the --recipe's; saved in config.yaml; pass the same ones again with --resume; "
                         "default: none)")
     p.add_argument("--recipe", default=None, choices=sorted(RECIPES),
-                   help="training recipe (default: the preset's, margins for real and twin, adaptive for "
+                   help="training recipe (default: the preset's, tilt for real and twin, adaptive for "
                         "paper-sim): paper = the preset exactly as the paper defines it; wide-release = ball "
                         "release x, y U[+-0.12] m; adaptive = wide-release + bounce-memory observation + "
                         "apex-shaping reward; robust = adaptive + rotor-lag, thrust, observation latency and "
                         "noise randomisation; margins = robust + first-catch levers, command latency, latency "
-                        "jitter and racket tilt (docs/training.md)")
+                        "jitter and racket tilt N(0, 2 deg); tilt = margins with the tilt's std grown to 3.5 deg over "
+                        "iterations 300-700 (docs/training.md)")
     return p
 
 
