@@ -4,6 +4,7 @@ table, its computed ordering and figures from a synthetic document, --results re
 from __future__ import annotations
 
 import json
+import shutil
 import statistics
 from dataclasses import replace
 
@@ -208,14 +209,16 @@ def test_results_document_from_a_quick_sweep_with_a_stand_in_cli(tmp_path, fake_
     full, xy = doc["rows"]
     assert full["kind"] == "full" and xy["kind"] == "reward" and xy["overrides"] == ["rewards.xy=0"]
     assert full["paper"] == 311.0 and full["paper_std"] == 86.7 and xy["paper"] == "fail"
-    assert full["cells"][0]["seed"] == 21 and full["cells"][0]["trials"] == [1]
+    assert full["cells"][0]["seed"] == 34 and full["cells"][0]["trials"] == [1]
     curve = full["cells"][0]["curve"]
     assert curve["iteration"] == [1, 2, 3] and curve["hits"][0] is None and curve["hits"][2] > 0
     assert doc["quick"] and doc["iterations"] == grid.base.iterations and doc["ordering"]["claims"]
-    assert "# Ablations: the quick grid, 3 iterations, seed 21 (a pipeline check" in markdown(doc)
+    assert "# Ablations: the quick grid, 3 iterations, seed 34 (a pipeline check" in markdown(doc)
     assert len(fake_log.read_text().splitlines()) == 6  # 2 cells x (train, eval, experiment)
     again = ablation_results(run_sweep(cfg, grid), quick=True)  # all cached now
     assert again == doc and len(fake_log.read_text().splitlines()) == 6
+    shutil.rmtree(tmp_path / "runs")  # the cells' result.json alone carry a finished grid (curves included)
+    assert ablation_results(run_sweep(replace(cfg, cached_only=True), grid), quick=True) == doc
     empty = ablation_results(run_sweep(replace(cfg, out=tmp_path / "none", cached_only=True), grid), quick=True)
     assert [r["done"] for r in empty["rows"]] == [0, 0] and len(fake_log.read_text().splitlines()) == 6
 

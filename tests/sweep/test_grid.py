@@ -76,13 +76,13 @@ def test_settings_match_the_twin_experiments():
 
 
 def test_shipped_ablation_grid_validates(tmp_path):
-    """The shipped grid is the real preset's default (margins) recipe, each row turning off what it names."""
+    """The shipped grid is the real preset's default (tilt) recipe, each row turning off what it names."""
     from jugglerl.sweep.cells import plan_cells
     from jugglerl.training.config import PRESET_RECIPES
 
     path = resources.files("jugglerl") / "sweep" / "grids" / "ablations.yaml"
     grid = load_grid(path)
-    assert grid.seeds == (21, 22, 23) and grid.base.iterations == 840 and grid.base.recipe is None
+    assert grid.seeds == (34, 35, 36) and grid.base.iterations == 840 and grid.base.recipe is None
     assert grid.base.task == () and grid.base.set == ("update_precision=float32",) and grid.base.threads == 1
     papers = {r.name: (r.paper, r.paper_std) for r in rows(grid)}
     assert papers == {"full recipe": (311.0, 86.7), "w/o r_xy": ("fail", None), "w/o r_yaw": ("fail", None),
@@ -92,7 +92,7 @@ def test_shipped_ablation_grid_validates(tmp_path):
     cells = expand(grid)
     assert len(cells) == 30
     assert {c.training.train.recipe for c in cells} == {PRESET_RECIPES["real"]} == {"tilt"}
-    task = {c.row.name: c.training.task for c in cells if c.seed == 21}
+    task = {c.row.name: c.training.task for c in cells if c.seed == 34}
     full = task["full recipe"]
     assert full.dr.ball_xy == (-0.16, 0.16) and full.apex_features and full.episode_length == 250
     assert full.dr.restitution_low_prob == 0.2 and full.dr.ball_z_short_prob == 0.15
@@ -108,7 +108,7 @@ def test_shipped_ablation_grid_validates(tmp_path):
         assert task[name] == replace(full, dr=dr[name]), name
     assert task["w/o LCP"] == full
     plans = {(p.row, p.seed): p for p in plan_cells(grid, cells, tmp_path)}
-    lcp, base = plans[("w/o LCP", 21)], plans[("full recipe", 21)]
+    lcp, base = plans[("w/o LCP", 34)], plans[("full recipe", 34)]
     assert lcp.train_key == base.train_key and lcp.key != base.key  # one training run, two cells
     assert "transport:\n  enabled: true\n  kind: baseline" in lcp.twin_yaml and base.twin_yaml is None
     assert len({p.key for p in plans.values()}) == 30
@@ -131,5 +131,5 @@ def test_planned_commands_parse_with_the_cli(tmp_path):
             assert args.command in ("train", "eval", "experiment")
     train = parser.parse_args(shlex.split(plan.commands()[0])[1:])
     # the base is `jugglerl train --preset real --iterations 840 --seed S`, the float32 update pinned
-    assert train.iterations == 840 and train.seed == 23 and train.recipe is None and train.preset == "real"
+    assert train.iterations == 840 and train.seed == 36 and train.recipe is None and train.preset == "real"
     assert train.set == ["update_precision=float32"] and not train.task  # the w/o LCP row: no --task

@@ -23,13 +23,13 @@ iterations, a tiny evaluation and twin experiment.
 
 from __future__ import annotations
 
-import csv
 import math
 import statistics
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
+from jugglerl.sweep.cells import read_curve_points
 from jugglerl.sweep.grid import AxisValue, EvalSpec, ExperimentSpec, GridSpec, rows
 from jugglerl.sweep.table import paper_text, results_table
 
@@ -108,24 +108,6 @@ def quick_grid(grid: GridSpec, spec: QuickSpec = QuickSpec()) -> GridSpec:
                    axes=((grid.axes[0][0], (full, reward)),))
 
 
-def read_curve_points(run_folder: Path) -> dict:
-    """``run_folder/curve.csv`` -> {"iteration": [..], "hits": [..]} (mean successful hits per training
-    episode, None before the first episode ended); empty lists when there is no curve."""
-    path = Path(run_folder) / "curve.csv"
-    its: list[int] = []
-    hits: list[float | None] = []
-    if path.is_file():
-        with path.open(newline="") as f:
-            for r in csv.DictReader(f):
-                try:
-                    it, h = int(float(r["iteration"])), float(r["mean_successful_hits"])
-                except (KeyError, TypeError, ValueError):
-                    continue
-                its.append(it)
-                hits.append(round(h, 3) if math.isfinite(h) else None)
-    return {"iteration": its, "hits": hits}
-
-
 def _twin_items(twin: object, prefix: str = "twin.") -> list[str]:
     """A value's twin override as 'twin.transport.kind=baseline' items (a file or preset: 'twin=NAME')."""
     if twin is None:
@@ -154,7 +136,7 @@ def ablation_results(outcome, quick: bool = False) -> dict:
                 continue
             trials = res.get("experiment", {}).get(setting, {}).get("trials", [])
             cells.append({"seed": plan.seed, "trials": [int(h) for h in trials],
-                          "curve": read_curve_points(Path(plan.run_folder))})
+                          "curve": res.get("curve") or read_curve_points(Path(plan.run_folder))})
         overrides = [*value.task, *value.set, *_twin_items(value.twin)]
         out_rows.append({"row": r["row"], "kind": value_kind(value), "overrides": overrides, "seeds": r["seeds"],
                          "done": r["done"], "failed": r["failed"], "paper": r["paper"], "paper_std": r["paper_std"],

@@ -18,9 +18,11 @@ training run, ``OUT/runs/<train key>/``, finished when ``sweep-train.json`` is i
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import shlex
 import socket
@@ -232,6 +234,24 @@ def _train(job: Job, launcher: Sequence[str]) -> bool:
     return False
 
 
+def read_curve_points(run_folder: Path) -> dict:
+    """``run_folder/curve.csv`` -> {"iteration": [..], "hits": [..]} (mean successful hits per training
+    episode, None before the first episode ended); empty lists when there is no curve."""
+    path = Path(run_folder) / "curve.csv"
+    its: list[int] = []
+    hits: list[float | None] = []
+    if path.is_file():
+        with path.open(newline="") as f:
+            for r in csv.DictReader(f):
+                try:
+                    it, h = int(float(r["iteration"])), float(r["mean_successful_hits"])
+                except (KeyError, TypeError, ValueError):
+                    continue
+                its.append(it)
+                hits.append(round(h, 3) if math.isfinite(h) else None)
+    return {"iteration": its, "hits": hits}
+
+
 def _metrics(plan: CellPlan) -> tuple[dict, dict]:
     folder = Path(plan.folder)
     ev = json.loads((folder / "eval.json").read_text())
@@ -269,6 +289,7 @@ def run_job(job: Job, launcher: Sequence[str] | None = None) -> list[dict]:
             _call(launcher, plan.eval, folder / "eval.log")
             _call(launcher, plan.experiment, folder / "experiment.log")
             result["eval"], result["experiment"] = _metrics(plan)
+            result["curve"] = read_curve_points(Path(plan.run_folder))
         except (CellFailed, OSError, ValueError, KeyError) as exc:
             result["error"] = f"{type(exc).__name__}: {exc}" if not isinstance(exc, CellFailed) else str(exc)
         result.update(train_reused=reused, config=plan.config, host=host,
