@@ -76,9 +76,14 @@ def test_the_tilt_curriculum_ramps_linearly_and_is_validated() -> None:
     assert [racket_tilt_at(dr, s) for s in (None, 0, 100, 250, 400, 10_000)] == [2.0, 2.0, 2.0, 2.75, 3.5, 3.5]
     assert racket_tilt_at(replace(dr, racket_tilt_final_deg=0.0), 10_000) == 2.0  # off: the base std throughout
     assert racket_tilt_at(replace(dr, racket_tilt_ramp_start=0, racket_tilt_ramp_end=0), 1) == 3.5  # a step up
+    step = replace(dr, racket_tilt_ramp_start=300, racket_tilt_ramp_end=200)  # end before start: a step at start
+    assert [racket_tilt_at(step, s) for s in (250, 300, 301)] == [2.0, 2.0, 3.5]
     base = TaskConfig.preset("real")
+    # either order of the two fields gives the same config (a saved config.yaml sets start first)
+    assert (apply_task_overrides(base, ["dr.racket_tilt_ramp_start=5", "dr.racket_tilt_ramp_end=9"])
+            == apply_task_overrides(base, ["dr.racket_tilt_ramp_end=9", "dr.racket_tilt_ramp_start=5"]))
     for bad, match in ((["dr.racket_tilt_final_deg=25"], "racket_tilt_final_deg must lie in"),
-                       (["dr.racket_tilt_ramp_start=5"], r"0 <= start <= end \(got \(5, 0\)\)"),
+                       (["dr.racket_tilt_ramp_start=-5"], r"whole numbers of control steps >= 0 \(got \(-5, 0\)\)"),
                        (["dr.racket_tilt_ramp_end=-1"], "racket_tilt_ramp_start and racket_tilt_ramp_end")):
         with pytest.raises(ValueError, match=match):
             apply_task_overrides(base, bad)

@@ -115,7 +115,9 @@ class DomainRandomization:
     racket_tilt_ramp_start: int = 0
     """Control step of the env at which the tilt's std starts to grow (16 per training iteration)."""
     racket_tilt_ramp_end: int = 0
-    """Control step of the env at which the tilt's std reaches ``racket_tilt_final_deg``."""
+    """Control step of the env at which the tilt's std reaches ``racket_tilt_final_deg`` (at or before
+    ``racket_tilt_ramp_start``: the std steps up there; the two are checked apart, so a config can set
+    them in either order)."""
 
 
 @dataclass(frozen=True)
@@ -280,9 +282,9 @@ class TaskConfig:
             if not 0.0 <= getattr(self.dr, fname) <= 20.0:  # also rejects nan
                 raise ValueError(f"DomainRandomization.{fname} must lie in [0, 20] (got {getattr(self.dr, fname)})")
         ramp = (self.dr.racket_tilt_ramp_start, self.dr.racket_tilt_ramp_end)
-        if any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in ramp) or ramp[1] < ramp[0]:
+        if any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in ramp):
             raise ValueError("DomainRandomization.racket_tilt_ramp_start and racket_tilt_ramp_end must be whole "
-                             f"numbers of control steps with 0 <= start <= end (got {ramp})")
+                             f"numbers of control steps >= 0 (got {ramp})")
         for fname in NOISE_BLOCKS:
             if getattr(pr, fname) < 0:
                 raise ValueError(f"Perception.{fname} must be >= 0 (got {getattr(pr, fname)})")

@@ -268,8 +268,8 @@ RECIPES: dict[str, tuple[str, ...]] = {
                 "perception.quad_vel=0.03", "perception.ball_pos=0.004", "perception.ball_vel=0.05"),
 }
 """Recipe name -> task overrides for training (see ``TrainConfig.recipe``)."""
-RECIPES["tilt"] = (*RECIPES["margins"], "dr.racket_tilt_final_deg=3.5", "dr.racket_tilt_ramp_end=11200",
-                   "dr.racket_tilt_ramp_start=4800")  # margins, the racket tilt's std 2 -> 3.5 deg, iterations 300-700
+RECIPES["tilt"] = (*RECIPES["margins"], "dr.racket_tilt_final_deg=3.5", "dr.racket_tilt_ramp_start=4800",
+                   "dr.racket_tilt_ramp_end=11200")  # margins, the racket tilt's std 2 -> 3.5 deg, iterations 300-700
 
 PRESET_RECIPES: dict[str, str] = {"real": "tilt", "twin": "tilt"}
 """Preset -> the recipe ``TrainConfig.recipe = ""`` (the default) trains it with; other presets:
