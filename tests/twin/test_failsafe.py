@@ -28,11 +28,13 @@ def test_a_bad_twin_that_flew_out_now_ends_with_the_ball_dropped_inside_the_aren
     runtime without it) trial 4 leaves the arena; with it every trial must end inside it (a dropped ball or one
     that left the arena, the trial cap), the fail-safe latched where it ended early. The drift is fast (~2 m/s):
     the box's look-ahead (``box_ahead``) latches it; a position-only box (``brake_acc`` inf) latches it at 1.5 m,
-    too late for the hold to stop it inside 2 m."""
+    too late for the hold to stop it inside 2 m. The look-ahead's reaction delay covers the loop's latency here
+    (``brake_delay_s`` 0.18 s: 80 ms of mocap delay on top of the default 0.1 s): with the default 0.1 s one of the
+    four trials of the shipped policy leaves the arena (docs/deploy.md, "Fail-safe")."""
     base = replace(with_changes(twin_preset("paper"), sensing={"mocap_latency_s": 0.08}), trial_cap_s=6.0)
     task = _task(base, FIXED_RELEASE_M)
     runs = {}
-    for name, safety in (("off", replace(base.safety, enabled=False)), ("on", base.safety),
+    for name, safety in (("off", replace(base.safety, enabled=False)), ("on", replace(base.safety, brake_delay_s=0.18)),
                          ("position only", replace(base.safety, brake_acc=math.inf, brake_delay_s=0.0))):
         tw = replace(base, safety=safety)
         runs[name] = run_lockstep(tw, task, lambda i: onnx_policy, 4, seed=2, vehicle_seed=2, record=True)
